@@ -1,0 +1,46 @@
+# ArmCal: `make run` and `make test` each do the whole set-up on a fresh Debian machine.
+PYTHON ?= $(shell command -v python3.11 || command -v python3)
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+SYSTEM_STAMP := $(VENV)/.system-deps
+
+.PHONY: run test lint types layering unit bench setup clean
+
+setup: $(STAMP) $(SYSTEM_STAMP)
+
+$(VENV)/bin/python:
+	$(PYTHON) -m venv $(VENV)
+
+$(STAMP): pyproject.toml | $(VENV)/bin/python
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	touch $@
+
+$(SYSTEM_STAMP): scripts/system-deps.sh | $(VENV)/bin/python
+	bash scripts/system-deps.sh
+	touch $@
+
+run: setup
+	$(BIN)/armcal demo
+
+lint: setup
+	$(BIN)/ruff check armcal app devices tests benchmarks
+
+types: setup
+	$(BIN)/mypy
+
+layering: setup
+	$(BIN)/lint-imports
+
+# Tests run on a virtual screen so the OpenGL panels render for real (Mesa llvmpipe).
+unit: setup
+	xvfb-run -a -s "-screen 0 1600x1200x24" $(BIN)/python -m pytest -q
+
+test: lint types layering unit
+
+bench: setup
+	@for script in benchmarks/*.py; do echo "== $$script"; $(BIN)/python $$script || exit 1; done
+
+clean:
+	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache

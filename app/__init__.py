@@ -1,0 +1,1 @@
+"""The ArmCal desktop application (PySide6 + pyqtgraph): the only package where Qt lives."""

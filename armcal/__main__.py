@@ -1,0 +1,5 @@
+import sys
+
+from armcal.cli import main
+
+sys.exit(main())

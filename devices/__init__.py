@@ -1,0 +1,1 @@
+"""Device interfaces (typing.Protocol), the plugin registry and the built-in drivers."""

@@ -1,0 +1,1 @@
+"""Simulated robot and camera drivers over one `SimWorld` (the model lives in armcal)."""
