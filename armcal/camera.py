@@ -16,12 +16,13 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike
 
+from armcal.errors import InputError
 from armcal.transforms import FloatArray, invert, rot_x, rot_y, rot_z, trans_vec
 
 CAMERA_FORMAT: Final = "armcal.camera/1"
 
 
-class CameraFileError(ValueError):
+class CameraFileError(InputError):
     """A camera description that cannot be used, naming the field and the value."""
 
 

@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any, Final
 
 from armcal.camera import CameraFileError, CameraModel, CameraMount, camera_preset
+from armcal.errors import InputError
 from armcal.targets import (
     DEFAULT_HEIGHT_SIGMA_MM,
     DEFAULT_POSITION_SIGMA_MM,
@@ -31,7 +32,7 @@ from armcal.targets import (
 RIG_FORMAT: Final = "armcal.rig/1"
 
 
-class RigFileError(ValueError):
+class RigFileError(InputError):
     """A rig file that cannot be used, naming the file, the field and the value."""
 
 

@@ -17,6 +17,7 @@ from typing import Any, Final
 import numpy as np
 from numpy.typing import ArrayLike
 
+from armcal.errors import InputError
 from armcal.transforms import FloatArray, rot_x, rot_y, rot_z, rpy_to_transform, trans, trans_vec
 
 ROBOT_FORMAT: Final = "armcal.robot/1"
@@ -28,7 +29,7 @@ BASE_PARAMETERS: Final = ("twist", "skew")
 _DEGREE_DECIMALS: Final = 12
 
 
-class RobotFileError(ValueError):
+class RobotFileError(InputError):
     """A robot model file (or dictionary) that cannot be used, with where and why."""
 
     def __init__(self, source: str, field_path: str, problem: str) -> None:
@@ -39,7 +40,7 @@ class RobotFileError(ValueError):
         super().__init__(f"{source}: {where}{problem}")
 
 
-class JointVectorError(ValueError):
+class JointVectorError(InputError):
     """A joint vector whose length or values do not fit the robot."""
 
 
