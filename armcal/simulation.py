@@ -1,0 +1,202 @@
+"""The simulated world behind the simulated rig: the true arm, the true rig and a clock.
+
+The simulated robot and camera drivers (devices/sim) both read one `SimWorld`, so a picture
+always shows what the true arm's camera sees. The world holds:
+
+- the *truth* robot model (the geometry the arm really has) and the *true* rig (the camera's
+  real mount and the lights where they really hang, which differ from the taped values);
+- the arm's mechanical imperfections: stepper quantisation of commands, gear backlash,
+  a home-position error (the true zero of each joint differs from the controller's), a
+  random step repeatability, and move time;
+- faults as switches: dropped frames, lights off, a disconnect after N moves;
+- a simulated clock (seconds), advanced by moves and exposures, never by sleeping.
+
+Joint readings are what the controller knows: the commanded, quantised angle. The true joint
+angle adds the home error, the backlash lag and the repeatability error.
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass, field, replace
+from typing import Final
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from armcal.camera import CameraModel, CameraMount, world_to_camera
+from armcal.kinematics import forward
+from armcal.rig import Rig
+from armcal.robot import RobotModel
+from armcal.targets import Reference, Target
+from armcal.transforms import FloatArray
+
+REFERENCE_DISTANCE_MM: Final = 2500.0  # a light gives the nominal flux at this distance
+
+
+@dataclass(frozen=True)
+class Mechanics:
+    """Imperfections of the simulated arm, per joint where arrays (radians, seconds)."""
+
+    steps_per_rad: float | None = None  # None: no quantisation
+    backlash_rad: float = 0.0  # total lost motion on reversal
+    home_error_rad: tuple[float, ...] = ()  # true zero minus controller zero, per joint
+    repeatability_rad: float = 0.0  # 1-sigma random error of each move
+    speed_rad_s: float = 1.0
+    settle_s: float = 0.2
+
+
+@dataclass
+class Faults:
+    """Switches that make the rig misbehave, for tests and teaching."""
+
+    drop_frames: int = 0  # the next N grabs return no frame
+    lights_off: set[str] = field(default_factory=set)  # target ids that are dark
+    disconnect_after_moves: int | None = None  # the robot goes away after this many moves
+
+
+@dataclass(frozen=True)
+class ProjectedLight:
+    """Where a light's centre lands in the true camera (px), and how bright it is."""
+
+    target_id: str
+    x_px: float
+    y_px: float
+    distance_mm: float
+    in_view: bool
+
+
+class SimWorld:
+    """The one truth that the simulated drivers share. Thread-safe."""
+
+    def __init__(
+        self,
+        truth: RobotModel,
+        rig: Rig,
+        *,
+        mechanics: Mechanics | None = None,
+        seed: int | None = 0,
+        light_flux_scale: float = 1.0,
+    ) -> None:
+        self.truth = truth
+        self.rig = rig
+        self.mechanics = mechanics or Mechanics()
+        self.faults = Faults()
+        self.rng = np.random.default_rng(seed)
+        self.light_flux_scale = light_flux_scale
+        self.time_s = 0.0
+        self.moves = 0
+        self._lock = threading.RLock()
+        dof = truth.dof
+        home = np.asarray(self.mechanics.home_error_rad or np.zeros(dof), dtype=float)
+        if home.shape != (dof,):
+            raise ValueError(f"home_error_rad has {home.size} values for {dof} joints")
+        self._home_error = home
+        self._commanded = np.zeros(dof)
+        # The side each joint's gear last pushed against: -1, 0 (unknown, centred), +1.
+        self._last_direction = np.zeros(dof)
+        self._repeat_error = np.zeros(dof)
+
+    # --- the arm ------------------------------------------------------------------------
+    @property
+    def camera(self) -> CameraModel:
+        return self.rig.camera
+
+    def quantise(self, joints_rad: ArrayLike) -> FloatArray:
+        """The angle the stepper controller can actually command (nearest whole step)."""
+        joints = np.asarray(joints_rad, dtype=float)
+        steps = self.mechanics.steps_per_rad
+        return joints if steps is None else np.round(joints * steps) / steps
+
+    def command(self, joints_rad: ArrayLike) -> float:
+        """Move the arm to `joints_rad` (controller angles); returns the move time in s."""
+        with self._lock:
+            target = self.quantise(self.truth.check_joints(joints_rad))
+            delta = target - self._commanded
+            moving = np.abs(delta) > 1e-12
+            self._last_direction = np.where(moving, np.sign(delta), self._last_direction)
+            noise = self.mechanics.repeatability_rad
+            self._repeat_error = np.where(
+                moving, self.rng.normal(0.0, noise, target.size) if noise > 0 else 0.0,
+                self._repeat_error)
+            duration = float(np.max(np.abs(delta))) / self.mechanics.speed_rad_s
+            duration += self.mechanics.settle_s if np.any(moving) else 0.0
+            self._commanded = target
+            self.time_s += duration
+            self.moves += 1
+            return duration
+
+    def readings(self) -> FloatArray:
+        """What the controller reports: the commanded, quantised joint angles (radians)."""
+        with self._lock:
+            return self._commanded.copy()
+
+    def true_joints(self) -> FloatArray:
+        """The joint angles the arm really has (radians, in the truth model's convention)."""
+        with self._lock:
+            backlash = -0.5 * self.mechanics.backlash_rad * self._last_direction
+            return self._commanded + self._home_error + backlash + self._repeat_error
+
+    def camera_pose(self) -> FloatArray:
+        """The true camera frame in the world (4 x 4, mm)."""
+        return forward(self.truth, self.true_joints()) @ self.rig.mount.transform()
+
+    # --- what the camera sees ---------------------------------------------------------
+    def project_lights(self, camera_pose: ArrayLike | None = None) -> list[ProjectedLight]:
+        """Every light of the true rig projected into the true camera."""
+        pose = self.camera_pose() if camera_pose is None else np.asarray(camera_pose)
+        targets = self.rig.targets
+        if not targets:
+            return []
+        points = world_to_camera(pose, np.array([t.position_mm for t in targets]))
+        pixels = self.camera.project(points)
+        inside = self.camera.intrinsics.contains(np.nan_to_num(pixels, nan=-1e9))
+        return [
+            ProjectedLight(t.id, float(px[0]), float(px[1]), float(np.linalg.norm(p)),
+                           bool(ok and p[2] > 0))
+            for t, px, p, ok in zip(targets, pixels, points, inside, strict=True)
+        ]
+
+    def flux_scale(self, distance_mm: float) -> float:
+        """Brightness relative to the nominal flux: inverse square from the reference distance."""
+        return self.light_flux_scale * (REFERENCE_DISTANCE_MM / max(distance_mm, 1.0)) ** 2
+
+    def advance(self, seconds: float) -> None:
+        with self._lock:
+            self.time_s += seconds
+
+
+def perturbed_rig(rig: Rig, rng: np.random.Generator, *, mount_sigma_mm: float = 2.0,
+                  mount_sigma_rad: float = 0.01, tape: bool = True) -> Rig:
+    """A 'true' rig made from a nominal one: the camera mounted a little off and, with `tape`,
+    each light displaced by its taped uncertainty (one draw per light; plumb lines stay
+    vertical, so all lights of a line share the line's x, y error)."""
+    mount = rig.mount
+    x, y, z = (float(v) for v in np.asarray(mount.offset_mm) + rng.normal(0.0, mount_sigma_mm, 3))
+    true_mount = CameraMount(
+        (x, y, z),
+        mount.roll + rng.normal(0.0, mount_sigma_rad),
+        mount.pitch + rng.normal(0.0, mount_sigma_rad),
+        mount.yaw + rng.normal(0.0, mount_sigma_rad),
+    )
+    references = rig.references
+    if tape:
+        references = tuple(_perturb_reference(reference, rng) for reference in references)
+    return replace(rig, mount=true_mount, references=references)
+
+
+def _perturb_reference(reference: Reference, rng: np.random.Generator) -> Reference:
+    first = reference.targets[0]
+    line_shift = rng.normal(0.0, 1.0, 2) * np.array(first.sigma_mm[:2])
+    moved = []
+    for target in reference.targets:
+        shift = np.zeros(3)
+        if target.role == "vertical":
+            shift[:2] = line_shift
+        else:
+            shift[:2] = rng.normal(0.0, 1.0, 2) * np.array(target.sigma_mm[:2])
+        shift[2] = rng.normal(0.0, target.sigma_mm[2])
+        px, py, pz = (float(v) for v in np.array(target.position_mm) + shift)
+        moved.append(Target(target.id, (px, py, pz), target.sigma_mm, target.reference,
+                            target.role))
+    return replace(reference, targets=tuple(moved))
