@@ -26,6 +26,7 @@ from numpy.typing import ArrayLike
 
 from armcal.camera import CameraModel, CameraMount, world_to_camera
 from armcal.kinematics import forward
+from armcal.observation import Observation, TargetMeasurement
 from armcal.rig import Rig
 from armcal.robot import RobotModel
 from armcal.targets import Reference, Target
@@ -200,3 +201,26 @@ def _perturb_reference(reference: Reference, rng: np.random.Generator) -> Refere
         moved.append(Target(target.id, (px, py, pz), target.sigma_mm, target.reference,
                             target.role))
     return replace(reference, targets=tuple(moved))
+
+
+def synthetic_observation(world: SimWorld, step_id: str, joints_rad: ArrayLike,
+                          target_ids: tuple[str, ...], pixel_sigma_px: tuple[float, float],
+                          frames: int = 1) -> Observation:
+    """A picture step without rendering: move, read the joints, and measure each light at its
+    true projection plus Gaussian centroid noise of `pixel_sigma_px` per frame, averaged over
+    `frames` (the fast path of studies and tests; the simulated camera renders real pictures).
+    Lights out of view or switched off are missing from the observation."""
+    world.command(joints_rad)
+    lights = {light.target_id: light for light in world.project_lights()}
+    measured: dict[str, TargetMeasurement] = {}
+    sigma_x, sigma_y = pixel_sigma_px
+    for target_id in target_ids:
+        light = lights.get(target_id)
+        if light is None or not light.in_view or target_id in world.faults.lights_off:
+            continue
+        noise = world.rng.normal(0.0, 1.0, (frames, 2)) * (sigma_x, sigma_y)
+        x, y = np.array([light.x_px, light.y_px]) + noise.mean(axis=0)
+        measured[target_id] = TargetMeasurement(float(x), float(y), sigma_x, sigma_y, frames)
+    return Observation(step_id, tuple(float(v) for v in world.readings()), measured,
+                       timestamp_s=world.time_s,
+                       commanded_rad=tuple(float(v) for v in np.asarray(joints_rad)))

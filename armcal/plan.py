@@ -1,0 +1,352 @@
+"""The calibration sequence of the thesis (flowchart Fig. 5-4) as data.
+
+A `Plan` is a list of `Step`s forming a graph (each step names the steps it depends on). It
+is generated from the nominal robot model and the rig by the chapter-3 rules:
+
+- twists are revealed by rotations near 0 deg, skews near +-90 deg, with the links outboard
+  of the rotated joint stretched out;
+- the body (vertical axis) is rotated so the lights of a reference appear first on one side
+  of the view, then on the other (twist on reference A near body 0, skew on reference B near
+  body 90 deg);
+- a horizontal axis is rotated so a lower, then an upper light of one line is centred;
+- before each horizontal-axis step one picture of a light at a known configuration gives the
+  camera's pitch and yaw (PY).
+
+Poses are solved numerically on the nominal model, so the rules work for any arm of the
+body-shoulder-elbow topology (vertical first axis, then parallel horizontal axes).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Final, Literal
+
+import numpy as np
+from scipy.optimize import brentq
+
+from armcal.camera import world_to_camera
+from armcal.errors import InputError
+from armcal.kinematics import forward
+from armcal.rig import Rig
+from armcal.robot import RobotModel
+
+PLAN_FORMAT: Final = "armcal.plan/1"
+StepKind = Literal["move", "capture", "fit_vertical", "solve_pitch_yaw", "solve_axis",
+                   "update_model"]
+AXES: Final = ("body", "shoulder", "elbow")
+_SIDE_FRACTION: Final = 0.18  # lights this far from the image edge on the body pictures
+
+
+class PlanError(InputError):
+    """The plan cannot be made for this robot and rig, with the reason."""
+
+
+@dataclass(frozen=True)
+class Step:
+    """One node of the sequence. Acquisition steps: `move` (to `joints_deg`) and `capture`
+    (average `frames` pictures, detect, associate the `targets`). Compute steps consume the
+    observations of the steps they depend on."""
+
+    id: str
+    kind: StepKind
+    explanation: str
+    axis: str = ""
+    joints_deg: tuple[float, ...] = ()
+    targets: tuple[str, ...] = ()
+    reference: str = ""
+    frames: int = 1
+    equation: str = ""
+    depends_on: tuple[str, ...] = ()
+    role: str = ""  # what a picture is for: "vertical", "py", "first", "second"
+
+
+@dataclass(frozen=True)
+class Plan:
+    robot: str
+    camera: str
+    steps: tuple[Step, ...]
+    options: dict[str, Any] = field(default_factory=dict)
+
+    def step(self, step_id: str) -> Step:
+        for step in self.steps:
+            if step.id == step_id:
+                return step
+        raise KeyError(f"the plan has no step {step_id!r}")
+
+    def captures(self) -> list[Step]:
+        return [s for s in self.steps if s.kind == "capture"]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "format": PLAN_FORMAT,
+            "robot": self.robot,
+            "camera": self.camera,
+            "options": self.options,
+            "steps": [
+                {key: (list(value) if isinstance(value, tuple) else value)
+                 for key, value in asdict(step).items()}
+                for step in self.steps
+            ],
+        }
+
+    @classmethod
+    def from_dict(cls, document: Any, *, source: str = "<plan>") -> Plan:
+        if not isinstance(document, dict) or document.get("format") != PLAN_FORMAT:
+            raise PlanError(f"{source}: not an {PLAN_FORMAT} document")
+        steps = []
+        for index, entry in enumerate(document.get("steps", [])):
+            try:
+                steps.append(Step(**{key: (tuple(value) if isinstance(value, list) else value)
+                                     for key, value in entry.items()}))
+            except TypeError as error:
+                raise PlanError(f"{source}: field 'steps[{index}]': {error}") from None
+        return cls(str(document.get("robot", "")), str(document.get("camera", "")),
+                   tuple(steps), dict(document.get("options", {})))
+
+    def save(self, path: str | Path) -> None:
+        Path(path).write_text(json.dumps(self.to_dict(), indent=2) + "\n", encoding="utf-8")
+
+    def summary(self) -> str:
+        """A readable listing: one line per step, what it does and why."""
+        lines = [f"Plan for {self.robot} with the {self.camera} camera: {len(self.steps)} steps, "
+                 f"{len(self.captures())} pictures"]
+        for number, step in enumerate(self.steps, start=1):
+            what = step.kind
+            if step.kind == "move":
+                what += " to " + ", ".join(f"{v:.2f}" for v in step.joints_deg) + " deg"
+            elif step.kind == "capture":
+                what += f" {step.frames} frame(s) of {', '.join(step.targets)}"
+            elif step.equation:
+                what += f" (eq. {step.equation})"
+            lines.append(f"{number:3d}. {step.id:<28} {what}")
+            lines.append(f"     {step.explanation}")
+        return "\n".join(lines)
+
+
+@dataclass(frozen=True)
+class PlanOptions:
+    frames_per_picture: int = 10  # the thesis averaged ten pictures
+    include_wrist: bool = False
+    body_reference: str = "A"
+    skew_reference: str = "B"
+
+
+def _pixel(model: RobotModel, rig: Rig, joints_rad: np.ndarray, target_id: str) -> np.ndarray:
+    target = next(t for t in rig.targets if t.id == target_id)
+    pose = forward(model, joints_rad) @ rig.mount.transform()
+    return rig.camera.project(world_to_camera(pose, [target.position_mm]))[0]
+
+
+def _solve_joint(
+    model: RobotModel, rig: Rig, base_joints: np.ndarray, joint: int, target_id: str,
+    axis: int, goal_px: float, around_rad: float, span_rad: float = math.radians(30),
+) -> np.ndarray:
+    """Joint `joint` turned (near `around_rad`) so that `target_id` lands at pixel coordinate
+    `goal_px` along image `axis` (0 = x, 1 = y)."""
+
+    def offset(angle: float) -> float:
+        joints = base_joints.copy()
+        joints[joint] = angle
+        value = _pixel(model, rig, joints, target_id)[axis]
+        return float(value - goal_px) if np.isfinite(value) else float("nan")
+
+    grid = np.linspace(around_rad - span_rad, around_rad + span_rad, 241)
+    values = np.array([offset(a) for a in grid])
+    for index in np.argsort(np.abs(grid - around_rad)):
+        if index + 1 < len(grid) and np.isfinite(values[index]) and np.isfinite(values[index + 1]) \
+                and values[index] * values[index + 1] <= 0:
+            angle = brentq(offset, grid[index], grid[index + 1], xtol=1e-12)
+            joints = base_joints.copy()
+            joints[joint] = angle
+            return joints
+    raise PlanError(
+        f"no angle of joint {joint + 1} ({model.joint_names[joint]}) within "
+        f"{math.degrees(around_rad - span_rad):.0f}..{math.degrees(around_rad + span_rad):.0f} deg "
+        f"brings light {target_id} to pixel {'xy'[axis]} = {goal_px:.0f}; check the rig "
+        f"(reference positions, light heights, camera mount)")
+
+
+def _facing(model: RobotModel, rig: Rig, reference: str, start: np.ndarray) -> np.ndarray:
+    """The body angle that centres the reference's lights horizontally."""
+    line = rig.reference(reference)
+    middle = line.vertical_targets[len(line.vertical_targets) // 2]
+    azimuth = math.atan2(middle.position_mm[1], middle.position_mm[0])
+    centre_x = (rig.camera.intrinsics.width_px - 1) / 2
+    return _solve_joint(model, rig, start, 0, middle.id, 0, centre_x, azimuth)
+
+
+def _check_in_view(model: RobotModel, rig: Rig, joints: np.ndarray, ids: tuple[str, ...],
+                   what: str) -> None:
+    for target_id in ids:
+        pixel = _pixel(model, rig, joints, target_id)
+        if not (np.all(np.isfinite(pixel)) and rig.camera.intrinsics.contains(pixel, 3.0)[0]):
+            raise PlanError(
+                f"{what}: light {target_id} is out of view at joints "
+                f"{', '.join(f'{v:.1f}' for v in np.degrees(joints))} deg (nominal model); "
+                "move the reference or change the light heights")
+
+
+def make_plan(model: RobotModel, rig: Rig, options: PlanOptions | None = None) -> Plan:
+    """The thesis's sequence (body, shoulder, elbow; optionally the wrist) for this arm and rig."""
+    options = options or PlanOptions()
+    if model.dof < 4:
+        raise PlanError(f"robot '{model.name}' has {model.dof} joints; the procedure needs a body, "
+                        "shoulder, elbow and a wrist pitch to aim the camera")
+    for name in (options.body_reference, options.skew_reference):
+        try:
+            rig.reference(name)
+        except KeyError as error:
+            raise PlanError(str(error.args[0])) from None
+    builder = _PlanBuilder(model, rig, options)
+    builder.body()
+    builder.horizontal("shoulder", joint=1, solve_skew=False)
+    builder.horizontal("elbow", joint=2, solve_skew=True)
+    if options.include_wrist:
+        builder.horizontal("wrist", joint=3, solve_skew=False)
+    return Plan(model.name, rig.camera.name, tuple(builder.steps),
+                {"frames_per_picture": options.frames_per_picture,
+                 "include_wrist": options.include_wrist,
+                 "body_reference": options.body_reference,
+                 "skew_reference": options.skew_reference})
+
+
+class _PlanBuilder:
+    def __init__(self, model: RobotModel, rig: Rig, options: PlanOptions) -> None:
+        self.model = model
+        self.rig = rig
+        self.options = options
+        self.steps: list[Step] = []
+
+    def picture(self, step_id: str, joints: np.ndarray, ids: tuple[str, ...], *, axis: str,
+                role: str, reference: str, why_move: str, why_capture: str) -> str:
+        _check_in_view(self.model, self.rig, joints, ids, step_id)
+        limits = self.model.limit_violations(joints)
+        if limits:
+            raise PlanError(f"{step_id}: the pose needs {'; '.join(limits)}")
+        move_id = f"{step_id}.move"
+        self.steps.append(Step(move_id, "move", why_move, axis=axis,
+                               joints_deg=tuple(float(v) for v in np.degrees(joints))))
+        self.steps.append(Step(step_id, "capture", why_capture, axis=axis, targets=ids,
+                               reference=reference, frames=self.options.frames_per_picture,
+                               depends_on=(move_id,), role=role))
+        return step_id
+
+    def body(self) -> None:
+        rig, model = self.rig, self.model
+        width = rig.camera.intrinsics.width_px
+        solved: list[str] = []
+        for kind, reference in (("twist", self.options.body_reference),
+                                ("skew", self.options.skew_reference)):
+            line = rig.reference(reference)
+            ids = tuple(t.id for t in line.vertical_targets)
+            centre = _facing(model, rig, reference, np.zeros(model.dof))
+            middle = line.vertical_targets[len(line.vertical_targets) // 2].id
+            left = _solve_joint(model, rig, centre, 0, middle, 0, _SIDE_FRACTION * width,
+                                centre[0], math.radians(20))
+            right = _solve_joint(model, rig, centre, 0, middle, 0, (1 - _SIDE_FRACTION) * width,
+                                 centre[0], math.radians(20))
+            prefix = f"body.{kind}"
+            vertical = self.picture(
+                f"{prefix}.vertical", centre, ids, axis="body", role="vertical",
+                reference=reference,
+                why_move=f"Face reference {reference} with shoulder and elbow stretched out "
+                         "(chapter 3: links outboard of the rotated joint stretched out).",
+                why_capture=f"All lights of line {reference}: the least-squares line through "
+                            "them is the true vertical in the camera (it absorbs the camera's "
+                            "roll), and one light fixes the camera's pitch and yaw.")
+            first = self.picture(
+                f"{prefix}.first", left, (middle,), axis="body", role="first",
+                reference=reference,
+                why_move=f"Turn the body so line {reference} appears on one side of the view "
+                         f"(Fig. 3-8); body {kind}s show as a vertical shift of the light.",
+                why_capture=f"Record light {middle} on one side of the view.")
+            second = self.picture(
+                f"{prefix}.second", right, (middle,), axis="body", role="second",
+                reference=reference,
+                why_move=f"Turn the body the other way so line {reference} appears on the other "
+                         "side of the view.",
+                why_capture=f"Record the same light {middle}; its z in the base frame must equal "
+                            "that of the first picture (eq. 4-5).")
+            self.steps.append(Step(
+                f"{prefix}.fit_vertical", "fit_vertical",
+                "Fit the line through the lights: its direction in the image is the vertical.",
+                axis="body", reference=reference, equation="line fit", depends_on=(vertical,)))
+            self.steps.append(Step(
+                f"{prefix}.pitch_yaw", "solve_pitch_yaw",
+                "Solve the camera's pitch and yaw from one light at a known configuration.",
+                axis="body", reference=reference, equation="PY",
+                depends_on=(vertical, f"{prefix}.fit_vertical")))
+            solved += [first, second, f"{prefix}.pitch_yaw"]
+        self.steps.append(Step(
+            "body.solve", "solve_axis",
+            "Solve the two body equations (twist facing A near 0 deg, skew facing B near 90 deg) "
+            "together by under-relaxed Gauss-Seidel (eq. 4-5, 4-6, 4-7).",
+            axis="body", equation="4-5", depends_on=tuple(solved)))
+        self.steps.append(Step(
+            "body.update", "update_model",
+            "Put the body twist and skew into the base transform B before the next axis.",
+            axis="body", depends_on=("body.solve",)))
+
+    def horizontal(self, axis: str, joint: int, solve_skew: bool) -> None:
+        rig, model = self.rig, self.model
+        reference = self.options.body_reference
+        line = rig.reference(reference)
+        vertical = line.vertical_targets
+        lower, upper = vertical[0].id, vertical[-1].id
+        centre_y = (rig.camera.intrinsics.height_px - 1) / 2
+        depends: list[str] = []
+        configurations: list[tuple[str, np.ndarray, str]] = []
+        start = _facing(model, rig, reference, np.zeros(model.dof))
+        configurations.append(("twist", start, "near 0 deg with the outboard links stretched out"))
+        if solve_skew:
+            raised = np.zeros(model.dof)
+            raised[joint - 1] = math.radians(90.0)  # the link before the axis vertical
+            raised[joint] = math.radians(-90.0)  # the rotated link back to horizontal
+            raised = _facing(model, rig, reference, raised)
+            configurations.append(("skew", raised,
+                                   f"near -90 deg with the {model.joint_names[joint - 1]} at "
+                                   "+90 deg (Fig. 4-4)"))
+        for kind, base, why in configurations:
+            prefix = f"{axis}.{kind}"
+            middle = vertical[len(vertical) // 2].id
+            py_pose = _solve_joint(model, rig, base, joint, middle, 1, centre_y, base[joint])
+            low = _solve_joint(model, rig, base, joint, lower, 1, centre_y, base[joint])
+            high = _solve_joint(model, rig, base, joint, upper, 1, centre_y, base[joint])
+            py = self.picture(
+                f"{prefix}.py", py_pose, (middle,), axis=axis, role="py", reference=reference,
+                why_move=f"Set the {axis} {why}; other joints as before.",
+                why_capture=f"Light {middle} at this known configuration gives the camera's pitch "
+                            "and yaw (PY), absorbing the mount error and the misalignments found "
+                            "so far.")
+            first = self.picture(
+                f"{prefix}.first", low, (lower,), axis=axis, role="first", reference=reference,
+                why_move=f"Turn the {axis} until the lower light {lower} is centred.",
+                why_capture=f"Record light {lower}.")
+            second = self.picture(
+                f"{prefix}.second", high, (upper,), axis=axis, role="second",
+                reference=reference,
+                why_move=f"Turn only the {axis} until the upper light {upper} is centred.",
+                why_capture=f"Record light {upper}: both lights hang on one vertical, so they "
+                            "share the base y coordinate (eq. 4-13 / 4-19).")
+            self.steps.append(Step(
+                f"{prefix}.pitch_yaw", "solve_pitch_yaw",
+                "Solve the camera's pitch and yaw from the PY picture.",
+                axis=axis, reference=reference, equation="PY", depends_on=(py,)))
+            depends += [first, second, f"{prefix}.pitch_yaw"]
+        equation = "4-19, 4-20, 4-21" if solve_skew else "4-13, 4-14"
+        text = (f"Solve the {axis} twist and skew equations together by under-relaxed "
+                "Gauss-Seidel" if solve_skew else
+                f"Solve the {axis} twist equation (4-14)")
+        if axis == "shoulder":
+            text += ("; the shoulder skew is not observable with vertical references (it is the "
+                     "same as an offset of the body joint) and is reported as such")
+        self.steps.append(Step(f"{axis}.solve", "solve_axis", text + ".", axis=axis,
+                               equation=equation, depends_on=tuple(depends)))
+        self.steps.append(Step(f"{axis}.update", "update_model",
+                               f"Put the {axis} misalignments into the model before the next axis.",
+                               axis=axis, depends_on=(f"{axis}.solve",)))
+
+

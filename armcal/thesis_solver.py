@@ -1,0 +1,349 @@
+"""The thesis's solver (chapters 4 and 5): one equation per misalignment from two pictures,
+solved from the base out by under-relaxed Gauss-Seidel.
+
+The equations are built from the full chain P = B D_1 ... D_n E PY CAM (4-2) rather than from
+the OCR's printed coefficients:
+
+- a light seen at pixel (x, y) is at camera coordinates c = ray * c_z / ray_z with c_z the
+  taped distance (the thesis scales pixels by c_z, Fig. 5-3), and at P c in the base frame;
+- body (4-5): one light seen on either side of the view after turning only the body has the
+  same base z in both pictures;
+- horizontal axes (4-13, 4-19): a lower and an upper light of one plumb line, centred after
+  turning only that joint, have the same base y (horizontal, across the view);
+- pitch-yaw (PY): before each axis, one light at a known configuration fixes the camera's
+  pitch and yaw given the misalignments found so far; the least-squares vertical through the
+  lights fixes its roll (body steps). PY is re-solved whenever the unknown misalignment
+  changes, so the pair of equations stays consistent.
+
+The shoulder skew is not observable with vertical references (it equals an offset of the body
+joint): it stays nominal and is reported as null with that reason.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field, replace
+from typing import Final
+
+import numpy as np
+from scipy.optimize import least_squares, root_scalar
+
+from armcal import __version__
+from armcal.camera import CameraMount, world_to_camera
+from armcal.kinematics import forward
+from armcal.observation import Observation
+from armcal.plan import Plan
+from armcal.rig import Rig
+from armcal.robot import RobotModel
+from armcal.transforms import FloatArray
+
+RELAXATION: Final = 0.8  # under-relaxation of the Gauss-Seidel updates
+MAX_ITERATIONS: Final = 50
+TOLERANCE_RAD: Final = 1e-10
+SHOULDER_SKEW_REASON: Final = (
+    "not observable with vertical references: a shoulder skew is indistinguishable from an "
+    "offset of the body joint variable")
+
+
+@dataclass(frozen=True)
+class AxisSolution:
+    axis: str
+    twist_rad: float | None
+    skew_rad: float | None
+    iterations: int
+    converged: bool
+    reason: str = ""
+    history: tuple[tuple[float, float], ...] = ()  # (twist, skew) per iteration, radians
+    residuals_mm: tuple[float, ...] = ()
+
+
+@dataclass(frozen=True)
+class ThesisResult:
+    ok: bool
+    reason: str
+    model: RobotModel  # nominal with the identified misalignments
+    axes: dict[str, AxisSolution]
+    mount_roll_rad: float
+    solve_time_s: float
+    images: int
+    residual_rms_px: float
+    unobservable: dict[str, str] = field(default_factory=dict)
+
+
+def _parameter_names(model: RobotModel, axis: str) -> tuple[str, str]:
+    """The parameters holding a joint axis's (twist, skew): body in B, joint k in link k-1."""
+    index = {"body": 0, "shoulder": 1, "elbow": 2, "wrist": 3}[axis]
+    if index == 0:
+        return "base.twist", "base.skew"
+    link = model.links[index - 1].name
+    return f"{link}.alpha", f"{link}.gamma"
+
+
+class _Geometry:
+    """Pictures to base-frame points for a trial model and mount."""
+
+    def __init__(self, rig: Rig, observations: Mapping[str, Observation]) -> None:
+        self.rig = rig
+        self.camera = rig.camera
+        self.observations = observations
+        self.taped = {t.id: t.position for t in rig.targets}
+
+    def pose(self, model: RobotModel, mount: CameraMount, step_id: str) -> FloatArray:
+        return forward(model, self.observations[step_id].joints) @ mount.transform()
+
+    def measured(self, step_id: str, target_id: str) -> FloatArray:
+        observation = self.observations[step_id]
+        if target_id not in observation.targets:
+            raise KeyError(f"picture {step_id} did not see light {target_id}")
+        return observation.targets[target_id].pixel
+
+    def reconstruct(self, model: RobotModel, mount: CameraMount, step_id: str,
+                    target_id: str) -> FloatArray:
+        """The light's base-frame position from its pixel and its taped distance c_z."""
+        pose = self.pose(model, mount, step_id)
+        ray = self.camera.rays(self.measured(step_id, target_id))[0]
+        depth = world_to_camera(pose, self.taped[target_id])[0, 2]
+        point = ray / ray[2] * depth
+        return pose[:3, :3] @ point + pose[:3, 3]
+
+    def predicted(self, model: RobotModel, mount: CameraMount, step_id: str,
+                  target_ids: list[str]) -> FloatArray:
+        pose = self.pose(model, mount, step_id)
+        points = np.array([self.taped[i] for i in target_ids])
+        return self.camera.project(world_to_camera(pose, points))
+
+    def solve_pitch_yaw(self, model: RobotModel, mount: CameraMount, step_id: str,
+                        target_id: str) -> CameraMount:
+        """PY: the pitch and yaw that put the light where it was seen."""
+        seen = self.measured(step_id, target_id)
+
+        def residual(angles: FloatArray) -> FloatArray:
+            trial = replace(mount, pitch=float(angles[0]), yaw=float(angles[1]))
+            return self.predicted(model, trial, step_id, [target_id])[0] - seen
+
+        solution = least_squares(residual, [mount.pitch, mount.yaw], xtol=1e-15, ftol=1e-15,
+                                 gtol=1e-15)
+        return replace(mount, pitch=float(solution.x[0]), yaw=float(solution.x[1]))
+
+    def solve_roll_pitch_yaw(self, model: RobotModel, mount: CameraMount, step_id: str,
+                             line_ids: list[str], py_id: str) -> CameraMount:
+        """Vertical-line fit (roll) and PY together on the picture of a whole line."""
+        seen_line = np.array([self.measured(step_id, i) for i in line_ids])
+        seen_angle = _line_angle(seen_line)
+        seen_py = self.measured(step_id, py_id)
+
+        def residual(angles: FloatArray) -> FloatArray:
+            trial = replace(mount, roll=float(angles[0]), pitch=float(angles[1]),
+                            yaw=float(angles[2]))
+            line = self.predicted(model, trial, step_id, line_ids)
+            py = self.predicted(model, trial, step_id, [py_id])[0]
+            scale = float(np.linalg.norm(seen_line[-1] - seen_line[0]))
+            return np.r_[py - seen_py, (_line_angle(line) - seen_angle) * scale]
+
+        solution = least_squares(residual, [mount.roll, mount.pitch, mount.yaw], xtol=1e-15,
+                                 ftol=1e-15, gtol=1e-15)
+        roll, pitch, yaw = (float(v) for v in solution.x)
+        return replace(mount, roll=roll, pitch=pitch, yaw=yaw)
+
+
+def _line_angle(points: FloatArray) -> float:
+    """Direction of the least-squares line through image points, as the angle from the image's
+    y axis (radians): total least squares via the principal axis."""
+    centred = points - points.mean(axis=0)
+    direction = np.linalg.svd(centred, full_matrices=False)[2][0]
+    if direction[1] < 0:
+        direction = -direction
+    return float(math.atan2(direction[0], direction[1]))
+
+
+def _root(function: Callable[[float], float], guess: float) -> float:
+    result = root_scalar(function, x0=guess, x1=guess + 1e-4, method="secant", xtol=1e-13,
+                         maxiter=100)
+    if not result.converged or not math.isfinite(result.root):
+        raise ArithmeticError(f"equation did not converge ({result.flag})")
+    return float(result.root)
+
+
+class ThesisSolver:
+    """Sequential, base-out solution of the thesis's equations for one session."""
+
+    def __init__(self, nominal: RobotModel, rig: Rig, plan: Plan,
+                 observations: Mapping[str, Observation]) -> None:
+        self.nominal = nominal
+        self.rig = rig
+        self.plan = plan
+        self.geometry = _Geometry(rig, observations)
+        self.mount = rig.mount
+
+    def _with(self, model: RobotModel, axis: str, twist: float, skew: float) -> RobotModel:
+        twist_name, skew_name = _parameter_names(model, axis)
+        return model.with_parameters({
+            twist_name: self.nominal.parameter(twist_name) + twist,
+            skew_name: self.nominal.parameter(skew_name) + skew,
+        })
+
+    def _targets(self, step_id: str) -> list[str]:
+        return list(self.plan.step(step_id).targets)
+
+    # --- body: two z-equations, line fit and PY at each reference --------------------
+    def _body_residual(self, model: RobotModel, kind: str) -> float:
+        prefix = f"body.{kind}"
+        line_ids = self._targets(f"{prefix}.vertical")
+        light = self._targets(f"{prefix}.first")[0]
+        mount = self.geometry.solve_roll_pitch_yaw(model, self.mount, f"{prefix}.vertical",
+                                                   line_ids, light)
+        self._last_roll[kind] = mount.roll
+        first = self.geometry.reconstruct(model, mount, f"{prefix}.first", light)
+        second = self.geometry.reconstruct(model, mount, f"{prefix}.second", light)
+        return float(first[2] - second[2])
+
+    # --- horizontal axes: y-equations with PY ----------------------------------------
+    def _horizontal_residual(self, model: RobotModel, axis: str, kind: str) -> float:
+        prefix = f"{axis}.{kind}"
+        py_light = self._targets(f"{prefix}.py")[0]
+        mount = self.geometry.solve_pitch_yaw(model, self.mount, f"{prefix}.py", py_light)
+        lower = self.geometry.reconstruct(model, mount, f"{prefix}.first",
+                                          self._targets(f"{prefix}.first")[0])
+        upper = self.geometry.reconstruct(model, mount, f"{prefix}.second",
+                                          self._targets(f"{prefix}.second")[0])
+        # Base y for a line facing base x; in general the horizontal across the view.
+        across = self._across_direction(model, mount, f"{prefix}.py")
+        return float(np.dot(lower - upper, across))
+
+    def _across_direction(self, model: RobotModel, mount: CameraMount, step_id: str) -> FloatArray:
+        axis = self.geometry.pose(model, mount, step_id)[:3, 2]
+        horizontal = np.array([-axis[1], axis[0], 0.0])
+        return horizontal / np.linalg.norm(horizontal)
+
+    def _gauss_seidel(self, axis: str, model: RobotModel,
+                      twist_equation: Callable[[RobotModel], float],
+                      skew_equation: Callable[[RobotModel], float] | None) -> AxisSolution:
+        twist, skew = 0.0, 0.0
+        history: list[tuple[float, float]] = []
+        change = math.inf
+        for _ in range(MAX_ITERATIONS):
+            new_twist = _root(
+                lambda t, held=skew: twist_equation(self._with(model, axis, t, held)), twist)
+            new_twist = twist + RELAXATION * (new_twist - twist)
+            new_skew = skew
+            if skew_equation is not None:
+                new_skew = _root(
+                    lambda k, held=new_twist, equation=skew_equation: equation(
+                        self._with(model, axis, held, k)), skew)
+                new_skew = skew + RELAXATION * (new_skew - skew)
+            change = max(abs(new_twist - twist), abs(new_skew - skew))
+            twist, skew = new_twist, new_skew
+            history.append((twist, skew))
+            if change < TOLERANCE_RAD:
+                break
+        solved = self._with(model, axis, twist, skew)
+        residuals = [twist_equation(solved)]
+        if skew_equation is not None:
+            residuals.append(skew_equation(solved))
+        converged = change < TOLERANCE_RAD
+        return AxisSolution(
+            axis, twist, skew if skew_equation is not None else None, len(history), converged,
+            "" if converged else f"Gauss-Seidel did not converge in {MAX_ITERATIONS} iterations "
+            "(last change {change:.2e} rad)", tuple(history), tuple(residuals))
+
+    def solve(self) -> ThesisResult:
+        start = time.perf_counter()
+        self._last_roll: dict[str, float] = {}
+        model = self.nominal
+        axes: dict[str, AxisSolution] = {}
+        try:
+            axes["body"] = self._gauss_seidel(
+                "body", model, lambda m: self._body_residual(m, "twist"),
+                lambda m: self._body_residual(m, "skew"))
+            model = self._with(model, "body", axes["body"].twist_rad or 0.0,
+                               axes["body"].skew_rad or 0.0)
+            self._body_residual(model, "twist")
+            self.mount = replace(self.mount, roll=self._last_roll["twist"])
+            for axis in ("shoulder", "elbow", "wrist"):
+                if not any(s.axis == axis and s.kind == "solve_axis" for s in self.plan.steps):
+                    continue
+                has_skew = any(s.id == f"{axis}.skew.py" for s in self.plan.steps)
+                base_model = model
+                solution = self._gauss_seidel(
+                    axis, base_model,
+                    lambda m, a=axis: self._horizontal_residual(m, a, "twist"),
+                    (lambda m, a=axis: self._horizontal_residual(m, a, "skew")) if has_skew
+                    else None)
+                axes[axis] = solution
+                model = self._with(base_model, axis, solution.twist_rad or 0.0,
+                                   solution.skew_rad or 0.0)
+        except (ArithmeticError, KeyError, ValueError) as error:
+            return ThesisResult(False, f"the thesis solver failed: {error}", model, axes,
+                                self.mount.roll, time.perf_counter() - start,
+                                len(self.geometry.observations), float("nan"))
+        not_converged = [a.axis for a in axes.values() if not a.converged]
+        return ThesisResult(
+            ok=not not_converged,
+            reason=f"no convergence for {', '.join(not_converged)}" if not_converged else "",
+            model=model, axes=axes, mount_roll_rad=self.mount.roll,
+            solve_time_s=time.perf_counter() - start,
+            images=len(self.geometry.observations),
+            residual_rms_px=self._rms(model),
+            unobservable={"shoulder.skew": SHOULDER_SKEW_REASON})
+
+    def _rms(self, model: RobotModel) -> float:
+        """RMS of measured minus predicted pixels of the PY pictures with the final model."""
+        errors = []
+        for step in self.plan.captures():
+            if step.role != "py" or step.id not in self.geometry.observations:
+                continue
+            mount = self.geometry.solve_pitch_yaw(model, self.mount, step.id, step.targets[0])
+            predicted = self.geometry.predicted(model, mount, step.id, list(step.targets))
+            for target_id, pixel in zip(step.targets, predicted, strict=True):
+                errors.append(pixel - self.geometry.measured(step.id, target_id))
+        return float(np.sqrt(np.mean(np.square(errors)))) if errors else 0.0
+
+
+def result_document(result: ThesisResult, nominal: RobotModel) -> dict[str, object]:
+    """The `armcal.result/1` document for a thesis solution."""
+    misalignments: dict[str, dict[str, float | None]] = {}
+    for axis in ("body", "shoulder", "elbow", "wrist"):
+        solution = result.axes.get(axis)
+        if solution is None:
+            continue
+        misalignments[axis] = {
+            "twist": math.degrees(solution.twist_rad) if solution.twist_rad is not None else None,
+            "skew": math.degrees(solution.skew_rad) if solution.skew_rad is not None else None,
+        }
+    if "shoulder" in misalignments:
+        misalignments["shoulder"]["skew"] = None
+    parameters = []
+    for name in nominal.parameter_names():
+        angular = name.startswith("base.") or name.split(".")[1] in ("theta_offset", "alpha",
+                                                                      "gamma")
+        scale = math.degrees(1.0) if angular else 1.0
+        parameters.append({
+            "name": name,
+            "nominal": nominal.parameter(name) * scale,
+            "value": result.model.parameter(name) * scale,
+            "sigma": None,
+            "unit": "deg" if angular else "mm",
+            "identifiable": name != _parameter_names(nominal, "shoulder")[1],
+        })
+    return {
+        "format": "armcal.result/1",
+        "method": "thesis",
+        "software": f"armcal {__version__}",
+        "ok": result.ok,
+        "reason": result.reason,
+        "misalignments": misalignments,
+        "unobservable": result.unobservable,
+        "parameters": parameters,
+        "residual_rms_px": result.residual_rms_px,
+        "images": result.images,
+        "solver": {
+            axis: {"iterations": s.iterations, "converged": s.converged, "reason": s.reason,
+                   "residuals_mm": list(s.residuals_mm),
+                   "history_deg": [[math.degrees(t), math.degrees(k)] for t, k in s.history]}
+            for axis, s in result.axes.items()
+        },
+        "solve_time_s": result.solve_time_s,
+        "mount_roll_deg": math.degrees(result.mount_roll_rad),
+    }
