@@ -98,9 +98,11 @@ class Plan:
             raise PlanError(f"{source}: not an {PLAN_FORMAT} document")
         steps = []
         for index, entry in enumerate(document.get("steps", [])):
+            fields: dict[str, Any] = {
+                key: (tuple(value) if isinstance(value, list) else value)
+                for key, value in entry.items()}
             try:
-                steps.append(Step(**{key: (tuple(value) if isinstance(value, list) else value)
-                                     for key, value in entry.items()}))
+                steps.append(Step(**fields))
             except TypeError as error:
                 raise PlanError(f"{source}: field 'steps[{index}]': {error}") from None
         return cls(str(document.get("robot", "")), str(document.get("camera", "")),
@@ -114,7 +116,7 @@ class Plan:
         lines = [f"Plan for {self.robot} with the {self.camera} camera: {len(self.steps)} steps, "
                  f"{len(self.captures())} pictures"]
         for number, step in enumerate(self.steps, start=1):
-            what = step.kind
+            what: str = step.kind
             if step.kind == "move":
                 what += " to " + ", ".join(f"{v:.2f}" for v in step.joints_deg) + " deg"
             elif step.kind == "capture":

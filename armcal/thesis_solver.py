@@ -25,6 +25,7 @@ import math
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
+from functools import partial
 from typing import Final
 
 import numpy as np
@@ -212,10 +213,24 @@ class ThesisSolver:
         across = self._across_direction(model, mount, f"{prefix}.py")
         return float(np.dot(lower - upper, across))
 
+    def _horizontal_equation(self, axis: str, kind: str) -> Callable[[RobotModel], float]:
+        def equation(model: RobotModel) -> float:
+            return self._horizontal_residual(model, axis, kind)
+
+        return equation
+
     def _across_direction(self, model: RobotModel, mount: CameraMount, step_id: str) -> FloatArray:
         axis = self.geometry.pose(model, mount, step_id)[:3, 2]
         horizontal = np.array([-axis[1], axis[0], 0.0])
         return horizontal / np.linalg.norm(horizontal)
+
+    def _residual_for_twist(self, equation: Callable[[RobotModel], float], model: RobotModel,
+                            axis: str, skew: float, twist: float) -> float:
+        return equation(self._with(model, axis, twist, skew))
+
+    def _residual_for_skew(self, equation: Callable[[RobotModel], float], model: RobotModel,
+                           axis: str, twist: float, skew: float) -> float:
+        return equation(self._with(model, axis, twist, skew))
 
     def _gauss_seidel(self, axis: str, model: RobotModel,
                       twist_equation: Callable[[RobotModel], float],
@@ -224,14 +239,13 @@ class ThesisSolver:
         history: list[tuple[float, float]] = []
         change = math.inf
         for _ in range(MAX_ITERATIONS):
-            new_twist = _root(
-                lambda t, held=skew: twist_equation(self._with(model, axis, t, held)), twist)
+            new_twist = _root(partial(self._residual_for_twist, twist_equation, model, axis, skew),
+                              twist)
             new_twist = twist + RELAXATION * (new_twist - twist)
             new_skew = skew
             if skew_equation is not None:
                 new_skew = _root(
-                    lambda k, held=new_twist, equation=skew_equation: equation(
-                        self._with(model, axis, held, k)), skew)
+                    partial(self._residual_for_skew, skew_equation, model, axis, new_twist), skew)
                 new_skew = skew + RELAXATION * (new_skew - skew)
             change = max(abs(new_twist - twist), abs(new_skew - skew))
             twist, skew = new_twist, new_skew
@@ -267,10 +281,8 @@ class ThesisSolver:
                 has_skew = any(s.id == f"{axis}.skew.py" for s in self.plan.steps)
                 base_model = model
                 solution = self._gauss_seidel(
-                    axis, base_model,
-                    lambda m, a=axis: self._horizontal_residual(m, a, "twist"),
-                    (lambda m, a=axis: self._horizontal_residual(m, a, "skew")) if has_skew
-                    else None)
+                    axis, base_model, self._horizontal_equation(axis, "twist"),
+                    self._horizontal_equation(axis, "skew") if has_skew else None)
                 axes[axis] = solution
                 model = self._with(base_model, axis, solution.twist_rad or 0.0,
                                    solution.skew_rad or 0.0)
