@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 from typing import Any, Final, Literal
 
 import cv2
@@ -17,7 +18,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from armcal.errors import InputError
-from armcal.transforms import FloatArray, invert, rot_x, rot_y, rot_z, trans_vec
+from armcal.transforms import FloatArray, rot_x, rot_y, rot_z, trans_vec
 
 CAMERA_FORMAT: Final = "armcal.camera/1"
 
@@ -199,15 +200,21 @@ class CameraMount:
     yaw: float = 0.0
 
     def transform(self) -> FloatArray:
-        return (trans_vec(self.offset_mm) @ rot_z(self.roll) @ rot_x(self.pitch)
-                @ rot_y(self.yaw))
+        """The mount transform (computed once per mount; read-only)."""
+        return self._matrix
+
+    @cached_property
+    def _matrix(self) -> FloatArray:
+        matrix = trans_vec(self.offset_mm) @ rot_z(self.roll) @ rot_x(self.pitch) @ rot_y(self.yaw)
+        matrix.setflags(write=False)
+        return matrix
 
 
 def world_to_camera(camera_pose_world: ArrayLike, points_world_mm: ArrayLike) -> FloatArray:
     """Points (N, 3) from world coordinates into the camera frame of `camera_pose_world`."""
-    inverse = invert(camera_pose_world)
+    pose = np.asarray(camera_pose_world, dtype=float)
     points = np.atleast_2d(np.asarray(points_world_mm, dtype=float))
-    return points @ inverse[:3, :3].T + inverse[:3, 3]
+    return (points - pose[:3, 3]) @ pose[:3, :3]
 
 
 # --- presets -------------------------------------------------------------------------

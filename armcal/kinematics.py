@@ -6,6 +6,7 @@ D_i), then "tool" (after E). Joint k rotates about the z axis of the frame befor
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -42,9 +43,14 @@ def forward_frames(model: RobotModel, joints_rad: ArrayLike) -> list[Frame]:
 
 def forward(model: RobotModel, joints_rad: ArrayLike, *, include_tool: bool = True) -> FloatArray:
     """The tool pose (or the flange pose when `include_tool` is False), 4 x 4, mm."""
+    joints = model.check_joints(joints_rad)
     pose = model.base.transform()
-    for transform in link_transforms(model, joints_rad):
-        pose = pose @ transform
+    for link, joint in zip(model.links, joints.tolist(), strict=True):
+        angle = joint + link.theta_offset
+        c, s = math.cos(angle), math.sin(angle)
+        rotation = np.array(((c, -s, 0.0, 0.0), (s, c, 0.0, 0.0), (0.0, 0.0, 1.0, 0.0),
+                             (0.0, 0.0, 0.0, 1.0)))
+        pose = pose @ rotation @ link.fixed_transform()
     return pose @ model.tool.transform() if include_tool else pose
 
 

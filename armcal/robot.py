@@ -11,6 +11,7 @@ import json
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 from pathlib import Path
 from typing import Any, Final
 
@@ -27,6 +28,11 @@ BASE_PARAMETERS: Final = ("twist", "skew")
 # Digits kept when writing degrees, so that file -> model -> file is exact for any value
 # written with at most this many decimals, and the model changes by < 1e-12 deg.
 _DEGREE_DECIMALS: Final = 12
+
+
+def _read_only(matrix: FloatArray) -> FloatArray:
+    matrix.setflags(write=False)
+    return matrix
 
 
 class RobotFileError(InputError):
@@ -60,12 +66,17 @@ class Link:
     joint: str = ""
 
     def fixed_transform(self) -> FloatArray:
-        """Trans(0,0,r) Trans(l,0,0) Rot(x,alpha) Rot(y,gamma): the part not moved by the joint."""
-        return trans(self.l, 0.0, self.r) @ rot_x(self.alpha) @ rot_y(self.gamma)
+        """Trans(0,0,r) Trans(l,0,0) Rot(x,alpha) Rot(y,gamma): the part not moved by the joint
+        (computed once per link; read-only)."""
+        return self._fixed
+
+    @cached_property
+    def _fixed(self) -> FloatArray:
+        return _read_only(trans(self.l, 0.0, self.r) @ rot_x(self.alpha) @ rot_y(self.gamma))
 
     def transform(self, joint_rad: float) -> FloatArray:
         """D_i for the joint reading `joint_rad` (radians)."""
-        return rot_z(joint_rad + self.theta_offset) @ self.fixed_transform()
+        return rot_z(joint_rad + self.theta_offset) @ self._fixed
 
 
 @dataclass(frozen=True)
@@ -78,7 +89,13 @@ class Base:
     v: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def transform(self) -> FloatArray:
-        return trans_vec(self.u) @ rot_x(self.twist) @ rot_y(self.skew) @ trans_vec(self.v)
+        """The base transform (computed once; read-only)."""
+        return self._matrix
+
+    @cached_property
+    def _matrix(self) -> FloatArray:
+        return _read_only(trans_vec(self.u) @ rot_x(self.twist) @ rot_y(self.skew)
+                          @ trans_vec(self.v))
 
 
 @dataclass(frozen=True)
@@ -89,7 +106,12 @@ class Tool:
     rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def transform(self) -> FloatArray:
-        return rpy_to_transform(self.rpy, self.xyz)
+        """Flange to tool (computed once; read-only)."""
+        return self._matrix
+
+    @cached_property
+    def _matrix(self) -> FloatArray:
+        return _read_only(rpy_to_transform(self.rpy, self.xyz))
 
 
 @dataclass(frozen=True)

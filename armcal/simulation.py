@@ -25,8 +25,10 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from armcal.camera import CameraModel, CameraMount, world_to_camera
+from armcal.centring import Centring
 from armcal.kinematics import forward
 from armcal.observation import Observation, TargetMeasurement
+from armcal.plan import Plan
 from armcal.rig import Rig
 from armcal.robot import RobotModel
 from armcal.targets import Reference, Target
@@ -224,3 +226,30 @@ def synthetic_observation(world: SimWorld, step_id: str, joints_rad: ArrayLike,
     return Observation(step_id, tuple(float(v) for v in world.readings()), measured,
                        timestamp_s=world.time_s,
                        commanded_rad=tuple(float(v) for v in np.asarray(joints_rad)))
+
+
+def acquire_synthetic(world: SimWorld, plan: Plan, nominal: RobotModel, rig: Rig,
+                      pixel_sigma_px: tuple[float, float]) -> dict[str, Observation]:
+    """Every picture of the plan through `synthetic_observation`, aimed like the runner aims
+    (see armcal.centring). Raises AcquisitionError naming the step, light and pose when a
+    picture cannot be made."""
+    centring = Centring(nominal, rig, plan)
+    observations: dict[str, Observation] = {}
+    for step in plan.captures():
+        joints = centring.joints_for(step)
+        attempt = 1
+        while True:
+            observation = synthetic_observation(world, step.id, joints, step.targets,
+                                                pixel_sigma_px, step.frames)
+            verdict = centring.judge(step, joints, observation, attempt)
+            if verdict.accept:
+                observations[step.id] = observation
+                break
+            if verdict.joints_rad is None:
+                raise AcquisitionError(verdict.reason)
+            joints, attempt = verdict.joints_rad, attempt + 1
+    return observations
+
+
+class AcquisitionError(RuntimeError):
+    """A picture step that could not be completed, with the reason."""

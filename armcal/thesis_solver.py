@@ -29,7 +29,7 @@ from functools import partial
 from typing import Final
 
 import numpy as np
-from scipy.optimize import least_squares, root_scalar
+from scipy.optimize import root_scalar
 
 from armcal import __version__
 from armcal.camera import CameraMount, world_to_camera
@@ -40,9 +40,9 @@ from armcal.rig import Rig
 from armcal.robot import RobotModel
 from armcal.transforms import FloatArray
 
-RELAXATION: Final = 0.8  # under-relaxation of the Gauss-Seidel updates
+RELAXATION: Final = 0.9  # under-relaxation of the Gauss-Seidel updates
 MAX_ITERATIONS: Final = 50
-TOLERANCE_RAD: Final = 1e-10
+TOLERANCE_RAD: Final = 1e-9
 SHOULDER_SKEW_REASON: Final = (
     "not observable with vertical references: a shoulder skew is indistinguishable from an "
     "offset of the body joint variable")
@@ -90,9 +90,22 @@ class _Geometry:
         self.camera = rig.camera
         self.observations = observations
         self.taped = {t.id: t.position for t in rig.targets}
+        self._rays: dict[tuple[str, str], FloatArray] = {}
+        self._roll_guess: dict[str, float] = {}
+        self._cached_model: RobotModel | None = None
+        self._cached_tools: dict[str, FloatArray] = {}
+
+    def tool(self, model: RobotModel, step_id: str) -> FloatArray:
+        """Tool pose of a picture for a trial model (remembered while the model is the same:
+        the roll and PY solutions evaluate one model many times)."""
+        if model is not self._cached_model:
+            self._cached_model, self._cached_tools = model, {}
+        if step_id not in self._cached_tools:
+            self._cached_tools[step_id] = forward(model, self.observations[step_id].joints)
+        return self._cached_tools[step_id]
 
     def pose(self, model: RobotModel, mount: CameraMount, step_id: str) -> FloatArray:
-        return forward(model, self.observations[step_id].joints) @ mount.transform()
+        return self.tool(model, step_id) @ mount.transform()
 
     def measured(self, step_id: str, target_id: str) -> FloatArray:
         observation = self.observations[step_id]
@@ -100,11 +113,18 @@ class _Geometry:
             raise KeyError(f"picture {step_id} did not see light {target_id}")
         return observation.targets[target_id].pixel
 
+    def ray(self, step_id: str, target_id: str) -> FloatArray:
+        """Unit ray of the measured pixel in the camera frame (undistorted), cached."""
+        key = (step_id, target_id)
+        if key not in self._rays:
+            self._rays[key] = self.camera.rays(self.measured(step_id, target_id))[0]
+        return self._rays[key]
+
     def reconstruct(self, model: RobotModel, mount: CameraMount, step_id: str,
                     target_id: str) -> FloatArray:
         """The light's base-frame position from its pixel and its taped distance c_z."""
         pose = self.pose(model, mount, step_id)
-        ray = self.camera.rays(self.measured(step_id, target_id))[0]
+        ray = self.ray(step_id, target_id)
         depth = world_to_camera(pose, self.taped[target_id])[0, 2]
         point = ray / ray[2] * depth
         return pose[:3, :3] @ point + pose[:3, 3]
@@ -117,46 +137,57 @@ class _Geometry:
 
     def solve_pitch_yaw(self, model: RobotModel, mount: CameraMount, step_id: str,
                         target_id: str) -> CameraMount:
-        """PY: the pitch and yaw that put the light where it was seen."""
-        seen = self.measured(step_id, target_id)
+        """PY in closed form: the pitch and yaw that turn the measured ray onto the light.
 
-        def residual(angles: FloatArray) -> FloatArray:
-            trial = replace(mount, pitch=float(angles[0]), yaw=float(angles[1]))
-            return self.predicted(model, trial, step_id, [target_id])[0] - seen
-
-        solution = least_squares(residual, [mount.pitch, mount.yaw], xtol=1e-15, ftol=1e-15,
-                                 gtol=1e-15)
-        return replace(mount, pitch=float(solution.x[0]), yaw=float(solution.x[1]))
+        The camera is F0 Rot(x, pitch) Rot(y, yaw) with F0 = tool Trans(offset) Rot(z, roll);
+        with u the light's direction in F0 and r the measured ray, Rot(x, -pitch) u =
+        Rot(y, yaw) r. Its y row, cos(pitch) u_y + sin(pitch) u_z = r_y, gives the pitch (the
+        root nearest the current one); the x-z rows then give the yaw.
+        """
+        before = self.tool(model, step_id) @ replace(mount, pitch=0.0, yaw=0.0).transform()
+        direction = world_to_camera(before, self.taped[target_id])[0]
+        u = direction / np.linalg.norm(direction)
+        r = self.ray(step_id, target_id)
+        amplitude = math.hypot(u[1], u[2])
+        phase = math.atan2(u[2], u[1])
+        cosine = r[1] / amplitude
+        if abs(cosine) > 1.0:
+            raise ArithmeticError(
+                f"picture {step_id}: no pitch puts light {target_id} where it was seen "
+                f"(arccos of {cosine:.4f}); the nominal model or the taped position is far off")
+        spread = math.acos(cosine)
+        candidates = (phase + spread, phase - spread)
+        pitch = min(candidates, key=lambda a: abs(math.remainder(a - mount.pitch, math.tau)))
+        c, s = math.cos(pitch), math.sin(pitch)
+        v = np.array([u[0], c * u[1] + s * u[2], -s * u[1] + c * u[2]])
+        yaw = math.atan2(v[0], v[2]) - math.atan2(r[0], r[2])
+        return replace(mount, pitch=math.remainder(pitch, math.tau),
+                       yaw=math.remainder(yaw, math.tau))
 
     def solve_roll_pitch_yaw(self, model: RobotModel, mount: CameraMount, step_id: str,
                              line_ids: list[str], py_id: str) -> CameraMount:
-        """Vertical-line fit (roll) and PY together on the picture of a whole line."""
-        seen_line = np.array([self.measured(step_id, i) for i in line_ids])
-        seen_angle = _line_angle(seen_line)
-        seen_py = self.measured(step_id, py_id)
+        """Vertical-line fit (roll) and PY together on the picture of a whole line: the roll
+        that makes the predicted line as steep in the image as the fitted one, with the PY
+        light always put where it was seen."""
+        seen_angle = _line_angle(np.array([self.measured(step_id, i) for i in line_ids]))
 
-        def residual(angles: FloatArray) -> FloatArray:
-            trial = replace(mount, roll=float(angles[0]), pitch=float(angles[1]),
-                            yaw=float(angles[2]))
-            line = self.predicted(model, trial, step_id, line_ids)
-            py = self.predicted(model, trial, step_id, [py_id])[0]
-            scale = float(np.linalg.norm(seen_line[-1] - seen_line[0]))
-            return np.r_[py - seen_py, (_line_angle(line) - seen_angle) * scale]
+        def angle_error(roll: float) -> float:
+            trial = self.solve_pitch_yaw(model, replace(mount, roll=roll), step_id, py_id)
+            return _line_angle(self.predicted(model, trial, step_id, line_ids)) - seen_angle
 
-        solution = least_squares(residual, [mount.roll, mount.pitch, mount.yaw], xtol=1e-15,
-                                 ftol=1e-15, gtol=1e-15)
-        roll, pitch, yaw = (float(v) for v in solution.x)
-        return replace(mount, roll=roll, pitch=pitch, yaw=yaw)
+        roll = _root(angle_error, self._roll_guess.get(step_id, mount.roll))
+        self._roll_guess[step_id] = roll
+        return self.solve_pitch_yaw(model, replace(mount, roll=roll), step_id, py_id)
 
 
 def _line_angle(points: FloatArray) -> float:
     """Direction of the least-squares line through image points, as the angle from the image's
     y axis (radians): total least squares via the principal axis."""
     centred = points - points.mean(axis=0)
-    direction = np.linalg.svd(centred, full_matrices=False)[2][0]
-    if direction[1] < 0:
-        direction = -direction
-    return float(math.atan2(direction[0], direction[1]))
+    sxx, syy = float(centred[:, 0] @ centred[:, 0]), float(centred[:, 1] @ centred[:, 1])
+    sxy = float(centred[:, 0] @ centred[:, 1])
+    # Principal axis of the 2 x 2 scatter matrix, measured from the y axis.
+    return 0.5 * math.atan2(2.0 * sxy, syy - sxx)
 
 
 def _root(function: Callable[[float], float], guess: float) -> float:
@@ -165,6 +196,23 @@ def _root(function: Callable[[float], float], guess: float) -> float:
     if not result.converged or not math.isfinite(result.root):
         raise ArithmeticError(f"equation did not converge ({result.flag})")
     return float(result.root)
+
+
+def _slope(function: Callable[[float], float], value: float, step_rad: float = 1e-7) -> float:
+    """f'(value) by a central difference; the equations are nearly linear in their unknown,
+    so one slope serves every sweep (a chord method)."""
+    slope = (function(value + step_rad) - function(value - step_rad)) / (2 * step_rad)
+    if slope == 0.0 or not math.isfinite(slope):
+        raise ArithmeticError("the equation does not depend on its unknown in this pose set")
+    return slope
+
+
+def _relaxed_step(function: Callable[[float], float], value: float, slope: float) -> float:
+    """value - RELAXATION f(value) / slope."""
+    here = function(value)
+    if not math.isfinite(here):
+        raise ArithmeticError("the equation gave a non-finite residual")
+    return value - RELAXATION * here / slope
 
 
 class ThesisSolver:
@@ -238,15 +286,23 @@ class ThesisSolver:
         twist, skew = 0.0, 0.0
         history: list[tuple[float, float]] = []
         change = math.inf
+        twist_slope = _slope(partial(self._residual_for_twist, twist_equation, model, axis, 0.0),
+                             0.0)
+        skew_slope = 1.0
+        if skew_equation is not None:
+            skew_slope = _slope(partial(self._residual_for_skew, skew_equation, model, axis, 0.0),
+                                0.0)
         for _ in range(MAX_ITERATIONS):
-            new_twist = _root(partial(self._residual_for_twist, twist_equation, model, axis, skew),
-                              twist)
-            new_twist = twist + RELAXATION * (new_twist - twist)
+            # One under-relaxed chord step per equation per sweep, each equation solved for its
+            # own unknown with the latest value of the other (Gauss-Seidel).
+            new_twist = _relaxed_step(
+                partial(self._residual_for_twist, twist_equation, model, axis, skew), twist,
+                twist_slope)
             new_skew = skew
             if skew_equation is not None:
-                new_skew = _root(
-                    partial(self._residual_for_skew, skew_equation, model, axis, new_twist), skew)
-                new_skew = skew + RELAXATION * (new_skew - skew)
+                new_skew = _relaxed_step(
+                    partial(self._residual_for_skew, skew_equation, model, axis, new_twist), skew,
+                    skew_slope)
             change = max(abs(new_twist - twist), abs(new_skew - skew))
             twist, skew = new_twist, new_skew
             history.append((twist, skew))
