@@ -242,15 +242,15 @@ def thesis_camera() -> CameraModel:
 
 
 def hd_camera() -> CameraModel:
-    """A modern 1280 x 720 8-bit machine-vision camera: 1/2.9" sensor, 3.45 um pixels behind a
-    25 mm lens, so f = 25 / 0.00345 = 7246 px; mild barrel distortion."""
+    """A modern 1280 x 720 8-bit machine-vision camera: 3.45 um pixels behind a 16 mm lens, so
+    f = 16 / 0.00345 = 4638 px (field of view 15.7 x 8.9 deg); mild barrel distortion."""
     return CameraModel(
         name="hd",
         description=(
-            "1280 x 720, 8-bit monochrome machine-vision camera, 3.45 um pixels, 25 mm lens "
-            "(f = 7246 px, horizontal field of view 10.1 deg), k1 = -0.05."
+            "1280 x 720, 8-bit monochrome machine-vision camera, 3.45 um pixels, 16 mm lens "
+            "(f = 4638 px, field of view 15.7 x 8.9 deg), k1 = -0.05."
         ),
-        intrinsics=Intrinsics(1280, 720, 7246.0, 7246.0, 639.5, 359.5,
+        intrinsics=Intrinsics(1280, 720, 4638.0, 4638.0, 639.5, 359.5,
                               (-0.05, 0.0, 0.0, 0.0, 0.0)),
         sensor=Sensor(bit_depth=8, binary=False, honeycomb=False, full_well_e=10_500.0,
                       read_noise_e=6.0, background_e=80.0, psf_sigma_px=1.5, threshold=0.5,

@@ -37,7 +37,7 @@ PLAN_FORMAT: Final = "armcal.plan/1"
 StepKind = Literal["move", "capture", "fit_vertical", "solve_pitch_yaw", "solve_axis",
                    "update_model"]
 AXES: Final = ("body", "shoulder", "elbow")
-_SIDE_FRACTION: Final = 0.18  # lights this far from the image edge on the body pictures
+_SIDE_FRACTION: Final = 0.12  # lights this far from the image edge on the body pictures
 
 
 class PlanError(InputError):
@@ -131,20 +131,27 @@ class Plan:
 @dataclass(frozen=True)
 class PlanOptions:
     frames_per_picture: int = 10  # the thesis averaged ten pictures
+    # One frame's centroid repeatability, px, for choosing light pairs (thesis: 0.2-0.32 px;
+    # the hd preset's detector: about 0.02 px).
+    centroid_sigma_px: float = 0.25
     include_wrist: bool = False
     body_reference: str = "A"
     skew_reference: str = "B"
 
 
-def _pixel(model: RobotModel, rig: Rig, joints_rad: np.ndarray, target_id: str) -> np.ndarray:
-    target = next(t for t in rig.targets if t.id == target_id)
+def _pixel(model: RobotModel, rig: Rig, joints_rad: np.ndarray,
+           target: str | tuple[float, float, float]) -> np.ndarray:
+    """Nominal pixel of a light (by id) or of a point (mm) at `joints_rad`."""
+    point = next(t for t in rig.targets if t.id == target).position_mm if isinstance(
+        target, str) else target
     pose = forward(model, joints_rad) @ rig.mount.transform()
-    return rig.camera.project(world_to_camera(pose, [target.position_mm]))[0]
+    return rig.camera.project(world_to_camera(pose, [point]))[0]
 
 
 def _solve_joint(
-    model: RobotModel, rig: Rig, base_joints: np.ndarray, joint: int, target_id: str,
-    axis: int, goal_px: float, around_rad: float, span_rad: float = math.radians(30),
+    model: RobotModel, rig: Rig, base_joints: np.ndarray, joint: int,
+    target_id: str | tuple[float, float, float], axis: int, goal_px: float, around_rad: float,
+    span_rad: float = math.radians(30),
 ) -> np.ndarray:
     """Joint `joint` turned (near `around_rad`) so that `target_id` lands at pixel coordinate
     `goal_px` along image `axis` (0 = x, 1 = y)."""
@@ -171,13 +178,27 @@ def _solve_joint(
         f"(reference positions, light heights, camera mount)")
 
 
-def _facing(model: RobotModel, rig: Rig, reference: str, start: np.ndarray) -> np.ndarray:
-    """The body angle that centres the reference's lights horizontally."""
-    line = rig.reference(reference)
-    middle = line.vertical_targets[len(line.vertical_targets) // 2]
-    azimuth = math.atan2(middle.position_mm[1], middle.position_mm[0])
-    centre_x = (rig.camera.intrinsics.width_px - 1) / 2
-    return _solve_joint(model, rig, start, 0, middle.id, 0, centre_x, azimuth)
+WRIST_PITCH: Final = 3
+
+
+def _facing(model: RobotModel, rig: Rig, reference: str, start: np.ndarray, *,
+            aim_wrist: bool = False) -> np.ndarray:
+    """The body angle that centres the reference's lights horizontally; with `aim_wrist`,
+    also the wrist pitch that centres the line's middle vertically."""
+    line = rig.reference(reference).vertical_targets
+    low, high = line[0].position_mm, line[-1].position_mm
+    middle = (low[0], low[1], 0.5 * (low[2] + high[2]))
+    azimuth = math.atan2(middle[1], middle[0])
+    centre = (np.array([rig.camera.intrinsics.width_px, rig.camera.intrinsics.height_px]) - 1) / 2
+    joints = start
+    for _ in range(3):  # the two joints interact a little; alternate until both are centred
+        joints = _solve_joint(model, rig, joints, 0, middle, 0, centre[0], azimuth)
+        if not aim_wrist:
+            return joints
+        joints = _solve_joint(model, rig, joints, WRIST_PITCH, middle, 1, centre[1],
+                              joints[WRIST_PITCH])
+        azimuth = joints[0]
+    return joints
 
 
 def _check_in_view(model: RobotModel, rig: Rig, joints: np.ndarray, ids: tuple[str, ...],
@@ -244,7 +265,7 @@ class _PlanBuilder:
                                 ("skew", self.options.skew_reference)):
             line = rig.reference(reference)
             ids = tuple(t.id for t in line.vertical_targets)
-            centre = _facing(model, rig, reference, np.zeros(model.dof))
+            centre = _facing(model, rig, reference, np.zeros(model.dof), aim_wrist=True)
             middle = line.vertical_targets[len(line.vertical_targets) // 2].id
             left = _solve_joint(model, rig, centre, 0, middle, 0, _SIDE_FRACTION * width,
                                 centre[0], math.radians(20))
@@ -260,17 +281,19 @@ class _PlanBuilder:
                             "them is the true vertical in the camera (it absorbs the camera's "
                             "roll), and one light fixes the camera's pitch and yaw.")
             first = self.picture(
-                f"{prefix}.first", left, (middle,), axis="body", role="first",
+                f"{prefix}.first", left, ids, axis="body", role="first",
                 reference=reference,
                 why_move=f"Turn the body so line {reference} appears on one side of the view "
                          f"(Fig. 3-8); body {kind}s show as a vertical shift of the light.",
-                why_capture=f"Record light {middle} on one side of the view.")
+                why_capture=f"Record the lights of line {reference} on one side of the view (the "
+                            f"thesis recorded one, {middle}; each light seen twice adds an "
+                            "equation).")
             second = self.picture(
-                f"{prefix}.second", right, (middle,), axis="body", role="second",
+                f"{prefix}.second", right, ids, axis="body", role="second",
                 reference=reference,
                 why_move=f"Turn the body the other way so line {reference} appears on the other "
                          "side of the view.",
-                why_capture=f"Record the same light {middle}; its z in the base frame must equal "
+                why_capture="Record the same lights; each one's z in the base frame must equal "
                             "that of the first picture (eq. 4-5).")
             self.steps.append(Step(
                 f"{prefix}.fit_vertical", "fit_vertical",
@@ -292,12 +315,37 @@ class _PlanBuilder:
             "Put the body twist and skew into the base transform B before the next axis.",
             axis="body", depends_on=("body.solve",)))
 
+    def light_pair(self, joints: np.ndarray, reference: str) -> tuple[str, str]:
+        """The lower and upper light for a horizontal axis: the pair with the smallest
+        predicted error of the base-y equation. A taller pair is a longer lever against pixel
+        noise; but the taped position of the line is uncertain across the view, which tilts PY's
+        yaw by that error over the distance, and that shifts the two lights apart in proportion
+        to the difference of their depths: lights below or above the camera are deeper."""
+        line = self.rig.reference(reference).vertical_targets
+        camera = forward(self.model, joints) @ self.rig.mount.transform()
+        height = camera[2, 3]
+        distance = float(np.hypot(*(np.array(line[0].position_mm[:2]) - camera[:2, 3])))
+        focal = 0.5 * (self.rig.camera.intrinsics.fx + self.rig.camera.intrinsics.fy)
+        pixel_noise_mm = (math.sqrt(2.0) * self.options.centroid_sigma_px
+                          / math.sqrt(self.options.frames_per_picture) * distance / focal)
+        best: tuple[float, str, str] | None = None
+        for i, low in enumerate(line):
+            for high in line[i + 1:]:
+                span = high.position_mm[2] - low.position_mm[2]
+                depth_difference = abs((low.position_mm[2] - height) ** 2
+                                       - (high.position_mm[2] - height) ** 2) / (2 * distance)
+                tape_mm = low.sigma_mm[1] * depth_difference / distance
+                error = math.hypot(pixel_noise_mm, tape_mm) / span
+                if best is None or error < best[0]:
+                    best = (error, low.id, high.id)
+        assert best is not None  # a line has at least two lights (checked by the rig reader)
+        return best[1], best[2]
+
     def horizontal(self, axis: str, joint: int, solve_skew: bool) -> None:
         rig, model = self.rig, self.model
         reference = self.options.body_reference
         line = rig.reference(reference)
         vertical = line.vertical_targets
-        lower, upper = vertical[0].id, vertical[-1].id
         centre_y = (rig.camera.intrinsics.height_px - 1) / 2
         depends: list[str] = []
         configurations: list[tuple[str, np.ndarray, str]] = []
@@ -313,6 +361,7 @@ class _PlanBuilder:
                                    "+90 deg (Fig. 4-4)"))
         for kind, base, why in configurations:
             prefix = f"{axis}.{kind}"
+            lower, upper = self.light_pair(base, reference)
             middle = vertical[len(vertical) // 2].id
             py_pose = _solve_joint(model, rig, base, joint, middle, 1, centre_y, base[joint])
             low = _solve_joint(model, rig, base, joint, lower, 1, centre_y, base[joint])

@@ -43,6 +43,8 @@ from armcal.transforms import FloatArray
 RELAXATION: Final = 0.9  # under-relaxation of the Gauss-Seidel updates
 MAX_ITERATIONS: Final = 50
 TOLERANCE_RAD: Final = 1e-9
+MAX_SWEEPS: Final = 10
+SWEEP_TOLERANCE_RAD: Final = 1e-8
 SHOULDER_SKEW_REASON: Final = (
     "not observable with vertical references: a shoulder skew is indistinguishable from an "
     "offset of the body joint variable")
@@ -71,6 +73,7 @@ class ThesisResult:
     images: int
     residual_rms_px: float
     unobservable: dict[str, str] = field(default_factory=dict)
+    sweeps: int = 1
 
 
 def _parameter_names(model: RobotModel, axis: str) -> tuple[str, str]:
@@ -164,16 +167,28 @@ class _Geometry:
         return replace(mount, pitch=math.remainder(pitch, math.tau),
                        yaw=math.remainder(yaw, math.tau))
 
+    def seen(self, step_id: str, target_ids: list[str]) -> list[str]:
+        return [i for i in target_ids if i in self.observations[step_id].targets]
+
     def solve_roll_pitch_yaw(self, model: RobotModel, mount: CameraMount, step_id: str,
-                             line_ids: list[str], py_id: str) -> CameraMount:
-        """Vertical-line fit (roll) and PY together on the picture of a whole line: the roll
-        that makes the predicted line as steep in the image as the fitted one, with the PY
-        light always put where it was seen."""
-        seen_angle = _line_angle(np.array([self.measured(step_id, i) for i in line_ids]))
+                             line_ids: list[str], py_id: str,
+                             more_pictures: tuple[str, ...] = ()) -> CameraMount:
+        """Vertical-line fit (roll) and PY together: the roll that makes the predicted line as
+        steep in the image as the fitted one, with the PY light of `step_id` always put where
+        it was seen. Other pictures that show at least three lights of the line add their line
+        angle (the mean angle error is zeroed)."""
+        pictures = [(step_id, self.seen(step_id, line_ids))]
+        pictures += [(other, self.seen(other, line_ids)) for other in more_pictures]
+        pictures = [(picture, ids) for picture, ids in pictures
+                    if len(ids) >= (2 if picture == step_id else 3)]
+        seen_angles = [_line_angle(np.array([self.measured(picture, i) for i in ids]))
+                       for picture, ids in pictures]
 
         def angle_error(roll: float) -> float:
             trial = self.solve_pitch_yaw(model, replace(mount, roll=roll), step_id, py_id)
-            return _line_angle(self.predicted(model, trial, step_id, line_ids)) - seen_angle
+            errors = [_line_angle(self.predicted(model, trial, picture, ids)) - seen
+                      for (picture, ids), seen in zip(pictures, seen_angles, strict=True)]
+            return float(np.mean(errors))
 
         roll = _root(angle_error, self._roll_guess.get(step_id, mount.roll))
         self._roll_guess[step_id] = roll
@@ -240,13 +255,24 @@ class ThesisSolver:
     def _body_residual(self, model: RobotModel, kind: str) -> float:
         prefix = f"body.{kind}"
         line_ids = self._targets(f"{prefix}.vertical")
-        light = self._targets(f"{prefix}.first")[0]
+        first_id, second_id = f"{prefix}.first", f"{prefix}.second"
+        # The thesis records one light; every light seen in both pictures adds an equation
+        # (4-5) and the residual is their mean.
+        lights = [i for i in self.geometry.seen(first_id, self._targets(first_id))
+                  if i in self.geometry.observations[second_id].targets]
+        if not lights:
+            raise KeyError(f"no light of line {line_ids[0][:-1]} was seen in both {first_id} and "
+                           f"{second_id}")
+        py_light = self._targets(first_id)[len(self._targets(first_id)) // 2]
+        if py_light not in self.geometry.observations[f"{prefix}.vertical"].targets:
+            py_light = self.geometry.seen(f"{prefix}.vertical", line_ids)[0]
         mount = self.geometry.solve_roll_pitch_yaw(model, self.mount, f"{prefix}.vertical",
-                                                   line_ids, light)
+                                                   line_ids, py_light, (first_id, second_id))
         self._last_roll[kind] = mount.roll
-        first = self.geometry.reconstruct(model, mount, f"{prefix}.first", light)
-        second = self.geometry.reconstruct(model, mount, f"{prefix}.second", light)
-        return float(first[2] - second[2])
+        differences = [self.geometry.reconstruct(model, mount, first_id, light)[2]
+                       - self.geometry.reconstruct(model, mount, second_id, light)[2]
+                       for light in lights]
+        return float(np.mean(differences))
 
     # --- horizontal axes: y-equations with PY ----------------------------------------
     def _horizontal_residual(self, model: RobotModel, axis: str, kind: str) -> float:
@@ -318,35 +344,60 @@ class ThesisSolver:
             "" if converged else f"Gauss-Seidel did not converge in {MAX_ITERATIONS} iterations "
             "(last change {change:.2e} rad)", tuple(history), tuple(residuals))
 
+    def _axes_in_plan(self) -> list[str]:
+        return [axis for axis in ("body", "shoulder", "elbow", "wrist")
+                if any(s.axis == axis and s.kind == "solve_axis" for s in self.plan.steps)]
+
+    def _solve_axis(self, axis: str, model: RobotModel) -> AxisSolution:
+        """One axis with every other axis held at its current estimate in `model`."""
+        held = self._with(model, axis, 0.0, 0.0)
+        if axis == "body":
+            solution = self._gauss_seidel(
+                "body", held, lambda m: self._body_residual(m, "twist"),
+                lambda m: self._body_residual(m, "skew"))
+            with_body = self._with(held, "body", solution.twist_rad or 0.0,
+                                   solution.skew_rad or 0.0)
+            self._body_residual(with_body, "twist")
+            self.mount = replace(self.mount, roll=self._last_roll["twist"])
+            return solution
+        has_skew = any(s.id == f"{axis}.skew.py" for s in self.plan.steps)
+        return self._gauss_seidel(
+            axis, held, self._horizontal_equation(axis, "twist"),
+            self._horizontal_equation(axis, "skew") if has_skew else None)
+
     def solve(self) -> ThesisResult:
+        """Base out, as the thesis does; then further sweeps with the outboard axes found,
+        because an outboard misalignment moves the camera during the inboard axis's
+        pictures (a block Gauss-Seidel over the axes, until no estimate changes)."""
         start = time.perf_counter()
         self._last_roll: dict[str, float] = {}
         model = self.nominal
         axes: dict[str, AxisSolution] = {}
+        self.sweeps = 0
         try:
-            axes["body"] = self._gauss_seidel(
-                "body", model, lambda m: self._body_residual(m, "twist"),
-                lambda m: self._body_residual(m, "skew"))
-            model = self._with(model, "body", axes["body"].twist_rad or 0.0,
-                               axes["body"].skew_rad or 0.0)
-            self._body_residual(model, "twist")
-            self.mount = replace(self.mount, roll=self._last_roll["twist"])
-            for axis in ("shoulder", "elbow", "wrist"):
-                if not any(s.axis == axis and s.kind == "solve_axis" for s in self.plan.steps):
-                    continue
-                has_skew = any(s.id == f"{axis}.skew.py" for s in self.plan.steps)
-                base_model = model
-                solution = self._gauss_seidel(
-                    axis, base_model, self._horizontal_equation(axis, "twist"),
-                    self._horizontal_equation(axis, "skew") if has_skew else None)
-                axes[axis] = solution
-                model = self._with(base_model, axis, solution.twist_rad or 0.0,
-                                   solution.skew_rad or 0.0)
+            for self.sweeps in range(1, MAX_SWEEPS + 1):
+                change = 0.0
+                for axis in self._axes_in_plan():
+                    solution = self._solve_axis(axis, model)
+                    previous = axes.get(axis)
+                    if previous is not None:
+                        change = max(change, abs((solution.twist_rad or 0.0)
+                                                 - (previous.twist_rad or 0.0)),
+                                     abs((solution.skew_rad or 0.0) - (previous.skew_rad or 0.0)))
+                    else:
+                        change = math.inf
+                    axes[axis] = solution
+                    model = self._with(model, axis, solution.twist_rad or 0.0,
+                                       solution.skew_rad or 0.0)
+                if change < SWEEP_TOLERANCE_RAD:
+                    break
         except (ArithmeticError, KeyError, ValueError) as error:
             return ThesisResult(False, f"the thesis solver failed: {error}", model, axes,
                                 self.mount.roll, time.perf_counter() - start,
                                 len(self.geometry.observations), float("nan"))
         not_converged = [a.axis for a in axes.values() if not a.converged]
+        if change >= SWEEP_TOLERANCE_RAD:
+            not_converged.append(f"the sweeps over the axes (last change {change:.1e} rad)")
         return ThesisResult(
             ok=not not_converged,
             reason=f"no convergence for {', '.join(not_converged)}" if not_converged else "",
@@ -354,7 +405,7 @@ class ThesisSolver:
             solve_time_s=time.perf_counter() - start,
             images=len(self.geometry.observations),
             residual_rms_px=self._rms(model),
-            unobservable={"shoulder.skew": SHOULDER_SKEW_REASON})
+            unobservable={"shoulder.skew": SHOULDER_SKEW_REASON}, sweeps=self.sweeps)
 
     def _rms(self, model: RobotModel) -> float:
         """RMS of measured minus predicted pixels of the PY pictures with the final model."""
