@@ -69,6 +69,9 @@ class Sensor:
     background_e: float = 50.0
     psf_sigma_px: float = 1.2
     threshold: float = 0.5  # binary cameras: fraction of full well that reads white
+    # Binary cameras: frame-to-frame standard deviation of each row's threshold, as a fraction
+    # of full well. A DRAM optic RAM compares a whole row with its reference at one instant.
+    row_threshold_noise: float = 0.0
     exposure_ms: float = 1.0
     frames_averaged: int = 10
 
@@ -220,6 +223,22 @@ THESIS_FY_PX: Final = 1.0 / 0.000418
 
 
 def thesis_camera() -> CameraModel:
+    """The thesis's Micro D-cam: a binary optic RAM read through a threshold, honeycomb
+    holes filled (Fig. 5-2), lights at 1 ms exposure.
+
+    Its single-frame centroid repeatability comes out near the thesis's 0.20 px in x and
+    0.32 px in y (chapter 5) from three things the renderer models, none of them an x/y
+    factor: (1) the pixels are not square (fy / fx = 1.27), so the round blur spot spans
+    27 % more pixels in y and every threshold flip on its top or bottom edge weighs more;
+    (2) in the honeycomb each column has a cell only every other row, and a hole takes its
+    value mostly from the cells above and below it, so the spot's y extent moves in steps of
+    two rows; (3) the optic RAM compares a whole row with its reference at one instant, so
+    the threshold wanders row by row (row_threshold_noise, 6 % of full well): a row that
+    reads wider than its mirror row across the centre pulls the centroid in y but, being
+    symmetric about the centre, not in x. Pixel noise (shot, 300 e read noise) flips edge
+    cells in both directions. (1) and (2) alone give y / x of about 1.3; the row noise, its
+    amplitude chosen with the read noise to match the thesis figures, brings it to about 1.55.
+    """
     return CameraModel(
         name="thesis",
         description=(
@@ -229,8 +248,8 @@ def thesis_camera() -> CameraModel:
         ),
         intrinsics=Intrinsics(512, 256, THESIS_FX_PX, THESIS_FY_PX, 255.5, 127.5),
         sensor=Sensor(bit_depth=1, binary=True, honeycomb=True, full_well_e=10_000.0,
-                      read_noise_e=400.0, background_e=0.0, psf_sigma_px=1.6, threshold=0.5,
-                      exposure_ms=1.0, frames_averaged=10),
+                      read_noise_e=300.0, background_e=0.0, psf_sigma_px=1.6, threshold=0.3,
+                      row_threshold_noise=0.06, exposure_ms=1.0, frames_averaged=10),
     )
 
 

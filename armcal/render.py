@@ -150,9 +150,14 @@ def _add_noise(mean_e: np.ndarray, read_noise_e: float,
     return noisy.reshape(mean_e.shape)
 
 
-def _binary(sensor: Sensor, electrons: np.ndarray) -> np.ndarray:
-    """Threshold (and honeycomb fill) to a 0/255 uint8 picture."""
-    high = electrons >= sensor.threshold * sensor.full_well_e
+def _binary(sensor: Sensor, electrons: np.ndarray, rng: np.random.Generator | None) -> np.ndarray:
+    """Threshold (and honeycomb fill) to a 0/255 uint8 picture. With `rng`, each row's
+    threshold wanders by `sensor.row_threshold_noise` (the row is compared at one instant)."""
+    threshold_e = np.full((electrons.shape[0], 1), sensor.threshold * sensor.full_well_e)
+    if rng is not None and sensor.row_threshold_noise > 0.0:
+        threshold_e += rng.normal(0.0, sensor.row_threshold_noise * sensor.full_well_e,
+                                  threshold_e.shape)
+    high = electrons >= threshold_e
     if sensor.honeycomb:
         high &= honeycomb_cells(*high.shape)
         high = fill_honeycomb(high)
@@ -176,12 +181,12 @@ def render_frame(camera: CameraModel, lights: Sequence[LightImage], *,
     if not (math.isfinite(exposure) and exposure > 0.0):
         raise RenderError(f"exposure must be a positive number of ms, got {exposure_ms!r}")
     electrons = _electrons(camera, lights, exposure)
-    if noise:
-        electrons = _add_noise(electrons, sensor.read_noise_e,
-                               rng if rng is not None else np.random.default_rng())
+    generator = (rng if rng is not None else np.random.default_rng()) if noise else None
+    if generator is not None:
+        electrons = _add_noise(electrons, sensor.read_noise_e, generator)
     electrons = np.clip(electrons, 0.0, sensor.full_well_e)
     if sensor.binary:
-        picture = _binary(sensor, electrons)
+        picture = _binary(sensor, electrons, generator)
         return picture.astype(float) if not noise else picture
     full_scale_dn = float(2 ** sensor.bit_depth - 1)
     digital = electrons * (full_scale_dn / sensor.full_well_e)
