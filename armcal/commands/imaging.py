@@ -1,0 +1,52 @@
+"""Imaging commands: detect (target lights in a picture file)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+import cv2
+
+from armcal.cli import write_json
+from armcal.detection import detect_spots
+from armcal.errors import InputError
+
+
+class ImageFileError(InputError):
+    """A picture file that is missing or that OpenCV cannot read."""
+
+
+def read_grey_image(path: str | Path) -> Any:
+    """The picture at `path` in grey (as stored: 8 or 16 bit)."""
+    file = Path(path)
+    if not file.is_file():
+        raise ImageFileError(f"no picture file {str(path)!r}")
+    image = cv2.imread(str(file), cv2.IMREAD_GRAYSCALE | cv2.IMREAD_ANYDEPTH)
+    if image is None:
+        raise ImageFileError(f"cannot read {str(path)!r} as a picture (PNG, TIFF, BMP, JPEG...)")
+    return image
+
+
+def command_detect(args: argparse.Namespace) -> int:
+    result = detect_spots(read_grey_image(args.image))
+    print(f"{args.image}: {result.reason}")
+    if result.spots:
+        print(f"{'x (px)':>10} {'y (px)':>10} {'flux (DN)':>11} {'area (px)':>10}")
+        for spot in result.spots:
+            print(f"{spot.x:>10.3f} {spot.y:>10.3f} {spot.flux:>11.1f} {spot.area:>10d}")
+    for rejected in result.rejected:
+        print(f"rejected at ({rejected.x:.1f}, {rejected.y:.1f}) px: {rejected.reason}")
+    if args.json:
+        write_json(args.json, result.to_dict())
+    return 0 if result.ok else 1
+
+
+def register(commands: Any) -> None:
+    detect = commands.add_parser(
+        "detect", help="find target lights in a picture and print their subpixel centroids")
+    detect.add_argument("image", metavar="IMAGE", help="picture file (read in grey)")
+    detect.add_argument("--json", metavar="OUT",
+                        help='write {"ok", "reason", "targets": [{x, y, flux, area}], '
+                             '"rejected": [{x, y, reason}]} as JSON')
+    detect.set_defaults(handler=command_detect)
