@@ -341,6 +341,8 @@ def detect_spots(image: object, settings: DetectionSettings | None = None) -> De
 
     `image`: a 2-D grey picture (uint8, uint16 or float, DN); a 3-D colour one (BGR) is
     converted to grey. The background and its noise are estimated over the whole picture.
+    Two lights closer than about three blur widths merge into one blob that is not always
+    elongated enough to be rejected: keep the lights of a reference farther apart.
     """
     settings = settings or DetectionSettings()
     picture, problem = _as_grey(image)
