@@ -22,13 +22,12 @@ import numpy as np
 from armcal.camera import world_to_camera
 from armcal.kinematics import forward
 from armcal.observation import Observation
-from armcal.plan import Plan, Step
+from armcal.plan import WRIST_PITCH, Plan, Step, image_axes
 from armcal.rig import Rig
 from armcal.robot import RobotModel
 from armcal.transforms import FloatArray
 
 AXIS_JOINT: Final = {"body": 0, "shoulder": 1, "elbow": 2, "wrist": 3}
-WRIST_PITCH: Final = 3
 MAX_ATTEMPTS: Final = 4
 TOLERANCE_FRACTION: Final = 0.06  # accept offsets below this share of the image size
 _STEP_RAD: Final = 1e-5
@@ -108,10 +107,13 @@ class Centring:
                 f"{step.id}: light {', '.join(missing)} out of view at joints {pose_text} deg "
                 "(no expected light in the picture); check the rig and the nominal model"))
         intrinsics = self.rig.camera.intrinsics
-        offset = np.mean([observation.targets[i].pixel - expected[i] for i in seen], axis=0)
+        across, up = image_axes(self.model, self.rig, self.planned_joints(step))
+        pixel_offset = np.mean([observation.targets[i].pixel - expected[i] for i in seen], axis=0)
+        offset = pixel_offset[[across, up]]  # (across the view, along the vertical)
         first_of_group = group_of(step) not in self.group_corrections
         horizontal, vertical = self._correctors(step, first_of_group)
-        limits = np.array([intrinsics.width_px, intrinsics.height_px]) * TOLERANCE_FRACTION
+        limits = np.array([intrinsics.width_px, intrinsics.height_px])[[across, up]]
+        limits = limits * TOLERANCE_FRACTION
         needs = [horizontal is not None and abs(offset[0]) > limits[0],
                  vertical is not None and abs(offset[1]) > limits[1]]
         if not missing and not any(needs):
@@ -133,7 +135,7 @@ class Centring:
             return CentringVerdict(False, reason=(
                 f"{step.id}: light {', '.join(missing)} out of view at joints {pose_text} deg and "
                 "no joint may be turned for this picture"))
-        jacobian = self._image_jacobian(joints_used, seen, columns)[rows, :]
+        jacobian = self._image_jacobian(joints_used, seen, columns)[[across, up], :][rows, :]
         delta = np.linalg.lstsq(jacobian, -offset[rows], rcond=None)[0]
         corrected = joints_used.copy()
         for joint, change in zip(columns, delta, strict=True):

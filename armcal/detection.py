@@ -41,6 +41,9 @@ class DetectionSettings:
     min_area_px: int = 3
     max_area_px: int = 400
     max_elongation: float = 2.0  # ratio of the blob's principal axes
+    # The shape of a blob of a few pixels is mostly thresholding noise (the thesis's binary
+    # spots cover 10-20 px); streaks and reflections are larger than this.
+    min_shape_area_px: int = 24
     saturation_dn: float | None = None  # None: the integer type's maximum; floats: no check
     reject_saturated: bool = True
     saturated_picture_fraction: float = 0.5  # more pixels than this saturated: overexposed
@@ -278,7 +281,7 @@ def _check(picture: np.ndarray, labels: np.ndarray, blobs: _Blobs, k: int, backg
         return RejectedSpot(cx0, cy0, f"too large ({area} px > {settings.max_area_px} px): "
                             "a reflection or a light out of focus", area)
     elongation = blobs.elongation[k]
-    if elongation > settings.max_elongation:
+    if elongation > settings.max_elongation and area >= settings.min_shape_area_px:
         return RejectedSpot(cx0, cy0, f"elongated (axis ratio {elongation:.2f} > "
                             f"{settings.max_elongation:.2f}): a reflection or a streak", area)
     peak = blobs.peak[k] - background

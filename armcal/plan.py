@@ -37,7 +37,7 @@ PLAN_FORMAT: Final = "armcal.plan/1"
 StepKind = Literal["move", "capture", "fit_vertical", "solve_pitch_yaw", "solve_axis",
                    "update_model"]
 AXES: Final = ("body", "shoulder", "elbow")
-_SIDE_FRACTION: Final = 0.12  # lights this far from the image edge on the body pictures
+_SIDE_FRACTION: Final = 0.08  # lights this far from the image edge on the body pictures
 
 
 class PlanError(InputError):
@@ -181,6 +181,17 @@ def _solve_joint(
 WRIST_PITCH: Final = 3
 
 
+def image_axes(model: RobotModel, rig: Rig, joints: np.ndarray) -> tuple[int, int]:
+    """(image axis across the view, image axis along the world vertical) at `joints`: 0 is
+    pixel x, 1 pixel y. The camera may be mounted in landscape or portrait."""
+    pose = forward(model, joints) @ rig.mount.transform()
+    ahead = pose[:3, 3] + 1000.0 * pose[:3, 2]
+    pixels = rig.camera.project(world_to_camera(pose, [ahead, ahead + np.array([0.0, 0.0, 100.0])]))
+    change = np.abs(pixels[1] - pixels[0])
+    vertical = int(np.argmax(change))
+    return 1 - vertical, vertical
+
+
 def _facing(model: RobotModel, rig: Rig, reference: str, start: np.ndarray, *,
             aim_wrist: bool = False) -> np.ndarray:
     """The body angle that centres the reference's lights horizontally; with `aim_wrist`,
@@ -190,13 +201,15 @@ def _facing(model: RobotModel, rig: Rig, reference: str, start: np.ndarray, *,
     middle = (low[0], low[1], 0.5 * (low[2] + high[2]))
     azimuth = math.atan2(middle[1], middle[0])
     centre = (np.array([rig.camera.intrinsics.width_px, rig.camera.intrinsics.height_px]) - 1) / 2
-    joints = start
+    joints = start.copy()
+    joints[0] = azimuth
+    across, vertical = image_axes(model, rig, joints)
     for _ in range(3):  # the two joints interact a little; alternate until both are centred
-        joints = _solve_joint(model, rig, joints, 0, middle, 0, centre[0], azimuth)
+        joints = _solve_joint(model, rig, joints, 0, middle, across, centre[across], azimuth)
         if not aim_wrist:
             return joints
-        joints = _solve_joint(model, rig, joints, WRIST_PITCH, middle, 1, centre[1],
-                              joints[WRIST_PITCH])
+        joints = _solve_joint(model, rig, joints, WRIST_PITCH, middle, vertical,
+                              centre[vertical], joints[WRIST_PITCH])
         azimuth = joints[0]
     return joints
 
@@ -259,7 +272,6 @@ class _PlanBuilder:
 
     def body(self) -> None:
         rig, model = self.rig, self.model
-        width = rig.camera.intrinsics.width_px
         solved: list[str] = []
         for kind, reference in (("twist", self.options.body_reference),
                                 ("skew", self.options.skew_reference)):
@@ -267,10 +279,12 @@ class _PlanBuilder:
             ids = tuple(t.id for t in line.vertical_targets)
             centre = _facing(model, rig, reference, np.zeros(model.dof), aim_wrist=True)
             middle = line.vertical_targets[len(line.vertical_targets) // 2].id
-            left = _solve_joint(model, rig, centre, 0, middle, 0, _SIDE_FRACTION * width,
+            across, _ = image_axes(model, rig, centre)
+            size = (rig.camera.intrinsics.width_px, rig.camera.intrinsics.height_px)[across]
+            left = _solve_joint(model, rig, centre, 0, middle, across, _SIDE_FRACTION * size,
                                 centre[0], math.radians(20))
-            right = _solve_joint(model, rig, centre, 0, middle, 0, (1 - _SIDE_FRACTION) * width,
-                                 centre[0], math.radians(20))
+            right = _solve_joint(model, rig, centre, 0, middle, across,
+                                 (1 - _SIDE_FRACTION) * size, centre[0], math.radians(20))
             prefix = f"body.{kind}"
             vertical = self.picture(
                 f"{prefix}.vertical", centre, ids, axis="body", role="vertical",
@@ -346,7 +360,6 @@ class _PlanBuilder:
         reference = self.options.body_reference
         line = rig.reference(reference)
         vertical = line.vertical_targets
-        centre_y = (rig.camera.intrinsics.height_px - 1) / 2
         depends: list[str] = []
         configurations: list[tuple[str, np.ndarray, str]] = []
         start = _facing(model, rig, reference, np.zeros(model.dof))
@@ -363,9 +376,12 @@ class _PlanBuilder:
             prefix = f"{axis}.{kind}"
             lower, upper = self.light_pair(base, reference)
             middle = vertical[len(vertical) // 2].id
-            py_pose = _solve_joint(model, rig, base, joint, middle, 1, centre_y, base[joint])
-            low = _solve_joint(model, rig, base, joint, lower, 1, centre_y, base[joint])
-            high = _solve_joint(model, rig, base, joint, upper, 1, centre_y, base[joint])
+            _, up = image_axes(model, rig, base)
+            centre = ((rig.camera.intrinsics.width_px, rig.camera.intrinsics.height_px)[up]
+                      - 1) / 2
+            py_pose = _solve_joint(model, rig, base, joint, middle, up, centre, base[joint])
+            low = _solve_joint(model, rig, base, joint, lower, up, centre, base[joint])
+            high = _solve_joint(model, rig, base, joint, upper, up, centre, base[joint])
             py = self.picture(
                 f"{prefix}.py", py_pose, (middle,), axis=axis, role="py", reference=reference,
                 why_move=f"Set the {axis} {why}; other joints as before.",

@@ -18,6 +18,7 @@ angle adds the home error, the backlash lag and the repeatability error.
 from __future__ import annotations
 
 import threading
+import zlib
 from dataclasses import dataclass, field, replace
 from typing import Final
 
@@ -29,6 +30,7 @@ from armcal.centring import Centring
 from armcal.kinematics import forward
 from armcal.observation import Observation, TargetMeasurement
 from armcal.plan import Plan
+from armcal.render import LightImage, nominal_flux_e_per_ms, render_frame
 from armcal.rig import Rig
 from armcal.robot import RobotModel
 from armcal.targets import Reference, Target
@@ -85,6 +87,7 @@ class SimWorld:
         self.rig = rig
         self.mechanics = mechanics or Mechanics()
         self.faults = Faults()
+        self.seed = seed
         self.rng = np.random.default_rng(seed)
         self.light_flux_scale = light_flux_scale
         self.time_s = 0.0
@@ -115,6 +118,11 @@ class SimWorld:
         """Move the arm to `joints_rad` (controller angles); returns the move time in s."""
         with self._lock:
             target = self.quantise(self.truth.check_joints(joints_rad))
+            if self.seed is not None:
+                # Noise depends on the pose, not on the history: a resumed run sees the same
+                # pictures as an uninterrupted one.
+                pose_key = zlib.crc32(np.round(target, 9).tobytes())
+                self.rng = np.random.default_rng([self.seed, pose_key])
             delta = target - self._commanded
             moving = np.abs(delta) > 1e-12
             self._last_direction = np.where(moving, np.sign(delta), self._last_direction)
@@ -253,3 +261,27 @@ def acquire_synthetic(world: SimWorld, plan: Plan, nominal: RobotModel, rig: Rig
 
 class AcquisitionError(RuntimeError):
     """A picture step that could not be completed, with the reason."""
+
+
+def light_images(world: SimWorld, camera_pose: ArrayLike | None = None) -> list[LightImage]:
+    """The lights the true camera sees now (in front of it and switched on), with their true
+    pixel centres and brightness; the renderer crops those cut by the image edge."""
+    nominal = nominal_flux_e_per_ms(world.camera)
+    lights = []
+    for light in world.project_lights(camera_pose):
+        if light.target_id in world.faults.lights_off or not np.isfinite(light.x_px):
+            continue
+        lights.append(LightImage(light.x_px, light.y_px,
+                                 nominal * world.flux_scale(light.distance_mm), light.target_id))
+    return lights
+
+
+def simulated_picture(world: SimWorld, *, exposure_ms: float | None = None,
+                      noise: bool = True) -> np.ndarray:
+    """One picture of the true camera at the arm's true pose (advances the clock by the
+    exposure)."""
+    exposure = world.camera.sensor.exposure_ms if exposure_ms is None else exposure_ms
+    picture = render_frame(world.camera, light_images(world), exposure_ms=exposure,
+                           rng=world.rng, noise=noise)
+    world.advance(exposure / 1000.0)
+    return picture

@@ -186,7 +186,10 @@ class _Geometry:
 
         def angle_error(roll: float) -> float:
             trial = self.solve_pitch_yaw(model, replace(mount, roll=roll), step_id, py_id)
-            errors = [_line_angle(self.predicted(model, trial, picture, ids)) - seen
+            # Line directions are defined modulo 180 deg (a portrait camera sees the vertical
+            # near +-90 deg from the image's y axis).
+            errors = [math.remainder(_line_angle(self.predicted(model, trial, picture, ids))
+                                     - seen, math.pi)
                       for (picture, ids), seen in zip(pictures, seen_angles, strict=True)]
             return float(np.mean(errors))
 

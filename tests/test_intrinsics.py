@@ -208,7 +208,8 @@ def test_cli_simulates_a_preset(tmp_path: Path, capsys: pytest.CaptureFixture[st
     camera = CameraModel.from_dict(document)
     assert camera.sensor == hd_camera().sensor
     simulation = document["calibration"]["simulation"]
-    assert simulation["preset"] == "hd" and simulation["truth"]["fx_px"] == hd_camera().intrinsics.fx
+    assert simulation["preset"] == "hd"
+    assert simulation["truth"]["fx_px"] == hd_camera().intrinsics.fx
     assert abs(simulation["error"]["fx_percent"]) < 1.0
 
 

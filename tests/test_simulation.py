@@ -8,6 +8,7 @@ import pytest
 
 from armcal.camera import world_to_camera
 from armcal.kinematics import forward
+from armcal.plan import make_plan
 from armcal.rig import Rig
 from armcal.robot import RobotModel
 from armcal.simulation import Mechanics, SimWorld, perturbed_rig
@@ -48,7 +49,8 @@ def test_lights_project_where_the_true_camera_sees_them(rm101: RobotModel) -> No
                                          "link1.alpha": math.radians(-0.3)})
     rig = perturbed_rig(RIG, np.random.default_rng(3))
     world = SimWorld(truth, rig)
-    world.command(np.radians([2, 1, -1, 0, 0]))
+    facing_a = make_plan(rm101, RIG).step("body.twist.vertical.move").joints_deg
+    world.command(np.radians(facing_a) + np.radians([0.2, 0.1, -0.1, 0, 0]))
     pose = forward(truth, world.true_joints()) @ rig.mount.transform()
     expected = rig.camera.project(world_to_camera(pose, [t.position_mm for t in rig.targets]))
     lights = world.project_lights()

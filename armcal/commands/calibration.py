@@ -1,0 +1,212 @@
+"""Calibration commands: plan, calibrate (on the simulated rig), solve, render."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from armcal.camera import camera_preset
+from armcal.cli import DEFAULT_ROBOT, RESOURCES, CommandError, write_json
+from armcal.plan import Plan, PlanOptions, make_plan
+from armcal.registry import create
+from armcal.rig import Rig
+from armcal.robot import RobotModel, parse_joint_list_deg
+from armcal.runner import RunEvent, Runner
+from armcal.session import Session
+from armcal.simulation import Mechanics, SimWorld, perturbed_rig, simulated_picture
+from armcal.thesis_solver import ThesisSolver, result_document
+
+RIGS = {"thesis": RESOURCES / "rigs" / "rm101.json", "hd": RESOURCES / "rigs" / "rm101-hd.json"}
+CENTROID_SIGMA_PX = {"thesis": 0.25, "hd": 0.02}
+
+
+@dataclass(frozen=True)
+class Setup:
+    nominal: RobotModel
+    rig: Rig
+    camera: str
+
+
+def load_setup(robot: str | None, rig: str | None, camera: str | None) -> Setup:
+    """The nominal model and the rig; --camera picks the preset (and its default rig)."""
+    nominal = RobotModel.load(robot or DEFAULT_ROBOT)
+    if rig is None:
+        name = camera or "thesis"
+        if name not in RIGS:
+            raise CommandError(f"unknown camera {name!r}; choose thesis or hd")
+        return Setup(nominal, Rig.load(RIGS[name]), name)
+    loaded = Rig.load(rig)
+    if camera is not None:
+        loaded = loaded.with_camera(camera_preset(camera), camera)
+    return Setup(nominal, loaded, loaded.camera_preset or loaded.camera.name)
+
+
+def plan_for(setup: Setup) -> Plan:
+    sigma = CENTROID_SIGMA_PX.get(setup.camera, 0.25)
+    return make_plan(setup.nominal, setup.rig, PlanOptions(centroid_sigma_px=sigma))
+
+
+def command_plan(args: argparse.Namespace) -> int:
+    setup = load_setup(args.robot, args.rig, args.camera)
+    plan = plan_for(setup)
+    print(plan.summary())
+    if args.json:
+        write_json(args.json, plan.to_dict())
+    return 0
+
+
+def make_world(truth: RobotModel, rig: Rig, seed: int, options: dict[str, Any]) -> SimWorld:
+    """The simulated rig: the truth arm, and the rig as it really is (the camera mounted a bit
+    off, the lights where they really hang), both drawn from `seed`."""
+    true_rig = perturbed_rig(rig, np.random.default_rng(seed))
+    mechanics = Mechanics(
+        backlash_rad=math.radians(options.get("backlash_deg", 0.0)),
+        steps_per_rad=(math.degrees(1.0) * options["steps_per_deg"]
+                       if options.get("steps_per_deg") else None),
+    )
+    return SimWorld(truth, true_rig, mechanics=mechanics, seed=seed)
+
+
+def _progress(event: RunEvent) -> None:
+    if event.kind in ("step_finished", "step_failed", "retake", "run_finished", "aborted"):
+        print(f"[{event.done}/{event.total}] {event.kind} {event.step_id} {event.message}",
+              file=sys.stderr)
+
+
+def command_calibrate(args: argparse.Namespace) -> int:
+    if not args.sim:
+        raise CommandError("only the simulated rig is available in this version: add --sim "
+                           "(real drivers come with the device registry)")
+    folder = Path(args.session or f"armcal-session-{datetime.now(UTC):%Y%m%d-%H%M%S}")
+    if args.resume:
+        session = Session.open(folder)
+        options = session.options
+        setup = Setup(session.robot, session.rig, str(options.get("camera", "thesis")))
+        truth = RobotModel.from_dict(options["truth"], source=f"{folder} (truth)")
+        plan = session.plan
+    else:
+        if args.truth is None:
+            raise CommandError("--sim needs --truth TRUTH.json: the geometry the simulated arm "
+                               "really has")
+        setup = load_setup(args.robot, args.rig, args.camera)
+        truth = RobotModel.load(args.truth)
+        if truth.dof != setup.nominal.dof:
+            raise CommandError(f"the truth file has {truth.dof} joints, the nominal model "
+                               f"{setup.nominal.dof}")
+        plan = plan_for(setup)
+        options = {"camera": setup.camera, "seed": args.seed, "method": args.method,
+                   "truth": truth.to_dict(), "truth_file": str(args.truth),
+                   "backlash_deg": args.backlash_deg, "steps_per_deg": args.steps_per_deg}
+        session = Session.create(folder, robot=setup.nominal, rig=setup.rig, plan=plan,
+                                 options=options)
+    world = make_world(truth, setup.rig, int(options.get("seed", 0)), options)
+    robot = create("robot", "sim", world=world)
+    camera = create("camera", "sim", world=world)
+    runner = Runner(plan, robot, camera, session, nominal=setup.nominal, rig=setup.rig,
+                    on_event=_progress)
+    outcome = runner.run()
+    if not outcome.ok:
+        print(f"armcal calibrate: the run stopped: {outcome.reason} (session kept in {folder}; "
+              "continue it with --resume)", file=sys.stderr)
+        return 1
+    return _solve_and_write(session, outcome.observations, args.json)
+
+
+def _solve_and_write(session: Session, observations: dict[str, Any], json_path: str) -> int:
+    result = ThesisSolver(session.robot, session.rig, session.plan, observations).solve()
+    document = result_document(result, session.robot)
+    document["session"] = str(session.folder)
+    write_json(json_path, document)
+    if not result.ok:
+        print(f"armcal: the solver failed: {result.reason}", file=sys.stderr)
+        return 1
+    for axis, values in document["misalignments"].items():  # type: ignore[attr-defined]
+        twist = "n/a" if values["twist"] is None else f"{values['twist']:+.4f}"
+        skew = "not observable" if values["skew"] is None else f"{values['skew']:+.4f}"
+        print(f"{axis:<9} twist {twist} deg   skew {skew}" + ("" if values["skew"] is None
+                                                            else " deg"))
+    print(f"solved in {result.solve_time_s * 1e3:.0f} ms; result written to {json_path}")
+    return 0
+
+
+def command_solve(args: argparse.Namespace) -> int:
+    if args.method != "thesis":
+        raise CommandError(f"unknown method {args.method!r}; this version has: thesis")
+    session = Session.open(args.session)
+    observations = session.observations()
+    missing = [s.id for s in session.plan.captures() if s.id not in observations]
+    if missing:
+        raise CommandError(f"session {args.session} lacks {len(missing)} picture(s), first "
+                           f"{missing[0]}; finish it with calibrate --resume")
+    return _solve_and_write(session, observations, args.json)
+
+
+def command_render(args: argparse.Namespace) -> int:
+    setup = load_setup(None, args.rig, args.camera)
+    truth = RobotModel.load(args.truth)
+    joints = parse_joint_list_deg(args.joints, truth)
+    world = SimWorld(truth, setup.rig, seed=args.seed)
+    world.command(joints)
+    picture = simulated_picture(world, noise=not args.no_noise)
+    if picture.dtype != np.uint8:
+        picture = np.clip(np.rint(picture), 0, 255).astype(np.uint8)
+    if not cv2.imwrite(str(args.out), picture):
+        raise CommandError(f"cannot write {args.out}; use a .png path in a folder that exists")
+    seen = [light for light in world.project_lights() if light.in_view]
+    print(f"wrote {args.out}: {setup.camera} camera, {len(seen)} light(s) in view: "
+          + ", ".join(f"{light.target_id} ({light.x_px:.2f}, {light.y_px:.2f})" for light in seen))
+    return 0
+
+
+def register(commands: Any) -> None:
+    plan = commands.add_parser("plan", help="print the calibration sequence without moving")
+    plan.add_argument("--robot", help="nominal robot model file (default: the RM-101)")
+    plan.add_argument("--rig", help="rig file (camera, mount, references)")
+    plan.add_argument("--camera", choices=sorted(RIGS), help="camera preset (and default rig)")
+    plan.add_argument("--json", metavar="OUT", help="write the plan as JSON")
+    plan.set_defaults(handler=command_plan)
+
+    calibrate = commands.add_parser("calibrate", help="run a calibration and solve it")
+    calibrate.add_argument("--sim", action="store_true", help="use the simulated rig")
+    calibrate.add_argument("--truth", help="robot model file of the simulated arm's true "
+                                           "geometry")
+    calibrate.add_argument("--robot", help="nominal robot model file (default: the RM-101)")
+    calibrate.add_argument("--rig", help="rig file")
+    calibrate.add_argument("--camera", choices=sorted(RIGS), help="camera preset")
+    calibrate.add_argument("--method", default="thesis", choices=["thesis"],
+                           help="solver (default: thesis)")
+    calibrate.add_argument("--seed", type=int, default=0, help="simulation seed")
+    calibrate.add_argument("--backlash-deg", type=float, default=0.0,
+                           help="simulated gear backlash per joint, deg")
+    calibrate.add_argument("--steps-per-deg", type=float, default=None,
+                           help="simulated stepper resolution, steps per deg")
+    calibrate.add_argument("--session", help="session folder (default: a new dated folder)")
+    calibrate.add_argument("--resume", action="store_true",
+                           help="continue the session from its next unfinished picture")
+    calibrate.add_argument("--json", required=True, metavar="RESULT",
+                           help="result file (armcal.result/1)")
+    calibrate.set_defaults(handler=command_calibrate)
+
+    solve = commands.add_parser("solve", help="solve a recorded session again")
+    solve.add_argument("session", help="session folder")
+    solve.add_argument("--method", default="thesis", help="solver (default: thesis)")
+    solve.add_argument("--json", required=True, metavar="RESULT", help="result file")
+    solve.set_defaults(handler=command_solve)
+
+    render = commands.add_parser("render", help="one simulated picture of the true arm")
+    render.add_argument("--truth", required=True, help="robot model file of the true arm")
+    render.add_argument("--joints", required=True, help="joint angles, deg, e.g. 0,0,0,0,0")
+    render.add_argument("--camera", choices=sorted(RIGS), default=None, help="camera preset")
+    render.add_argument("--rig", help="rig file")
+    render.add_argument("--seed", type=int, default=0, help="noise seed")
+    render.add_argument("--no-noise", action="store_true", help="the noise-free picture")
+    render.add_argument("--out", required=True, help="PNG file to write")
+    render.set_defaults(handler=command_render)

@@ -1,0 +1,300 @@
+"""Runs a plan's pictures on a robot and a camera, recording every observation in a session.
+
+- Joint limits are checked before every move (the robot's own and the model's).
+- Every picture averages the step's frames; spots are detected, averaged and associated with
+  the lights the step expects; the camera is re-aimed when the lights are off (centring).
+- A picture with no light is retaken once, then the step fails with the reason.
+- Pause, resume and abort are honoured between pictures; on any failure or abort the robot is
+  told to stop, the session keeps what was measured, and `resume` continues from the next
+  unfinished picture.
+- Progress is reported through a plain callback (the GUI bridges it to Qt signals).
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any, Final
+
+import numpy as np
+
+from armcal.centring import Centring
+from armcal.detection import AveragedSpot, associate, average_detections, detect_spots
+from armcal.device_interfaces import Camera, MoveState, Robot
+from armcal.observation import Observation, TargetMeasurement
+from armcal.plan import Plan, Step
+from armcal.rig import Rig
+from armcal.robot import RobotModel
+from armcal.session import Session
+from armcal.transforms import FloatArray
+
+MOVE_TIMEOUT_S: Final = 60.0
+GRAB_TIMEOUT_S: Final = 5.0
+ASSOCIATION_GATE_PX: Final = 12.0
+
+
+@dataclass(frozen=True)
+class RunEvent:
+    """One thing that happened during a run. kind: run_started, step_started, picture,
+    retake, step_finished, step_failed, paused, resumed, aborted, run_finished, run_failed."""
+
+    kind: str
+    step_id: str = ""
+    message: str = ""
+    done: int = 0
+    total: int = 0
+    data: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class RunResult:
+    ok: bool
+    reason: str
+    observations: dict[str, Observation]
+    failed_step: str = ""
+    aborted: bool = False
+
+
+class RunControl:
+    """Pause, resume and abort from another thread (the GUI's buttons)."""
+
+    def __init__(self) -> None:
+        self._running = threading.Event()
+        self._running.set()
+        self._abort = threading.Event()
+
+    def pause(self) -> None:
+        self._running.clear()
+
+    def resume(self) -> None:
+        self._running.set()
+
+    def abort(self) -> None:
+        self._abort.set()
+        self._running.set()
+
+    @property
+    def paused(self) -> bool:
+        return not self._running.is_set()
+
+    @property
+    def aborted(self) -> bool:
+        return self._abort.is_set()
+
+    def wait_while_paused(self) -> None:
+        self._running.wait()
+
+
+class StepFailedError(Exception):
+    """Ends the run at a step, with a reason the user can act on."""
+
+
+def associate_with_offset(spots: list[AveragedSpot], expected: Mapping[str, FloatArray],
+                          gate_px: float = ASSOCIATION_GATE_PX) -> dict[str, AveragedSpot]:
+    """Spots to light ids when the whole pattern may be shifted (the arm is not where the
+    nominal model says): try each spot-to-light pairing as the shift, keep the one that
+    matches most lights, then the smallest shift."""
+    best: tuple[int, float, dict[str, AveragedSpot]] = (0, math.inf, {})
+    for spot in spots:
+        for centre in expected.values():
+            shift = np.array([spot.x, spot.y]) - centre
+            moved = {key: (float(v[0] + shift[0]), float(v[1] + shift[1]))
+                     for key, v in expected.items()}
+            association = associate(spots, moved, gate_px=gate_px)
+            matched = association.by_id()
+            size = float(np.hypot(*shift))
+            if (len(matched), -size) > (best[0], -best[1]):
+                best = (len(matched), size, matched)
+    return best[2]
+
+
+class Runner:
+    def __init__(
+        self,
+        plan: Plan,
+        robot: Robot,
+        camera: Camera,
+        session: Session,
+        *,
+        nominal: RobotModel,
+        rig: Rig,
+        on_event: Callable[[RunEvent], None] | None = None,
+        control: RunControl | None = None,
+        move_timeout_s: float = MOVE_TIMEOUT_S,
+        grab_timeout_s: float = GRAB_TIMEOUT_S,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.plan = plan
+        self.robot = robot
+        self.camera = camera
+        self.session = session
+        self.nominal = nominal
+        self.rig = rig
+        self.on_event = on_event or (lambda event: None)
+        self.control = control or RunControl()
+        self.move_timeout_s = move_timeout_s
+        self.grab_timeout_s = grab_timeout_s
+        self.clock = clock
+        self.centring = Centring(nominal, rig, plan)
+
+    def _emit(self, kind: str, step_id: str = "", message: str = "", **data: Any) -> None:
+        total = len(self.plan.captures())
+        done = len(self._observations)
+        self.on_event(RunEvent(kind, step_id, message, done, total, data))
+
+    def run(self) -> RunResult:
+        """Take every picture not yet in the session. Always leaves the robot stopped when it
+        fails or is aborted."""
+        self._observations = dict(self.session.observations())
+        self._relearn_corrections()
+        self.session.set_status("running")
+        self._emit("run_started", message=f"{len(self._observations)} picture(s) already taken")
+        step_id = ""
+        try:
+            self._connect()
+            for step in self.plan.captures():
+                if step.id in self._observations:
+                    continue
+                step_id = step.id
+                self._pause_point(step)
+                self._take(step)
+        except StepFailedError as failure:
+            return self._fail(step_id, str(failure))
+        except _AbortedError:
+            self._stop_robot()
+            self.session.log_event("aborted", step_id, "aborted by the user")
+            self.session.set_status("failed", f"aborted by the user at {step_id}")
+            self._emit("aborted", step_id, "aborted by the user; the session can be resumed")
+            return RunResult(False, "aborted by the user", dict(self._observations), step_id,
+                             aborted=True)
+        except Exception as error:  # a driver bug must still leave the arm stopped
+            return self._fail(step_id, f"unexpected {type(error).__name__}: {error}")
+        self.session.set_status("finished")
+        self._emit("run_finished", message="all pictures taken")
+        return RunResult(True, "", dict(self._observations))
+
+    def _fail(self, step_id: str, reason: str) -> RunResult:
+        self._stop_robot()
+        self.session.log_event("step_failed", step_id, reason)
+        self.session.set_status("failed", reason)
+        self._emit("step_failed", step_id, reason)
+        self._emit("run_failed", step_id, reason)
+        return RunResult(False, reason, dict(self._observations), step_id)
+
+    def _stop_robot(self) -> None:
+        try:
+            self.robot.stop()
+        except Exception as error:  # still report the original failure
+            self.session.log_event("stop_failed", reason=f"{type(error).__name__}: {error}")
+
+    def _relearn_corrections(self) -> None:
+        """On resume, the aim corrections of finished pictures are learnt again from them."""
+        for step in self.plan.captures():
+            observation = self._observations.get(step.id)
+            if observation is not None:
+                self.centring.judge(step, observation.joints, observation, attempt=1)
+
+    def _connect(self) -> None:
+        for device, what in ((self.robot, "robot"), (self.camera, "camera")):
+            result = device.connect()
+            if not result.ok:
+                raise StepFailedError(f"cannot connect the {what} ({device.name}): {result.reason}")
+
+    def _pause_point(self, step: Step) -> None:
+        if self.control.aborted:
+            raise _AbortedError
+        if self.control.paused:
+            self.session.log_event("paused", step.id)
+            self._emit("paused", step.id, "paused; the robot is standing still")
+            self.control.wait_while_paused()
+            if self.control.aborted:
+                raise _AbortedError
+            self.session.log_event("resume", step.id)
+            self._emit("resumed", step.id)
+
+    def _take(self, step: Step) -> None:
+        self.session.log_event("step_started", step.id)
+        self._emit("step_started", step.id, step.explanation)
+        joints = self.centring.joints_for(step)
+        attempt, empty_pictures = 1, 0
+        while True:
+            self._move(step, joints)
+            observation = self._picture(step, joints)
+            if not observation.targets:
+                empty_pictures += 1
+                if empty_pictures == 1:
+                    self._emit("retake", step.id, "no light in the picture; taking it again")
+                    continue
+            verdict = self.centring.judge(step, joints, observation, attempt)
+            if verdict.accept:
+                break
+            if verdict.joints_rad is None:
+                raise StepFailedError(verdict.reason)
+            self._emit("retake", step.id, "re-aiming the camera at the lights")
+            joints, attempt = verdict.joints_rad, attempt + 1
+        self.session.append(observation)
+        self._observations[step.id] = observation
+        self.session.log_event("step_finished", step.id)
+        self._emit("step_finished", step.id, f"{len(observation.targets)} light(s) measured")
+
+    def _move(self, step: Step, joints: FloatArray) -> None:
+        problems = self.nominal.limit_violations(joints)
+        limits = self.robot.joint_limits_rad()
+        for index, (value, (low, high)) in enumerate(zip(joints, limits, strict=True)):
+            if not low <= value <= high:
+                problems.append(f"joint {index + 1} at {math.degrees(value):.2f} deg is outside "
+                                f"the robot's limits [{math.degrees(low):.1f}, "
+                                f"{math.degrees(high):.1f}] deg")
+        if problems:
+            raise StepFailedError(f"{step.id}: refusing to move: {'; '.join(problems)}")
+        status = self.robot.move_to(joints)
+        state = status.wait(self.move_timeout_s)
+        if state is not MoveState.DONE:
+            raise StepFailedError(f"{step.id}: the move failed ({state.value}): {status.reason}")
+
+    def _picture(self, step: Step, commanded: FloatArray) -> Observation:
+        reading = self.robot.read_joints()
+        if not reading.ok or reading.joints_rad is None:
+            raise StepFailedError(f"{step.id}: cannot read the joints: {reading.reason}")
+        detections, images = [], []
+        for frame_index in range(step.frames):
+            if self.control.aborted:
+                raise _AbortedError
+            frame = self.camera.grab(self.grab_timeout_s)
+            if not frame.ok or frame.image is None:
+                frame = self.camera.grab(self.grab_timeout_s)  # one retry for a lost frame
+                if not frame.ok or frame.image is None:
+                    raise StepFailedError(f"{step.id}: no picture from the camera: {frame.reason}")
+            images.append(self.session.save_image(step.id, frame_index, frame.image))
+            detections.append(detect_spots(frame.image))
+        averaged = average_detections(detections)
+        expected = self.centring.expected_pixels(step)
+        matched = associate_with_offset(list(averaged.targets), expected)
+        targets = {
+            target_id: TargetMeasurement(spot.x, spot.y, _finite(spot.std_x),
+                                         _finite(spot.std_y), spot.n_frames)
+            for target_id, spot in matched.items()
+        }
+        settings = self.camera.settings()
+        self._emit("picture", step.id, f"{len(targets)} of {len(step.targets)} light(s) seen",
+                   detections=averaged, expected=expected, matched=matched)
+        return Observation(
+            step_id=step.id,
+            joints_rad=tuple(float(v) for v in reading.joints_rad),
+            commanded_rad=tuple(float(v) for v in commanded),
+            targets=targets,
+            timestamp_s=self.clock(),
+            images=tuple(images),
+            camera_settings={"exposure_ms": settings.exposure_ms, "gain_db": settings.gain_db},
+        )
+
+
+def _finite(value: float) -> float:
+    return float(value) if math.isfinite(value) else 0.0
+
+
+class _AbortedError(Exception):
+    pass
