@@ -351,6 +351,12 @@ class ThesisSolver:
         return [axis for axis in ("body", "shoulder", "elbow", "wrist")
                 if any(s.axis == axis and s.kind == "solve_axis" for s in self.plan.steps)]
 
+    def solve_axis(self, axis: str, model: RobotModel) -> AxisSolution:
+        """One axis's equations with every other axis held as it is in `model` (the thesis's
+        single-axis procedure; `solve` runs it for every axis from the base out)."""
+        self._last_roll = getattr(self, "_last_roll", {})
+        return self._solve_axis(axis, model)
+
     def _solve_axis(self, axis: str, model: RobotModel) -> AxisSolution:
         """One axis with every other axis held at its current estimate in `model`."""
         held = self._with(model, axis, 0.0, 0.0)
