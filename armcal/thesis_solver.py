@@ -243,6 +243,7 @@ class ThesisSolver:
         self.plan = plan
         self.geometry = _Geometry(rig, observations)
         self.mount = rig.mount
+        self._last_roll: dict[str, float] = {}
 
     def _with(self, model: RobotModel, axis: str, twist: float, skew: float) -> RobotModel:
         twist_name, skew_name = _parameter_names(model, axis)
@@ -354,7 +355,6 @@ class ThesisSolver:
     def solve_axis(self, axis: str, model: RobotModel) -> AxisSolution:
         """One axis's equations with every other axis held as it is in `model` (the thesis's
         single-axis procedure; `solve` runs it for every axis from the base out)."""
-        self._last_roll = getattr(self, "_last_roll", {})
         return self._solve_axis(axis, model)
 
     def _solve_axis(self, axis: str, model: RobotModel) -> AxisSolution:
@@ -379,7 +379,7 @@ class ThesisSolver:
         because an outboard misalignment moves the camera during the inboard axis's
         pictures (a block Gauss-Seidel over the axes, until no estimate changes)."""
         start = time.perf_counter()
-        self._last_roll: dict[str, float] = {}
+        self._last_roll = {}
         model = self.nominal
         axes: dict[str, AxisSolution] = {}
         self.sweeps = 0
