@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from armcal.errors import InputError
-from armcal.transforms import FloatArray, rot_x, rot_y, rot_z, trans_vec
+from armcal.transforms import FloatArray
 
 CAMERA_FORMAT: Final = "armcal.camera/1"
 
@@ -93,11 +93,9 @@ class CameraModel:
         """
         points = np.atleast_2d(np.asarray(points_camera_mm, dtype=float))
         depth = points[:, 2]
-        in_front = depth > 1e-9
-        with np.errstate(divide="ignore", invalid="ignore"):
-            x = np.where(in_front, points[:, 0] / depth, np.nan)
-            y = np.where(in_front, points[:, 1] / depth, np.nan)
-        x_d, y_d = _distort(x, y, self.intrinsics.distortion)
+        inverse_depth = 1.0 / np.where(depth > 1e-9, depth, np.nan)
+        x_d, y_d = _distort(points[:, 0] * inverse_depth, points[:, 1] * inverse_depth,
+                            self.intrinsics.distortion)
         k = self.intrinsics
         return np.column_stack([k.fx * x_d + k.cx, k.fy * y_d + k.cy])
 
@@ -181,8 +179,12 @@ def _distort(
 ) -> tuple[FloatArray, FloatArray]:
     """OpenCV's radial-tangential model on normalised coordinates."""
     k1, k2, p1, p2, k3 = coefficients
+    if not (k1 or k2 or p1 or p2 or k3):
+        return x, y
     r2 = x * x + y * y
-    radial = 1.0 + k1 * r2 + k2 * r2 * r2 + k3 * r2 * r2 * r2
+    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    if not (p1 or p2):
+        return x * radial, y * radial
     x_d = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
     y_d = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
     return x_d, y_d
@@ -208,7 +210,17 @@ class CameraMount:
 
     @cached_property
     def _matrix(self) -> FloatArray:
-        matrix = trans_vec(self.offset_mm) @ rot_z(self.roll) @ rot_x(self.pitch) @ rot_y(self.yaw)
+        # Rot(z, roll) Rot(x, pitch) Rot(y, yaw) multiplied out: solvers build many mounts.
+        cr, sr = math.cos(self.roll), math.sin(self.roll)
+        cp, sp = math.cos(self.pitch), math.sin(self.pitch)
+        cy, sy = math.cos(self.yaw), math.sin(self.yaw)
+        x, y, z = self.offset_mm
+        matrix = np.array((
+            (cr * cy - sr * sp * sy, -sr * cp, cr * sy + sr * sp * cy, x),
+            (sr * cy + cr * sp * sy, cr * cp, sr * sy - cr * sp * cy, y),
+            (-cp * sy, sp, cp * cy, z),
+            (0.0, 0.0, 0.0, 1.0),
+        ))
         matrix.setflags(write=False)
         return matrix
 

@@ -44,7 +44,8 @@ RELAXATION: Final = 0.9  # under-relaxation of the Gauss-Seidel updates
 MAX_ITERATIONS: Final = 50
 TOLERANCE_RAD: Final = 1e-9
 MAX_SWEEPS: Final = 10
-SWEEP_TOLERANCE_RAD: Final = 1e-8
+SWEEP_TOLERANCE_RAD: Final = 5e-7  # 3e-5 deg, far below any accuracy claimed
+FIRST_SWEEP_TOLERANCE_RAD: Final = 1e-6
 SHOULDER_SKEW_REASON: Final = (
     "not observable with vertical references: a shoulder skew is indistinguishable from an "
     "offset of the body joint variable")
@@ -95,6 +96,7 @@ class _Geometry:
         self.taped = {t.id: t.position for t in rig.targets}
         self._rays: dict[tuple[str, str], FloatArray] = {}
         self._roll_guess: dict[str, float] = {}
+        self._roll_slope: dict[str, float] = {}
         self._cached_model: RobotModel | None = None
         self._cached_tools: dict[str, FloatArray] = {}
 
@@ -193,7 +195,16 @@ class _Geometry:
                       for (picture, ids), seen in zip(pictures, seen_angles, strict=True)]
             return float(np.mean(errors))
 
-        roll = _root(angle_error, self._roll_guess.get(step_id, mount.roll))
+        # The line's angle follows the roll almost one to one: chord steps with a slope taken
+        # once per picture converge in one or two evaluations from the previous roll.
+        roll = self._roll_guess.get(step_id, mount.roll)
+        if step_id not in self._roll_slope:
+            self._roll_slope[step_id] = _slope(angle_error, roll)
+        for _ in range(20):
+            step = angle_error(roll) / self._roll_slope[step_id]
+            roll -= step
+            if abs(step) < 1e-11:
+                break
         self._roll_guess[step_id] = roll
         return self.solve_pitch_yaw(model, replace(mount, roll=roll), step_id, py_id)
 
@@ -225,12 +236,13 @@ def _slope(function: Callable[[float], float], value: float, step_rad: float = 1
     return slope
 
 
-def _relaxed_step(function: Callable[[float], float], value: float, slope: float) -> float:
-    """value - RELAXATION f(value) / slope."""
+def _relaxed_step(function: Callable[[float], float], value: float,
+                  slope: float) -> tuple[float, float]:
+    """(value - RELAXATION f(value) / slope, f(value))."""
     here = function(value)
     if not math.isfinite(here):
         raise ArithmeticError("the equation gave a non-finite residual")
-    return value - RELAXATION * here / slope
+    return value - RELAXATION * here / slope, here
 
 
 class ThesisSolver:
@@ -244,6 +256,7 @@ class ThesisSolver:
         self.geometry = _Geometry(rig, observations)
         self.mount = rig.mount
         self._last_roll: dict[str, float] = {}
+        self._slopes: dict[str, tuple[float, float]] = {}
 
     def _with(self, model: RobotModel, axis: str, twist: float, skew: float) -> RobotModel:
         twist_name, skew_name = _parameter_names(model, axis)
@@ -312,41 +325,43 @@ class ThesisSolver:
 
     def _gauss_seidel(self, axis: str, model: RobotModel,
                       twist_equation: Callable[[RobotModel], float],
-                      skew_equation: Callable[[RobotModel], float] | None) -> AxisSolution:
-        twist, skew = 0.0, 0.0
+                      skew_equation: Callable[[RobotModel], float] | None,
+                      start: tuple[float, float] = (0.0, 0.0),
+                      tolerance_rad: float = TOLERANCE_RAD) -> AxisSolution:
+        twist, skew = start
         history: list[tuple[float, float]] = []
         change = math.inf
-        twist_slope = _slope(partial(self._residual_for_twist, twist_equation, model, axis, 0.0),
-                             0.0)
-        skew_slope = 1.0
-        if skew_equation is not None:
-            skew_slope = _slope(partial(self._residual_for_skew, skew_equation, model, axis, 0.0),
-                                0.0)
+        if axis not in self._slopes:  # the chord slopes, once per axis
+            twist_slope = _slope(
+                partial(self._residual_for_twist, twist_equation, model, axis, skew), twist)
+            skew_slope = 1.0
+            if skew_equation is not None:
+                skew_slope = _slope(
+                    partial(self._residual_for_skew, skew_equation, model, axis, twist), skew)
+            self._slopes[axis] = (twist_slope, skew_slope)
+        twist_slope, skew_slope = self._slopes[axis]
         for _ in range(MAX_ITERATIONS):
             # One under-relaxed chord step per equation per sweep, each equation solved for its
             # own unknown with the latest value of the other (Gauss-Seidel).
-            new_twist = _relaxed_step(
+            new_twist, twist_residual = _relaxed_step(
                 partial(self._residual_for_twist, twist_equation, model, axis, skew), twist,
                 twist_slope)
-            new_skew = skew
+            new_skew, skew_residual = skew, 0.0
             if skew_equation is not None:
-                new_skew = _relaxed_step(
+                new_skew, skew_residual = _relaxed_step(
                     partial(self._residual_for_skew, skew_equation, model, axis, new_twist), skew,
                     skew_slope)
             change = max(abs(new_twist - twist), abs(new_skew - skew))
             twist, skew = new_twist, new_skew
             history.append((twist, skew))
-            if change < TOLERANCE_RAD:
+            if change < tolerance_rad:
                 break
-        solved = self._with(model, axis, twist, skew)
-        residuals = [twist_equation(solved)]
-        if skew_equation is not None:
-            residuals.append(skew_equation(solved))
-        converged = change < TOLERANCE_RAD
+        residuals = [twist_residual] + ([skew_residual] if skew_equation is not None else [])
+        converged = change < tolerance_rad
         return AxisSolution(
             axis, twist, skew if skew_equation is not None else None, len(history), converged,
             "" if converged else f"Gauss-Seidel did not converge in {MAX_ITERATIONS} iterations "
-            "(last change {change:.2e} rad)", tuple(history), tuple(residuals))
+            f"(last change {change:.2e} rad)", tuple(history), tuple(residuals))
 
     def _axes_in_plan(self) -> list[str]:
         return [axis for axis in ("body", "shoulder", "elbow", "wrist")
@@ -357,22 +372,27 @@ class ThesisSolver:
         single-axis procedure; `solve` runs it for every axis from the base out)."""
         return self._solve_axis(axis, model)
 
-    def _solve_axis(self, axis: str, model: RobotModel) -> AxisSolution:
-        """One axis with every other axis held at its current estimate in `model`."""
+    def _solve_axis(self, axis: str, model: RobotModel,
+                    tolerance_rad: float = TOLERANCE_RAD) -> AxisSolution:
+        """One axis with every other axis held at its current estimate in `model`, starting
+        from this axis's estimate in `model`."""
+        twist_name, skew_name = _parameter_names(model, axis)
+        start = (model.parameter(twist_name) - self.nominal.parameter(twist_name),
+                 model.parameter(skew_name) - self.nominal.parameter(skew_name))
         held = self._with(model, axis, 0.0, 0.0)
         if axis == "body":
             solution = self._gauss_seidel(
                 "body", held, lambda m: self._body_residual(m, "twist"),
-                lambda m: self._body_residual(m, "skew"))
-            with_body = self._with(held, "body", solution.twist_rad or 0.0,
-                                   solution.skew_rad or 0.0)
-            self._body_residual(with_body, "twist")
+                lambda m: self._body_residual(m, "skew"), start, tolerance_rad)
+            # The roll of the last evaluation, at the converged misalignment: the camera's
+            # roll for the horizontal axes, which face the same reference.
             self.mount = replace(self.mount, roll=self._last_roll["twist"])
             return solution
         has_skew = any(s.id == f"{axis}.skew.py" for s in self.plan.steps)
         return self._gauss_seidel(
             axis, held, self._horizontal_equation(axis, "twist"),
-            self._horizontal_equation(axis, "skew") if has_skew else None)
+            self._horizontal_equation(axis, "skew") if has_skew else None,
+            (start[0], start[1] if has_skew else 0.0), tolerance_rad)
 
     def solve(self) -> ThesisResult:
         """Base out, as the thesis does; then further sweeps with the outboard axes found,
@@ -384,10 +404,11 @@ class ThesisSolver:
         axes: dict[str, AxisSolution] = {}
         self.sweeps = 0
         try:
+            tolerance = FIRST_SWEEP_TOLERANCE_RAD
             for self.sweeps in range(1, MAX_SWEEPS + 1):
                 change = 0.0
                 for axis in self._axes_in_plan():
-                    solution = self._solve_axis(axis, model)
+                    solution = self._solve_axis(axis, model, tolerance)
                     previous = axes.get(axis)
                     if previous is not None:
                         change = max(change, abs((solution.twist_rad or 0.0)
@@ -400,6 +421,9 @@ class ThesisSolver:
                                        solution.skew_rad or 0.0)
                 if change < SWEEP_TOLERANCE_RAD:
                     break
+                # Each axis need only be solved a little more finely than the sweeps still
+                # move it.
+                tolerance = max(TOLERANCE_RAD, 0.05 * change)
         except (ArithmeticError, KeyError, ValueError) as error:
             return ThesisResult(False, f"the thesis solver failed: {error}", model, axes,
                                 self.mount.roll, time.perf_counter() - start,
