@@ -66,11 +66,16 @@ class Centring:
         joints = joints + self.group_corrections.get(group_of(step), 0.0)
         return joints + self.step_corrections.get(step.id, 0.0)
 
-    def expected_pixels(self, step: Step) -> dict[str, FloatArray]:
-        pose = forward(self.model, self.planned_joints(step)) @ self.rig.mount.transform()
-        points = np.array([self.taped[i] for i in step.targets])
+    def expected_pixels(self, step: Step, target_ids: tuple[str, ...] | None = None,
+                        joints_rad: FloatArray | None = None) -> dict[str, FloatArray]:
+        """Where the nominal model puts the lights (default: the step's) at the planned pose
+        (or at `joints_rad`)."""
+        ids = step.targets if target_ids is None else target_ids
+        joints = self.planned_joints(step) if joints_rad is None else joints_rad
+        pose = forward(self.model, joints) @ self.rig.mount.transform()
+        points = np.array([self.taped[i] for i in ids])
         pixels = self.rig.camera.project(world_to_camera(pose, points))
-        return dict(zip(step.targets, pixels, strict=True))
+        return dict(zip(ids, pixels, strict=True))
 
     def _correctors(self, step: Step, first_of_group: bool) -> tuple[int | None, int | None]:
         """(joint for horizontal offsets, joint for vertical offsets), None = leave as is."""
@@ -95,6 +100,24 @@ class Centring:
             jacobian[:, position] = (mean_pixel(moved) - here) / _STEP_RAD
         return jacobian
 
+    def recentre(self, step: Step, joints_used: FloatArray,
+                 labelled_px: dict[str, FloatArray]) -> FloatArray:
+        """Turn the correcting joints so that lights, labelled by a guess, come to where the
+        plan expects them: used to bring a line's hidden lights into view when the spots fit
+        the pattern in more than one way."""
+        expected = self.expected_pixels(step, tuple(labelled_px))
+        across, up = image_axes(self.model, self.rig, joints_used)
+        offset = np.mean([labelled_px[i] - expected[i] for i in labelled_px], axis=0)
+        horizontal, vertical = self._correctors(step, group_of(step) not in self.group_corrections)
+        columns = [j for j in (horizontal, vertical) if j is not None]
+        rows = [axis for axis, j in ((across, horizontal), (up, vertical)) if j is not None]
+        jacobian = self._image_jacobian(joints_used, list(labelled_px), columns)[rows, :]
+        delta = np.linalg.lstsq(jacobian, -offset[rows], rcond=None)[0]
+        corrected = joints_used.copy()
+        for joint, change in zip(columns, delta, strict=True):
+            corrected[joint] += change
+        return corrected
+
     def judge(self, step: Step, joints_used: FloatArray, observation: Observation,
               attempt: int) -> CentringVerdict:
         """Decide on the picture taken at `joints_used` for `step`."""
@@ -116,7 +139,8 @@ class Centring:
         limits = limits * TOLERANCE_FRACTION
         needs = [horizontal is not None and abs(offset[0]) > limits[0],
                  vertical is not None and abs(offset[1]) > limits[1]]
-        if not missing and not any(needs):
+        required = step.min_targets or len(step.targets)
+        if len(seen) >= required and not any(needs):
             if first_of_group:
                 self.group_corrections[group_of(step)] = joints_used - self.planned_joints(step)
             else:

@@ -61,6 +61,7 @@ class Step:
     equation: str = ""
     depends_on: tuple[str, ...] = ()
     role: str = ""  # what a picture is for: "vertical", "py", "first", "second"
+    min_targets: int = 0  # a picture with fewer of its lights is retaken; 0: all of them
 
 
 @dataclass(frozen=True)
@@ -257,7 +258,8 @@ class _PlanBuilder:
         self.steps: list[Step] = []
 
     def picture(self, step_id: str, joints: np.ndarray, ids: tuple[str, ...], *, axis: str,
-                role: str, reference: str, why_move: str, why_capture: str) -> str:
+                role: str, reference: str, why_move: str, why_capture: str,
+                min_targets: int = 0) -> str:
         _check_in_view(self.model, self.rig, joints, ids, step_id)
         limits = self.model.limit_violations(joints)
         if limits:
@@ -267,7 +269,7 @@ class _PlanBuilder:
                                joints_deg=tuple(float(v) for v in np.degrees(joints))))
         self.steps.append(Step(step_id, "capture", why_capture, axis=axis, targets=ids,
                                reference=reference, frames=self.options.frames_per_picture,
-                               depends_on=(move_id,), role=role))
+                               depends_on=(move_id,), role=role, min_targets=min_targets))
         return step_id
 
     def body(self) -> None:
@@ -301,14 +303,14 @@ class _PlanBuilder:
                          f"(Fig. 3-8); body {kind}s show as a vertical shift of the light.",
                 why_capture=f"Record the lights of line {reference} on one side of the view (the "
                             f"thesis recorded one, {middle}; each light seen twice adds an "
-                            "equation).")
+                            "equation).", min_targets=2)
             second = self.picture(
                 f"{prefix}.second", right, ids, axis="body", role="second",
                 reference=reference,
                 why_move=f"Turn the body the other way so line {reference} appears on the other "
                          "side of the view.",
                 why_capture="Record the same lights; each one's z in the base frame must equal "
-                            "that of the first picture (eq. 4-5).")
+                            "that of the first picture (eq. 4-5).", min_targets=2)
             self.steps.append(Step(
                 f"{prefix}.fit_vertical", "fit_vertical",
                 "Fit the line through the lights: its direction in the image is the vertical.",

@@ -21,7 +21,7 @@ from typing import Any, Final
 
 import numpy as np
 
-from armcal.centring import Centring
+from armcal.centring import MAX_ATTEMPTS, Centring, group_of
 from armcal.detection import AveragedSpot, associate, average_detections, detect_spots
 from armcal.device_interfaces import Camera, MoveState, Robot
 from armcal.observation import Observation, TargetMeasurement
@@ -34,6 +34,8 @@ from armcal.transforms import FloatArray
 MOVE_TIMEOUT_S: Final = 60.0
 GRAB_TIMEOUT_S: Final = 5.0
 ASSOCIATION_GATE_PX: Final = 12.0
+DEEP_INSIDE_FRACTION: Final = 0.2
+TRACKING_GATE_FRACTION: Final = 0.04  # of the picture's size, for lights tracked in a group
 
 
 @dataclass(frozen=True)
@@ -92,23 +94,84 @@ class StepFailedError(Exception):
     """Ends the run at a step, with a reason the user can act on."""
 
 
-def associate_with_offset(spots: list[AveragedSpot], expected: Mapping[str, FloatArray],
-                          gate_px: float = ASSOCIATION_GATE_PX) -> dict[str, AveragedSpot]:
-    """Spots to light ids when the whole pattern may be shifted (the arm is not where the
-    nominal model says): try each spot-to-light pairing as the shift, keep the one that
-    matches most lights, then the smallest shift."""
-    best: tuple[int, float, dict[str, AveragedSpot]] = (0, math.inf, {})
-    for spot in spots:
-        for centre in expected.values():
-            shift = np.array([spot.x, spot.y]) - centre
-            moved = {key: (float(v[0] + shift[0]), float(v[1] + shift[1]))
-                     for key, v in expected.items()}
-            association = associate(spots, moved, gate_px=gate_px)
-            matched = association.by_id()
-            size = float(np.hypot(*shift))
-            if (len(matched), -size) > (best[0], -best[1]):
-                best = (len(matched), size, matched)
-    return best[2]
+class LightLabeller:
+    """Which spot is which light.
+
+    Within a group of pictures (e.g. `shoulder.twist.*`) the arm moves by a known small amount,
+    so each light is predicted from where it was in the group's previous picture plus the
+    nominal model's change of its image: robust even when the nominal model is off by a light
+    spacing. The first picture of a group has no such reference: every shift of the nominal
+    pattern onto the spots is tried, and when two shifts explain the spots equally well the
+    picture is declared ambiguous (the runner then re-centres without labels and retakes).
+    """
+
+    def __init__(self, centring: Centring, rig: Rig) -> None:
+        self.centring = centring
+        self.rig = rig
+        intrinsics = rig.camera.intrinsics
+        self.size = (intrinsics.width_px, intrinsics.height_px)
+        self.tracking_gate_px = TRACKING_GATE_FRACTION * max(self.size)
+        self.references: dict[str, tuple[FloatArray, dict[str, FloatArray]]] = {}
+        self.by_line: dict[str, tuple[FloatArray, dict[str, FloatArray]]] = {}
+
+    def line(self, step: Step) -> tuple[str, ...]:
+        return tuple(t.id for t in self.rig.reference(step.reference).targets)
+
+    def label(self, step: Step, joints: FloatArray, spots: list[AveragedSpot]
+              ) -> tuple[dict[str, AveragedSpot], list[dict[str, AveragedSpot]]]:
+        """(labels, the equally good labellings when they are ambiguous, else [])."""
+        line = self.line(step)
+        now = self.centring.expected_pixels(step, line, joints)
+        # The group's previous picture, else the latest picture of the same line: the arm has
+        # moved little since, so the nominal model predicts the change of the image well.
+        reference = self.references.get(group_of(step)) or self.by_line.get(step.reference)
+        if reference is not None:
+            reference_joints, reference_pixels = reference
+            before = self.centring.expected_pixels(step, line, reference_joints)
+            offset = np.mean([reference_pixels[i] - before[i] for i in reference_pixels], axis=0)
+            predicted = {i: (reference_pixels[i] if i in reference_pixels else before[i] + offset)
+                         + now[i] - before[i] for i in line}
+            moved = {i: (float(p[0]), float(p[1])) for i, p in predicted.items()}
+            tracked = associate(spots, moved, gate_px=self.tracking_gate_px).by_id()
+            if len(tracked) == len(spots):
+                return tracked, []
+        # No reference, or the arm moved too far for tracking (e.g. into Fig. 4-4's pose).
+        return self._by_shift(spots, now)
+
+    def _by_shift(self, spots: list[AveragedSpot], expected: Mapping[str, FloatArray]
+                  ) -> tuple[dict[str, AveragedSpot], list[dict[str, AveragedSpot]]]:
+        width, height = self.size
+        margin_x, margin_y = DEEP_INSIDE_FRACTION * width, DEEP_INSIDE_FRACTION * height
+        candidates: list[tuple[tuple[int, int], float, dict[str, AveragedSpot]]] = []
+        for spot in spots:
+            for centre in expected.values():
+                shift = np.array([spot.x, spot.y]) - centre
+                moved = {key: (float(v[0] + shift[0]), float(v[1] + shift[1]))
+                         for key, v in expected.items()}
+                matched = associate(spots, moved, gate_px=ASSOCIATION_GATE_PX).by_id()
+                # A light predicted well inside the picture but not seen contradicts a shift.
+                unseen_inside = sum(
+                    1 for key, (x, y) in moved.items() if key not in matched
+                    and margin_x <= x < width - margin_x and margin_y <= y < height - margin_y)
+                candidates.append(((len(matched), -unseen_inside), float(np.hypot(*shift)),
+                                   matched))
+        if not candidates:
+            return {}, []
+        best_key = max(key for key, _, _ in candidates)
+        best = sorted((c for c in candidates if c[0] == best_key), key=lambda c: c[1])
+        distinct: dict[tuple[tuple[str, int], ...], dict[str, AveragedSpot]] = {}
+        for _, _, matched in best:
+            distinct.setdefault(tuple(sorted((k, id(v)) for k, v in matched.items())), matched)
+        if len(distinct) > 1 and len(spots) < len(expected):
+            return {}, list(distinct.values())
+        return best[0][2], []
+
+    def remember(self, step: Step, joints: FloatArray, labels: Mapping[str, AveragedSpot]) -> None:
+        if not labels:
+            return
+        entry = (joints.copy(), {i: np.array([s.x, s.y]) for i, s in labels.items()})
+        self.references[group_of(step)] = entry
+        self.by_line[step.reference] = entry
 
 
 class Runner:
@@ -139,6 +202,7 @@ class Runner:
         self.grab_timeout_s = grab_timeout_s
         self.clock = clock
         self.centring = Centring(nominal, rig, plan)
+        self.labeller = LightLabeller(self.centring, rig)
 
     def _emit(self, kind: str, step_id: str = "", message: str = "", **data: Any) -> None:
         total = len(self.plan.captures())
@@ -219,10 +283,25 @@ class Runner:
         self.session.log_event("step_started", step.id)
         self._emit("step_started", step.id, step.explanation)
         joints = self.centring.joints_for(step)
-        attempt, empty_pictures = 1, 0
+        attempt, empty_pictures, guesses_tried = 1, 0, 0
         while True:
             self._move(step, joints)
-            observation = self._picture(step, joints)
+            observation, labels, guesses = self._picture(step, joints)
+            if guesses:
+                # Part of the line is hidden and the spots fit the pattern more than one way:
+                # aim by one guess after the other until every light is in view.
+                if attempt >= MAX_ATTEMPTS:
+                    raise StepFailedError(
+                        f"{step.id}: cannot tell the lights apart at joints "
+                        f"{', '.join(f'{v:.2f}' for v in np.degrees(joints))} deg: "
+                        f"{len(guesses[0])} light(s) in view fit the line in "
+                        f"{len(guesses)} ways; check the rig and the nominal model")
+                guess = guesses[guesses_tried % len(guesses)]
+                guesses_tried += 1
+                self._emit("retake", step.id, "part of the line is hidden; aiming again")
+                pixels = {i: np.array([spot.x, spot.y]) for i, spot in guess.items()}
+                joints, attempt = self.centring.recentre(step, joints, pixels), attempt + 1
+                continue
             if not observation.targets:
                 empty_pictures += 1
                 if empty_pictures == 1:
@@ -230,6 +309,7 @@ class Runner:
                     continue
             verdict = self.centring.judge(step, joints, observation, attempt)
             if verdict.accept:
+                self.labeller.remember(step, joints, labels)
                 break
             if verdict.joints_rad is None:
                 raise StepFailedError(verdict.reason)
@@ -255,7 +335,11 @@ class Runner:
         if state is not MoveState.DONE:
             raise StepFailedError(f"{step.id}: the move failed ({state.value}): {status.reason}")
 
-    def _picture(self, step: Step, commanded: FloatArray) -> Observation:
+    def _picture(self, step: Step, commanded: FloatArray
+                 ) -> tuple[Observation, dict[str, AveragedSpot],
+                            list[dict[str, AveragedSpot]]]:
+        """The averaged, labelled picture; also every light's label and, when the labels are
+        ambiguous, the equally good labellings."""
         reading = self.robot.read_joints()
         if not reading.ok or reading.joints_rad is None:
             raise StepFailedError(f"{step.id}: cannot read the joints: {reading.reason}")
@@ -271,17 +355,16 @@ class Runner:
             images.append(self.session.save_image(step.id, frame_index, frame.image))
             detections.append(detect_spots(frame.image))
         averaged = average_detections(detections)
-        expected = self.centring.expected_pixels(step)
-        matched = associate_with_offset(list(averaged.targets), expected)
+        matched, guesses = self.labeller.label(step, commanded, list(averaged.targets))
         targets = {
             target_id: TargetMeasurement(spot.x, spot.y, _finite(spot.std_x),
                                          _finite(spot.std_y), spot.n_frames)
-            for target_id, spot in matched.items()
+            for target_id, spot in matched.items() if target_id in step.targets
         }
         settings = self.camera.settings()
         self._emit("picture", step.id, f"{len(targets)} of {len(step.targets)} light(s) seen",
-                   detections=averaged, expected=expected, matched=matched)
-        return Observation(
+                   detections=averaged, matched=matched)
+        observation = Observation(
             step_id=step.id,
             joints_rad=tuple(float(v) for v in reading.joints_rad),
             commanded_rad=tuple(float(v) for v in commanded),
@@ -290,6 +373,7 @@ class Runner:
             images=tuple(images),
             camera_settings={"exposure_ms": settings.exposure_ms, "gain_db": settings.gain_db},
         )
+        return observation, matched, guesses
 
 
 def _finite(value: float) -> float:

@@ -174,13 +174,14 @@ class _Geometry:
 
     def solve_roll_pitch_yaw(self, model: RobotModel, mount: CameraMount, step_id: str,
                              line_ids: list[str], py_id: str,
-                             more_pictures: tuple[str, ...] = ()) -> CameraMount:
+                             more_pictures: tuple[tuple[str, list[str]], ...] = ()
+                             ) -> CameraMount:
         """Vertical-line fit (roll) and PY together: the roll that makes the predicted line as
         steep in the image as the fitted one, with the PY light of `step_id` always put where
         it was seen. Other pictures that show at least three lights of the line add their line
         angle (the mean angle error is zeroed)."""
         pictures = [(step_id, self.seen(step_id, line_ids))]
-        pictures += [(other, self.seen(other, line_ids)) for other in more_pictures]
+        pictures += [(other, self.seen(other, ids)) for other, ids in more_pictures]
         pictures = [(picture, ids) for picture, ids in pictures
                     if len(ids) >= (2 if picture == step_id else 3)]
         seen_angles = [_line_angle(np.array([self.measured(picture, i) for i in ids]))
@@ -283,8 +284,9 @@ class ThesisSolver:
         py_light = self._targets(first_id)[len(self._targets(first_id)) // 2]
         if py_light not in self.geometry.observations[f"{prefix}.vertical"].targets:
             py_light = self.geometry.seen(f"{prefix}.vertical", line_ids)[0]
-        mount = self.geometry.solve_roll_pitch_yaw(model, self.mount, f"{prefix}.vertical",
-                                                   line_ids, py_light, (first_id, second_id))
+        mount = self.geometry.solve_roll_pitch_yaw(
+            model, self.mount, f"{prefix}.vertical", line_ids, py_light,
+            ((first_id, line_ids), (second_id, line_ids)))
         self._last_roll[kind] = mount.roll
         differences = [self.geometry.reconstruct(model, mount, first_id, light)[2]
                        - self.geometry.reconstruct(model, mount, second_id, light)[2]
@@ -488,7 +490,8 @@ def result_document(result: ThesisResult, nominal: RobotModel) -> dict[str, obje
         "misalignments": misalignments,
         "unobservable": result.unobservable,
         "parameters": parameters,
-        "residual_rms_px": result.residual_rms_px,
+        "residual_rms_px": (result.residual_rms_px if math.isfinite(result.residual_rms_px)
+                            else None),
         "images": result.images,
         "solver": {
             axis: {"iterations": s.iterations, "converged": s.converged, "reason": s.reason,

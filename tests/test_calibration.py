@@ -1,0 +1,203 @@
+"""The thesis procedure end to end on the simulated rig (issue: plan, runner, sessions, solver)."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from armcal.cli import main
+from armcal.commands.calibration import CENTROID_SIGMA_PX, RIGS, make_world
+from armcal.plan import PlanOptions, make_plan
+from armcal.rig import Rig
+from armcal.robot import RobotModel
+from armcal.runner import Runner
+from armcal.session import Session
+from armcal.simulation import SimWorld, acquire_synthetic, perturbed_rig
+from armcal.thesis_solver import ThesisSolver, result_document
+from devices.sim.camera import SimCamera
+from devices.sim.robot import SimRobot
+from tests.conftest import ROBOT_FILES
+
+AXES = {"body": ("base.twist", "base.skew"), "shoulder": ("link1.alpha", None),
+        "elbow": ("link2.alpha", "link2.gamma")}
+# The thesis's own accuracy for its camera; the hd preset must do ten times better.
+TOLERANCE_DEG = {"thesis": {"body": 0.1, "shoulder": 0.06, "elbow": 0.06},
+                 "hd": {"body": 0.01, "shoulder": 0.01, "elbow": 0.01}}
+# One frame's centroid repeatability of the detector on rendered pictures (x, y), px.
+PIXEL_SIGMA = {"thesis": (0.20, 0.32), "hd": (0.01, 0.01)}
+
+
+def random_truth(nominal: RobotModel, rng: np.random.Generator) -> RobotModel:
+    """Misalignments up to 1 deg, lengths up to 0.2 mm, joint offsets up to 0.1 deg."""
+    deltas = {name: math.radians(rng.uniform(-1, 1)) for name in
+              ("base.twist", "base.skew", "link1.alpha", "link2.alpha", "link2.gamma")}
+    for link in nominal.links:
+        deltas[f"{link.name}.r"] = rng.uniform(-0.2, 0.2)
+        deltas[f"{link.name}.l"] = rng.uniform(-0.2, 0.2)
+        deltas[f"{link.name}.theta_offset"] = math.radians(rng.uniform(-0.1, 0.1))
+    return nominal.with_parameter_deltas(deltas)
+
+
+def errors_deg(document: dict, truth: RobotModel, nominal: RobotModel) -> dict[str, float]:
+    errors = {}
+    for axis, names in AXES.items():
+        for kind, name in zip(("twist", "skew"), names, strict=True):
+            measured = document["misalignments"][axis][kind]
+            if name is None:
+                assert measured is None
+                continue
+            true = math.degrees(truth.parameter(name) - nominal.parameter(name))
+            errors[f"{axis}.{kind}"] = measured - true
+    return errors
+
+
+def check_errors(errors: dict[str, float], camera: str, what: str) -> None:
+    for key, error in errors.items():
+        limit = TOLERANCE_DEG[camera][key.split(".")[0]]
+        assert abs(error) <= limit, f"{what}: {key} off by {error:+.4f} deg (limit {limit})"
+
+
+@pytest.mark.parametrize("camera", ["thesis", "hd"])
+def test_solver_recovers_random_misalignments(camera: str) -> None:
+    """Many random truths through the fast picture path with the detector's measured noise."""
+    nominal = RobotModel.load(ROBOT_FILES["rm101"])
+    rig = Rig.load(RIGS[camera])
+    plan = make_plan(nominal, rig, PlanOptions(centroid_sigma_px=CENTROID_SIGMA_PX[camera]))
+    for seed in range(12):
+        rng = np.random.default_rng(1000 + seed)
+        truth = random_truth(nominal, rng)
+        world = SimWorld(truth, perturbed_rig(rig, rng), seed=seed)
+        observations = acquire_synthetic(world, plan, nominal, rig, PIXEL_SIGMA[camera])
+        result = ThesisSolver(nominal, rig, plan, observations).solve()
+        assert result.ok, result.reason
+        document = result_document(result, nominal)
+        check_errors(errors_deg(document, truth, nominal), camera, f"seed {seed}")
+        assert document["unobservable"]["shoulder.skew"].startswith("not observable")
+
+
+@pytest.mark.parametrize("camera", ["thesis", "hd"])
+def test_calibrate_command_end_to_end(camera: str, tmp_path: Path) -> None:
+    """Rendered pictures, the real detector, the runner and a session, through the CLI."""
+    nominal = RobotModel.load(ROBOT_FILES["rm101"])
+    truth = random_truth(nominal, np.random.default_rng(7 if camera == "thesis" else 8))
+    truth_file = tmp_path / "truth.json"
+    truth.save(truth_file)
+    result_file = tmp_path / "result.json"
+    code = main(["calibrate", "--sim", "--truth", str(truth_file), "--camera", camera,
+                 "--seed", "3", "--session", str(tmp_path / "session"),
+                 "--json", str(result_file)])
+    assert code == 0
+    document = json.loads(result_file.read_text())
+    assert document["format"] == "armcal.result/1" and document["method"] == "thesis"
+    assert set(document["misalignments"]) == {"body", "shoulder", "elbow"}
+    assert document["misalignments"]["shoulder"]["skew"] is None
+    assert "body joint" in document["unobservable"]["shoulder.skew"]
+    assert document["images"] == len(make_plan(nominal, Rig.load(RIGS[camera])).captures())
+    names = [p["name"] for p in document["parameters"]]
+    assert names == nominal.parameter_names()
+    check_errors(errors_deg(document, truth, nominal), camera, "end to end")
+    assert all(entry["converged"] for entry in document["solver"].values())
+
+
+def _session(folder: Path, nominal: RobotModel, rig: Rig, truth: RobotModel) -> Session:
+    plan = make_plan(nominal, rig)
+    return Session.create(folder, robot=nominal, rig=rig, plan=plan,
+                          options={"camera": "thesis", "seed": 5, "truth": truth.to_dict()})
+
+
+def _runner(session: Session, world: SimWorld) -> Runner:
+    return Runner(session.plan, SimRobot(world), SimCamera(world), session,
+                  nominal=session.robot, rig=session.rig)
+
+
+def _solve(session: Session) -> dict:
+    result = ThesisSolver(session.robot, session.rig, session.plan,
+                          session.observations()).solve()
+    assert result.ok, result.reason
+    return result_document(result, session.robot)["misalignments"]
+
+
+def test_killed_run_resumes_to_the_same_result(tmp_path: Path) -> None:
+    nominal = RobotModel.load(ROBOT_FILES["rm101"])
+    rig = Rig.load(RIGS["thesis"])
+    truth = random_truth(nominal, np.random.default_rng(11))
+
+    whole = _session(tmp_path / "whole", nominal, rig, truth)
+    assert _runner(whole, make_world(truth, rig, 5, {})).run().ok
+
+    broken = _session(tmp_path / "broken", nominal, rig, truth)
+    world = make_world(truth, rig, 5, {})
+    world.faults.disconnect_after_moves = int(np.random.default_rng(2).integers(5, 25))
+    first = _runner(broken, world).run()
+    assert not first.ok and "disconnected" in first.reason
+    done_before = set(Session.open(broken.folder).observations())
+    assert 0 < len(done_before) < len(broken.plan.captures())
+    images_before = {p.name: p.stat().st_mtime_ns for p in (broken.folder / "images").iterdir()}
+
+    resumed_session = Session.open(broken.folder)
+    second = _runner(resumed_session, make_world(truth, rig, 5, {})).run()
+    assert second.ok, second.reason
+    started_again = {e["step_id"] for e in resumed_session.events()
+                     if e.get("kind") == "step_started"}
+    retaken = [p.name for p in (broken.folder / "images").iterdir()
+               if p.name in images_before and p.stat().st_mtime_ns != images_before[p.name]]
+    assert not retaken and not any(name.endswith("_2.png") for name in images_before)
+    finished_twice = [step for step in done_before
+                      if sum(1 for e in resumed_session.events()
+                             if e.get("kind") == "step_finished" and e["step_id"] == step) > 1]
+    assert not finished_twice, f"retook {finished_twice}"
+    assert done_before <= started_again  # started once, before the crash
+    assert _solve(resumed_session) == _solve(whole)
+
+
+class SpyRobot(SimRobot):
+    stops = 0
+
+    def stop(self):  # type: ignore[no-untyped-def]
+        SpyRobot.stops += 1
+        return super().stop()
+
+
+def test_light_out_of_view_fails_the_step_and_stops_the_robot(tmp_path: Path) -> None:
+    nominal = RobotModel.load(ROBOT_FILES["rm101"])
+    rig = Rig.load(RIGS["thesis"])
+    truth = nominal.with_parameter_deltas({"link2.alpha": math.radians(25.0)})
+    session = _session(tmp_path / "s", nominal, rig, truth)
+    world = make_world(truth, rig, 5, {})
+    robot = SpyRobot(world)
+    outcome = Runner(session.plan, robot, SimCamera(world), session, nominal=nominal,
+                     rig=rig).run()
+    assert not outcome.ok
+    assert outcome.failed_step.startswith("elbow")
+    assert "light" in outcome.reason and "joints" in outcome.reason and " deg" in outcome.reason
+    assert any(target in outcome.reason for target in ("A1", "A2", "A3", "A4"))
+    assert SpyRobot.stops >= 1
+    kept = Session.open(session.folder)
+    assert kept.status == "failed" and outcome.reason in kept.status_reason
+    assert len(kept.observations()) == len(outcome.observations) > 0
+
+
+def test_plan_command_prints_and_writes(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "plan.json"
+    assert main(["plan", "--robot", str(ROBOT_FILES["rm101"]), "--rig", str(RIGS["thesis"]),
+                 "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "body.twist.vertical" in text and "shoulder skew is not observable" in text
+    document = json.loads(out.read_text())
+    assert document["format"] == "armcal.plan/1"
+    kinds = {step["kind"] for step in document["steps"]}
+    assert kinds == {"move", "capture", "fit_vertical", "solve_pitch_yaw", "solve_axis",
+                     "update_model"}
+    assert all(step["explanation"] for step in document["steps"])
+
+
+def test_calibrate_refuses_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["calibrate", "--sim", "--json", str(tmp_path / "r.json")]) == 2
+    assert "--truth" in capsys.readouterr().err
+    assert main(["calibrate", "--truth", "x.json", "--json", str(tmp_path / "r.json")]) == 2
+    assert "--sim" in capsys.readouterr().err
+    assert main(["solve", str(tmp_path / "nothing"), "--json", str(tmp_path / "r.json")]) == 2
