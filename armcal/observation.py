@@ -3,12 +3,16 @@ frame-averaged, associated target lights. Sessions store these; solvers consume 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from armcal.transforms import FloatArray
+
+if TYPE_CHECKING:
+    from armcal.detection import AveragedSpot
 
 
 @dataclass(frozen=True)
@@ -25,6 +29,15 @@ class TargetMeasurement:
     @property
     def pixel(self) -> FloatArray:
         return np.array([self.x_px, self.y_px])
+
+    @classmethod
+    def from_spot(cls, spot: AveragedSpot) -> TargetMeasurement:
+        """A frame-averaged detected spot (a repeatability unknown from one frame is 0)."""
+        return cls(spot.x, spot.y, _finite(spot.std_x), _finite(spot.std_y), spot.n_frames)
+
+
+def _finite(value: float) -> float:
+    return float(value) if math.isfinite(value) else 0.0
 
 
 @dataclass(frozen=True)

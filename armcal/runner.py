@@ -273,11 +273,8 @@ class Runner:
         averaged = average_detections(detections)
         expected = self.centring.expected_pixels(step)
         matched = associate_with_offset(list(averaged.targets), expected)
-        targets = {
-            target_id: TargetMeasurement(spot.x, spot.y, _finite(spot.std_x),
-                                         _finite(spot.std_y), spot.n_frames)
-            for target_id, spot in matched.items()
-        }
+        targets = {target_id: TargetMeasurement.from_spot(spot)
+                   for target_id, spot in matched.items()}
         settings = self.camera.settings()
         self._emit("picture", step.id, f"{len(targets)} of {len(step.targets)} light(s) seen",
                    detections=averaged, expected=expected, matched=matched)
@@ -290,10 +287,6 @@ class Runner:
             images=tuple(images),
             camera_settings={"exposure_ms": settings.exposure_ms, "gain_db": settings.gain_db},
         )
-
-
-def _finite(value: float) -> float:
-    return float(value) if math.isfinite(value) else 0.0
 
 
 class _AbortedError(Exception):

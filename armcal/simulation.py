@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import threading
 import zlib
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Final
 
@@ -27,6 +28,7 @@ from numpy.typing import ArrayLike
 
 from armcal.camera import CameraModel, CameraMount, world_to_camera
 from armcal.centring import Centring
+from armcal.detection import associate, average_detections, detect_spots
 from armcal.kinematics import forward
 from armcal.observation import Observation, TargetMeasurement
 from armcal.plan import Plan
@@ -37,6 +39,7 @@ from armcal.targets import Reference, Target
 from armcal.transforms import FloatArray
 
 REFERENCE_DISTANCE_MM: Final = 2500.0  # a light gives the nominal flux at this distance
+NAMING_GATE_PX: Final = 3.0  # a detected spot is a light's when this close to its true centre
 
 
 @dataclass(frozen=True)
@@ -213,6 +216,28 @@ def _perturb_reference(reference: Reference, rng: np.random.Generator) -> Refere
     return replace(reference, targets=tuple(moved))
 
 
+def rendered_observation(world: SimWorld, step_id: str, joints_rad: ArrayLike,
+                         target_ids: tuple[str, ...], frames: int = 1,
+                         gate_px: float = NAMING_GATE_PX) -> Observation:
+    """A picture step with rendered pictures: move, render `frames` pictures and measure them
+    with the runner's detector (detect_spots, average_detections). Each averaged spot is named
+    by the light whose true centre it lies on, as the thesis's operator told the lights apart
+    by looking at the plumb line; the runner instead names them from the nominal model's
+    expectation (associate_with_offset), which a pattern shifted by a whole light spacing can
+    fool. Lights not found are missing from the observation."""
+    world.command(joints_rad)
+    detections = [detect_spots(simulated_picture(world)) for _ in range(frames)]
+    averaged = average_detections(detections)
+    truth = {light.target_id: (light.x_px, light.y_px) for light in world.project_lights()
+             if light.target_id in target_ids and light.in_view}
+    named = associate(list(averaged.targets), truth, gate_px=gate_px).by_id()
+    return Observation(step_id, tuple(float(v) for v in world.readings()),
+                       {target_id: TargetMeasurement.from_spot(spot)
+                        for target_id, spot in named.items()},
+                       timestamp_s=world.time_s,
+                       commanded_rad=tuple(float(v) for v in np.asarray(joints_rad)))
+
+
 def synthetic_observation(world: SimWorld, step_id: str, joints_rad: ArrayLike,
                           target_ids: tuple[str, ...], pixel_sigma_px: tuple[float, float],
                           frames: int = 1) -> Observation:
@@ -236,19 +261,22 @@ def synthetic_observation(world: SimWorld, step_id: str, joints_rad: ArrayLike,
                        commanded_rad=tuple(float(v) for v in np.asarray(joints_rad)))
 
 
-def acquire_synthetic(world: SimWorld, plan: Plan, nominal: RobotModel, rig: Rig,
-                      pixel_sigma_px: tuple[float, float]) -> dict[str, Observation]:
-    """Every picture of the plan through `synthetic_observation`, aimed like the runner aims
-    (see armcal.centring). Raises AcquisitionError naming the step, light and pose when a
-    picture cannot be made."""
+# One picture step on the simulated rig: (world, step id, joints, lights, frames) -> observation.
+Observe = Callable[[SimWorld, str, ArrayLike, tuple[str, ...], int], Observation]
+
+
+def acquire(world: SimWorld, plan: Plan, nominal: RobotModel, rig: Rig,
+            observe: Observe) -> dict[str, Observation]:
+    """Every picture of the plan through `observe`, aimed like the runner aims (see
+    armcal.centring). Raises AcquisitionError naming the step, light and pose when a picture
+    cannot be made."""
     centring = Centring(nominal, rig, plan)
     observations: dict[str, Observation] = {}
     for step in plan.captures():
         joints = centring.joints_for(step)
         attempt = 1
         while True:
-            observation = synthetic_observation(world, step.id, joints, step.targets,
-                                                pixel_sigma_px, step.frames)
+            observation = observe(world, step.id, joints, step.targets, step.frames)
             verdict = centring.judge(step, joints, observation, attempt)
             if verdict.accept:
                 observations[step.id] = observation
@@ -257,6 +285,22 @@ def acquire_synthetic(world: SimWorld, plan: Plan, nominal: RobotModel, rig: Rig
                 raise AcquisitionError(verdict.reason)
             joints, attempt = verdict.joints_rad, attempt + 1
     return observations
+
+
+def acquire_synthetic(world: SimWorld, plan: Plan, nominal: RobotModel, rig: Rig,
+                      pixel_sigma_px: tuple[float, float]) -> dict[str, Observation]:
+    """Every picture of the plan through `synthetic_observation` (see `acquire`)."""
+    def observe(world: SimWorld, step_id: str, joints: ArrayLike, target_ids: tuple[str, ...],
+                frames: int) -> Observation:
+        return synthetic_observation(world, step_id, joints, target_ids, pixel_sigma_px, frames)
+
+    return acquire(world, plan, nominal, rig, observe)
+
+
+def acquire_rendered(world: SimWorld, plan: Plan, nominal: RobotModel,
+                     rig: Rig) -> dict[str, Observation]:
+    """Every picture of the plan through `rendered_observation` (see `acquire`)."""
+    return acquire(world, plan, nominal, rig, rendered_observation)
 
 
 class AcquisitionError(RuntimeError):
