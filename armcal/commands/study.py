@@ -1,0 +1,84 @@
+"""Studies on the simulated rig: `armcal study shims` repeats the thesis's shim test."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Any
+
+from armcal.cli import CommandError, write_json
+from armcal.commands.calibration import load_setup, plan_for
+from armcal.studies import DEFAULT_PAIRS, StudyOptions, plot_shim_study, run_shim_study
+
+
+def _pairs(text: str) -> tuple[int, ...]:
+    try:
+        pairs = tuple(int(part) for part in text.split(",") if part.strip())
+    except ValueError:
+        raise CommandError(f"--pairs wants whole numbers separated by commas, got {text!r}"
+                           ) from None
+    if not pairs:
+        raise CommandError("--pairs needs at least one number of shim pairs")
+    return pairs
+
+
+def _progress(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
+
+
+def command_shims(args: argparse.Namespace) -> int:
+    if args.repeats < 1:
+        raise CommandError(f"--repeats must be at least 1, got {args.repeats}")
+    setup = load_setup(None, None, args.camera)
+    options = StudyOptions(camera=setup.camera, repeats=args.repeats, seed=args.seed,
+                           fast=args.fast, pairs=_pairs(args.pairs))
+    plan = plan_for(setup)
+    mode = "synthetic" if args.fast else "rendered"
+    print(f"shim study: {len(options.pairs)} tilts x {options.repeats} runs, {setup.camera} "
+          f"camera, {mode} pictures", file=sys.stderr)
+    document = run_shim_study(setup.nominal, setup.rig, plan, options, _progress)
+    write_json(args.json, document)
+    if args.plot:
+        for path in plot_shim_study(document, args.plot):
+            print(f"wrote {path}")
+    for group, summary in document["summary"].items():
+        if not summary["readings"]:
+            print(f"{group:<10} no reading")
+            continue
+        thesis = summary["thesis"]
+        low, high = summary["error_range_deg"]
+        repeatability = summary["repeatability_2sigma_deg"]
+        print(f"{group:<10} mean error {summary['mean_error_deg']:+.3f} deg (thesis "
+              f"{thesis['mean_error_deg']:+.3f}), errors {low:+.3f}..{high:+.3f} deg (thesis "
+              f"{thesis['error_range_deg'][0]:+.2f}..{thesis['error_range_deg'][1]:+.2f}), "
+              "repeatability "
+              + ("n/a" if repeatability is None else f"{repeatability:.3f}")
+              + f" deg 2-sigma (thesis {thesis['repeatability_2sigma_deg']:.2f})")
+    failed = document["failed_runs"]
+    print(f"{document['runs']} runs ({failed} failed) in {document['wall_time_s']:.0f} s; "
+          f"result written to {args.json}")
+    return 1 if failed == document["runs"] else 0
+
+
+def register(commands: Any) -> None:
+    study = commands.add_parser("study", help="experiments on the simulated rig")
+    kinds = study.add_subparsers(dest="study", required=True, metavar="STUDY")
+    shims = kinds.add_parser(
+        "shims", help="the thesis's test: known base tilts from shims, each measured by the "
+                      "body, shoulder and elbow procedures (chapter 5, Figs. 5-6, 5-7)")
+    shims.add_argument("--camera", default="thesis",
+                       help="camera preset and its rig: thesis or hd (default: thesis)")
+    shims.add_argument("--repeats", type=int, default=6,
+                       help="calibrations per tilt (default: 6, as the thesis)")
+    shims.add_argument("--seed", type=int, default=0, help="seed of every random draw")
+    shims.add_argument("--fast", action="store_true",
+                       help="skip rendering: each light's true centre plus the camera's measured "
+                            "centroid noise (thesis 0.20/0.32 px, hd 0.02 px)")
+    shims.add_argument("--pairs", default=",".join(str(p) for p in DEFAULT_PAIRS),
+                       help="shim pairs per tilt, negative under the other side "
+                            "(default: %(default)s, i.e. -3..+3 deg; write --pairs=-2,0,2 "
+                            "when the list starts with a minus)")
+    shims.add_argument("--json", required=True, metavar="OUT", help="result file")
+    shims.add_argument("--plot", metavar="PREFIX",
+                       help="write PREFIX-measured.png (Fig. 5-6) and PREFIX-error.png (5-7)")
+    shims.set_defaults(handler=command_shims)
