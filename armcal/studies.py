@@ -73,7 +73,7 @@ PROCEDURES: Final = {
 VERTICAL: Final = ("body.twist",)
 HORIZONTAL: Final = ("shoulder.twist", "elbow.twist", "elbow.skew")
 # Chapter 5 and 7: what the thesis measured on the RM-101 (deg).
-THESIS_BANDS: Final = {
+THESIS_BANDS: Final[dict[str, dict[str, Any]]] = {
     "vertical": {"error_range_deg": (-0.1, 0.04), "repeatability_2sigma_deg": 0.08,
                  "mean_error_deg": -0.041},
     "horizontal": {"error_range_deg": (-0.06, 0.03), "repeatability_2sigma_deg": 0.01,
