@@ -295,7 +295,8 @@ class _PlanBuilder:
                          "(chapter 3: links outboard of the rotated joint stretched out).",
                 why_capture=f"All lights of line {reference}: the least-squares line through "
                             "them is the true vertical in the camera (it absorbs the camera's "
-                            "roll), and one light fixes the camera's pitch and yaw.")
+                            "roll), and one light fixes the camera's pitch and yaw.",
+                min_targets=min(3, len(ids)))
             first = self.picture(
                 f"{prefix}.first", left, ids, axis="body", role="first",
                 reference=reference,

@@ -291,11 +291,12 @@ class Runner:
                 # Part of the line is hidden and the spots fit the pattern more than one way:
                 # aim by one guess after the other until every light is in view.
                 if attempt >= MAX_ATTEMPTS:
+                    line = self.labeller.line(step)
                     raise StepFailedError(
-                        f"{step.id}: cannot tell the lights apart at joints "
-                        f"{', '.join(f'{v:.2f}' for v in np.degrees(joints))} deg: "
-                        f"{len(guesses[0])} light(s) in view fit the line in "
-                        f"{len(guesses)} ways; check the rig and the nominal model")
+                        f"{step.id}: lights of line {step.reference} ({', '.join(line)}) out of "
+                        f"view at joints {', '.join(f'{v:.2f}' for v in np.degrees(joints))} deg: "
+                        f"the {len(guesses[0])} in view fit the line in {len(guesses)} ways; "
+                        "check the rig and the nominal model")
                 guess = guesses[guesses_tried % len(guesses)]
                 guesses_tried += 1
                 self._emit("retake", step.id, "part of the line is hidden; aiming again")
@@ -356,11 +357,8 @@ class Runner:
             detections.append(detect_spots(frame.image))
         averaged = average_detections(detections)
         matched, guesses = self.labeller.label(step, commanded, list(averaged.targets))
-        targets = {
-            target_id: TargetMeasurement(spot.x, spot.y, _finite(spot.std_x),
-                                         _finite(spot.std_y), spot.n_frames)
-            for target_id, spot in matched.items() if target_id in step.targets
-        }
+        targets = {target_id: TargetMeasurement.from_spot(spot)
+                   for target_id, spot in matched.items() if target_id in step.targets}
         settings = self.camera.settings()
         self._emit("picture", step.id, f"{len(targets)} of {len(step.targets)} light(s) seen",
                    detections=averaged, matched=matched)
@@ -374,10 +372,6 @@ class Runner:
             camera_settings={"exposure_ms": settings.exposure_ms, "gain_db": settings.gain_db},
         )
         return observation, matched, guesses
-
-
-def _finite(value: float) -> float:
-    return float(value) if math.isfinite(value) else 0.0
 
 
 class _AbortedError(Exception):

@@ -70,7 +70,8 @@ def test_console_script_and_module_help() -> None:
         assert "usage:" in result.stdout
 
 
-def test_demo_prints_what_it_did(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["demo"]) == 0
+def test_demo_prints_what_it_did(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["demo", "--session", str(tmp_path / "demo")]) == 0
     out = capsys.readouterr().out
-    assert "forward kinematics" in out and "sensitivity" in out
+    assert "true (deg)  measured (deg)" in out and "not observable" in out
+    assert (tmp_path / "demo" / "session.json").exists()

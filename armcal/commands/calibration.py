@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import sys
+import tempfile
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
@@ -24,6 +26,9 @@ from armcal.session import Session
 from armcal.simulation import Mechanics, SimWorld, perturbed_rig, simulated_picture
 from armcal.thesis_solver import ThesisSolver, result_document
 
+TRUTH_EXAMPLE = RESOURCES / "robots" / "rm101-truth-example.json"
+AXIS_PARAMETERS = {"body": ("base.twist", "base.skew"), "shoulder": ("link1.alpha", "link1.gamma"),
+                   "elbow": ("link2.alpha", "link2.gamma")}
 RIGS = {"thesis": RESOURCES / "rigs" / "rm101.json", "hd": RESOURCES / "rigs" / "rm101-hd.json"}
 CENTROID_SIGMA_PX = {"thesis": 0.25, "hd": 0.02}
 
@@ -166,7 +171,42 @@ def command_render(args: argparse.Namespace) -> int:
     return 0
 
 
+def command_demo(args: argparse.Namespace) -> int:
+    """The headless main job until the GUI lands: a simulated thesis calibration of an arm
+    with known misalignments, then the recovered against the true values."""
+    nominal = RobotModel.load(DEFAULT_ROBOT)
+    truth = RobotModel.load(TRUTH_EXAMPLE)
+    print(f"nominal robot {DEFAULT_ROBOT.name}: {nominal.name}; simulated true arm "
+          f"{TRUTH_EXAMPLE.name}; camera {args.camera}")
+    folder = Path(args.session or tempfile.mkdtemp(prefix="armcal-demo-"))
+    result_file = folder.parent / f"{folder.name}-result.json"
+    code = command_calibrate(argparse.Namespace(
+        sim=True, truth=str(TRUTH_EXAMPLE), robot=None, rig=None, camera=args.camera,
+        method="thesis", seed=0, backlash_deg=0.0, steps_per_deg=None, session=str(folder),
+        resume=False, json=str(result_file)))
+    if code != 0:
+        return code
+    document = json.loads(result_file.read_text(encoding="utf-8"))
+    print("axis      kind   true (deg)  measured (deg)  error (deg)")
+    for axis, (twist_name, skew_name) in AXIS_PARAMETERS.items():
+        for kind, name in (("twist", twist_name), ("skew", skew_name)):
+            true = math.degrees(truth.parameter(name) - nominal.parameter(name))
+            measured = document["misalignments"][axis][kind]
+            if measured is None:
+                print(f"{axis:<9} {kind:<6} {true:+10.4f}  not observable ({axis} {kind})")
+                continue
+            print(f"{axis:<9} {kind:<6} {true:+10.4f}  {measured:+14.4f}  {measured - true:+11.4f}")
+    print(f"session in {folder}, result in {result_file}")
+    return 0
+
+
 def register(commands: Any) -> None:
+    demo = commands.add_parser("demo", help="a simulated calibration with known answers "
+                                            "(make run)")
+    demo.add_argument("--camera", choices=sorted(RIGS), default="thesis", help="camera preset")
+    demo.add_argument("--session", help="session folder (default: a new temporary one)")
+    demo.set_defaults(handler=command_demo)
+
     plan = commands.add_parser("plan", help="print the calibration sequence without moving")
     plan.add_argument("--robot", help="nominal robot model file (default: the RM-101)")
     plan.add_argument("--rig", help="rig file (camera, mount, references)")

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from armcal.cli import DEFAULT_ROBOT, write_json
+from armcal.cli import write_json
 from armcal.kinematics import forward_frames
 from armcal.robot import RobotModel, parse_joint_list_deg
 from armcal.sensitivity import parameter_sensitivity, q_extrema
@@ -73,21 +73,6 @@ def command_sensitivity(args: argparse.Namespace) -> int:
     return 0
 
 
-def command_demo(args: argparse.Namespace) -> int:
-    """The headless main job until the GUI lands: load the default robot, FK, sensitivity."""
-    model = RobotModel.load(args.robot)
-    print(f"loaded {args.robot}: {model.name}, {model.dof} joints ({', '.join(model.joint_names)})")
-    for joints_deg in ([0.0] * model.dof, [30.0, 45.0, -60.0] + [0.0] * (model.dof - 3)):
-        pose = forward_frames(model, np.radians(joints_deg))[-1].matrix
-        print(f"forward kinematics at {joints_deg} deg: tool at "
-              f"({pose[0, 3]:.3f}, {pose[1, 3]:.3f}, {pose[2, 3]:.3f}) mm")
-    report = parameter_sensitivity(model)
-    print(f"sensitivity over {report.grid_poses} poses: 0.1 deg moves the tool up to "
-          f"{report.max_angular_error_mm:.3f} mm, 0.1 mm up to {report.max_length_error_mm:.3f} mm "
-          f"(ratio {report.angular_to_length_ratio:.1f})")
-    return 0
-
-
 def register(commands: Any) -> None:
     fk = commands.add_parser("fk", help="forward kinematics of one joint vector")
     fk.add_argument("--robot", required=True, help="robot model file (armcal.robot/1 JSON)")
@@ -100,7 +85,3 @@ def register(commands: Any) -> None:
     sensitivity.add_argument("--robot", required=True, help="robot model file")
     sensitivity.add_argument("--json", metavar="OUT", help="write the table as JSON")
     sensitivity.set_defaults(handler=command_sensitivity)
-
-    demo = commands.add_parser("demo", help="headless demonstration of the core (make run)")
-    demo.add_argument("--robot", default=str(DEFAULT_ROBOT), help="robot model file")
-    demo.set_defaults(handler=command_demo)
