@@ -176,15 +176,18 @@ class RobotModel:
 
     def with_parameters(self, values: Mapping[str, float]) -> RobotModel:
         """A copy with the named parameters set (mm and radians)."""
-        base = self.base
-        links = list(self.links)
+        base_changes: dict[str, Any] = {}
+        link_changes: dict[int, dict[str, Any]] = {}
         for name, value in values.items():
             owner, attribute = self._split_parameter(name)
-            change: dict[str, Any] = {attribute: float(value)}
             if owner is None:
-                base = replace(base, **change)
+                base_changes[attribute] = float(value)
             else:
-                links[owner] = replace(links[owner], **change)
+                link_changes.setdefault(owner, {})[attribute] = float(value)
+        base = replace(self.base, **base_changes) if base_changes else self.base
+        links = list(self.links)
+        for index, changes in link_changes.items():
+            links[index] = replace(links[index], **changes)
         return replace(self, base=base, links=tuple(links))
 
     def with_parameter_deltas(self, deltas: Mapping[str, float]) -> RobotModel:
@@ -192,10 +195,14 @@ class RobotModel:
         return self.with_parameters({n: self.parameter(n) + d for n, d in deltas.items()})
 
     def link_index(self, link_name: str) -> int:
-        for index, link in enumerate(self.links):
-            if link.name == link_name:
-                return index
-        raise KeyError(f"robot '{self.name}' has no link named '{link_name}'")
+        index = self._link_indices.get(link_name)
+        if index is None:
+            raise KeyError(f"robot '{self.name}' has no link named '{link_name}'")
+        return index
+
+    @cached_property
+    def _link_indices(self) -> dict[str, int]:
+        return {link.name: index for index, link in enumerate(self.links)}
 
     def _split_parameter(self, name: str) -> tuple[int | None, str]:
         owner, _, attribute = name.partition(".")

@@ -17,13 +17,21 @@ import numpy as np
 
 from armcal.camera import camera_preset
 from armcal.cli import DEFAULT_ROBOT, RESOURCES, CommandError, write_json
+from armcal.lsq import LsqOptions, LsqSolver, axis_parameters
+from armcal.lsq import result_document as lsq_document
 from armcal.plan import Plan, PlanOptions, make_plan
 from armcal.registry import create
 from armcal.rig import Rig
 from armcal.robot import RobotModel, parse_joint_list_deg
 from armcal.runner import RunEvent, Runner
 from armcal.session import Session
-from armcal.simulation import Mechanics, SimWorld, perturbed_rig, simulated_picture
+from armcal.simulation import (
+    Mechanics,
+    SimWorld,
+    perturbed_rig,
+    simulated_picture,
+    synthetic_observation,
+)
 from armcal.thesis_solver import ThesisSolver, result_document
 
 TRUTH_EXAMPLE = RESOURCES / "robots" / "rm101-truth-example.json"
@@ -31,6 +39,10 @@ AXIS_PARAMETERS = {"body": ("base.twist", "base.skew"), "shoulder": ("link1.alph
                    "elbow": ("link2.alpha", "link2.gamma")}
 RIGS = {"thesis": RESOURCES / "rigs" / "rm101.json", "hd": RESOURCES / "rigs" / "rm101-hd.json"}
 CENTROID_SIGMA_PX = {"thesis": 0.25, "hd": 0.02}
+# One frame's centroid repeatability (x, y) of the detector on each preset's pictures, px:
+# the thesis's reported 0.20 / 0.32 px, and the hd benchmark's 0.01 px per axis.
+CAMERA_NOISE_PX = {"thesis": (0.20, 0.32), "hd": (0.01, 0.01)}
+METHODS = ("thesis", "lsq")
 
 
 @dataclass(frozen=True)
@@ -122,36 +134,97 @@ def command_calibrate(args: argparse.Namespace) -> int:
         print(f"armcal calibrate: the run stopped: {outcome.reason} (session kept in {folder}; "
               "continue it with --resume)", file=sys.stderr)
         return 1
-    return _solve_and_write(session, outcome.observations, args.json)
+    return _solve_and_write(session, outcome.observations, args.json, args.method)
 
 
-def _solve_and_write(session: Session, observations: dict[str, Any], json_path: str) -> int:
-    result = ThesisSolver(session.robot, session.rig, session.plan, observations).solve()
-    document = result_document(result, session.robot)
+def _solve_and_write(session: Session, observations: dict[str, Any], json_path: str,
+                     method: str = "thesis") -> int:
+    if method == "lsq":
+        lsq = LsqSolver(session.robot, session.rig, observations).solve()
+        document, ok, reason, seconds = (lsq_document(lsq, session.robot), lsq.ok, lsq.reason,
+                                         lsq.solve_time_s)
+    else:
+        result = ThesisSolver(session.robot, session.rig, session.plan, observations).solve()
+        document, ok, reason, seconds = (result_document(result, session.robot), result.ok,
+                                         result.reason, result.solve_time_s)
     document["session"] = str(session.folder)
     write_json(json_path, document)
-    if not result.ok:
-        print(f"armcal: the solver failed: {result.reason}", file=sys.stderr)
+    if not ok:
+        print(f"armcal: the solver failed: {reason}", file=sys.stderr)
         return 1
+    sigmas = document.get("misalignment_sigma", {})
     for axis, values in document["misalignments"].items():  # type: ignore[attr-defined]
-        twist = "n/a" if values["twist"] is None else f"{values['twist']:+.4f}"
-        skew = "not observable" if values["skew"] is None else f"{values['skew']:+.4f}"
-        print(f"{axis:<9} twist {twist} deg   skew {skew}" + ("" if values["skew"] is None
-                                                            else " deg"))
-    print(f"solved in {result.solve_time_s * 1e3:.0f} ms; result written to {json_path}")
+        words = []
+        for kind in ("twist", "skew"):
+            value = values[kind]
+            sigma = sigmas.get(axis, {}).get(kind) if isinstance(sigmas, dict) else None
+            text = "not observable" if value is None else f"{value:+.4f} deg"
+            if sigma is not None:
+                text += f" +- {sigma:.4f}"
+            words.append(f"{kind} {text}")
+        print(f"{axis:<9} " + "   ".join(words))
+    print(f"solved in {seconds * 1e3:.0f} ms; result written to {json_path}")
     return 0
 
 
 def command_solve(args: argparse.Namespace) -> int:
-    if args.method != "thesis":
-        raise CommandError(f"unknown method {args.method!r}; this version has: thesis")
+    if args.method not in METHODS:
+        raise CommandError(f"unknown method {args.method!r}; choose one of {', '.join(METHODS)}")
     session = Session.open(args.session)
     observations = session.observations()
     missing = [s.id for s in session.plan.captures() if s.id not in observations]
     if missing:
         raise CommandError(f"session {args.session} lacks {len(missing)} picture(s), first "
                            f"{missing[0]}; finish it with calibrate --resume")
-    return _solve_and_write(session, observations, args.json)
+    return _solve_and_write(session, observations, args.json, args.method)
+
+
+def predicted_document(nominal: RobotModel, rig: Rig, plan: Plan, camera: str) -> dict[str, Any]:
+    """The Cramer-Rao prediction of the least-squares sigmas for a plan before it runs: the
+    pictures the nominal arm would take, the camera's centroid noise, the plan's frames."""
+    world = SimWorld(nominal, rig, seed=None)
+    observations = {}
+    for step in plan.captures():
+        joints = np.radians(plan.step(step.depends_on[0]).joints_deg)
+        observations[step.id] = synthetic_observation(world, step.id, joints, step.targets,
+                                                      (0.0, 0.0), step.frames)
+    noise = CAMERA_NOISE_PX.get(camera, CAMERA_NOISE_PX["thesis"])
+    frames = max(step.frames for step in plan.captures())
+    solver = LsqSolver(nominal, rig, observations, LsqOptions(pixel_sigma_px=noise,
+                                                              frames=frames))
+    identifiable, covariance, unobservable = solver.predicted_covariance()
+    names = solver.problem.names
+    sigma = np.full(len(names), np.nan)
+    sigma[identifiable] = np.sqrt(np.clip(np.diag(covariance), 0, None))
+    by_name = dict(zip(names, sigma, strict=True))
+    seen = dict(zip(names, identifiable, strict=True))
+    table: dict[str, dict[str, float | None]] = {}
+    for axis, pair in axis_parameters(nominal).items():
+        table[axis] = {kind: (math.degrees(by_name[name]) if seen.get(name) else None)
+                       for kind, name in zip(("twist", "skew"), pair, strict=True)}
+    return {
+        "format": "armcal.prediction/1", "camera": camera, "pictures": len(observations),
+        "frames_per_picture": frames, "centroid_sigma_px": list(noise),
+        "misalignment_sigma_deg": table,
+        "parameters": [{"name": n, "sigma": (float(s) if seen[n] else None),
+                        "identifiable": bool(seen[n])} for n, s in zip(names, sigma, strict=True)],
+        "unobservable": [u.description for u in unobservable],
+    }
+
+
+def command_predict(args: argparse.Namespace) -> int:
+    setup = load_setup(args.robot, args.rig, args.camera)
+    plan = Plan.from_dict(json.loads(Path(args.plan).read_text(encoding="utf-8")),
+                          source=args.plan) if args.plan else plan_for(setup)
+    document = predicted_document(setup.nominal, setup.rig, plan, setup.camera)
+    for axis, kinds in document["misalignment_sigma_deg"].items():
+        text = "   ".join(f"{kind} " + ("not observable" if value is None else f"{value:.4f} deg")
+                           for kind, value in kinds.items())
+        print(f"predicted sigma {axis:<9} {text}")
+    for line in document["unobservable"]:
+        print(f"not observable: {line}")
+    write_json(args.json, document)
+    return 0
 
 
 def command_render(args: argparse.Namespace) -> int:
@@ -221,8 +294,9 @@ def register(commands: Any) -> None:
     calibrate.add_argument("--robot", help="nominal robot model file (default: the RM-101)")
     calibrate.add_argument("--rig", help="rig file")
     calibrate.add_argument("--camera", choices=sorted(RIGS), help="camera preset")
-    calibrate.add_argument("--method", default="thesis", choices=["thesis"],
-                           help="solver (default: thesis)")
+    calibrate.add_argument("--method", default="thesis", choices=list(METHODS),
+                           help="solver: thesis (the thesis's equations) or lsq (least squares "
+                                "over every picture, with sigmas)")
     calibrate.add_argument("--seed", type=int, default=0, help="simulation seed")
     calibrate.add_argument("--backlash-deg", type=float, default=0.0,
                            help="simulated gear backlash per joint, deg")
@@ -240,6 +314,14 @@ def register(commands: Any) -> None:
     solve.add_argument("--method", default="thesis", help="solver (default: thesis)")
     solve.add_argument("--json", required=True, metavar="RESULT", help="result file")
     solve.set_defaults(handler=command_solve)
+
+    predict = commands.add_parser("predict", help="predicted sigmas of a plan before it runs")
+    predict.add_argument("--plan", help="plan file (default: the plan for --robot and --rig)")
+    predict.add_argument("--robot", help="nominal robot model file (default: the RM-101)")
+    predict.add_argument("--rig", help="rig file")
+    predict.add_argument("--camera", choices=sorted(RIGS), help="camera preset")
+    predict.add_argument("--json", required=True, metavar="OUT", help="prediction file")
+    predict.set_defaults(handler=command_predict)
 
     render = commands.add_parser("render", help="one simulated picture of the true arm")
     render.add_argument("--truth", required=True, help="robot model file of the true arm")

@@ -1,0 +1,512 @@
+"""Least-squares identification over every picture of a session, with identifiability and
+honest uncertainty (beyond the thesis: its chapters 5-7 ask for more targets solved by least
+squares; modern calibration identifies everything identifiable at once).
+
+Unknowns (deltas from the nominal model and rig; mm and radians inside):
+- robot: the joint-axis orientations (`base.twist`, `base.skew`, every link's `alpha` and
+  `gamma`), the joint offsets (`theta_offset`), optionally chosen lengths;
+- camera: the mount (`camera.x|y|z` mm, `camera.roll|pitch|yaw`), optionally the intrinsics
+  (`camera.fx|fy|cx|cy` px);
+- targets: where each plumb line hangs (`target.<line>.x|y`) and each light's height
+  (`target.<id>.z`), with their taped sigmas as priors; a horizontal light of a cross
+  reference has its own x, y, z.
+
+Residuals are (predicted - measured pixel) / sigma per axis, sigma the light's repeatability
+over the picture's frames (floored), plus the priors. The scaled Jacobian's singular values
+tell what the pictures cannot see: those parameters are held at nominal, each such combination
+named in a user's terms, and no sigma is given for them. The covariance of the rest comes from
+the same noise model (it is the Cramer-Rao bound when evaluated for a plan before it runs).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Final, Literal
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from armcal import __version__
+from armcal.camera import CameraMount, Intrinsics
+from armcal.kinematics import forward_batch
+from armcal.observation import Observation
+from armcal.rig import Rig
+from armcal.robot import RobotModel
+from armcal.transforms import FloatArray
+
+AXIS_NAMES: Final = ("body", "shoulder", "elbow", "wrist")
+MOUNT_PARAMETERS: Final = ("x", "y", "z", "roll", "pitch", "yaw")
+INTRINSIC_PARAMETERS: Final = ("fx", "fy", "cx", "cy")
+# A unit Jacobian column this close to the span of the others is not observed.
+RELATIVE_SINGULAR_LIMIT: Final = 1e-6
+PIXEL_SIGMA_FLOOR_PX: Final = 0.01
+Loss = Literal["linear", "soft_l1", "huber", "cauchy"]
+
+
+@dataclass(frozen=True)
+class LsqOptions:
+    orientations: bool = True  # base twist/skew and every link's alpha/gamma
+    joint_offsets: bool = True
+    lengths: tuple[str, ...] = ()  # e.g. ("link2.l", "link3.l")
+    mount: bool = True
+    intrinsics: bool = False
+    targets: bool = True
+    loss: Loss = "linear"
+    loss_scale: float = 3.0  # in sigmas, for the robust losses
+    pixel_sigma_px: tuple[float, float] | None = None  # None: the recorded repeatability
+    frames: int | None = None  # frames per picture for the noise model (None: as recorded)
+
+
+@dataclass(frozen=True)
+class Unobservable:
+    """A combination of parameters the pictures cannot see, in a user's terms."""
+
+    parameters: tuple[str, ...]
+    weights: tuple[float, ...]
+    description: str
+
+
+@dataclass(frozen=True)
+class LsqResult:
+    ok: bool
+    reason: str
+    names: tuple[str, ...]  # every unknown
+    nominal: FloatArray  # nominal values (mm, rad, px)
+    values: FloatArray  # identified values (nominal where not identifiable)
+    sigma: FloatArray  # NaN where not identifiable
+    identifiable: tuple[bool, ...]
+    unobservable: tuple[Unobservable, ...]
+    covariance: FloatArray  # over the identifiable unknowns, in their order
+    model: RobotModel
+    mount: CameraMount
+    residual_rms_px: float
+    chi2_per_dof: float
+    images: int
+    measurements: int
+    iterations: int
+    solve_time_s: float
+    misalignments: dict[str, dict[str, tuple[float | None, float | None]]] = field(
+        default_factory=dict)  # axis -> kind -> (value rad, sigma rad)
+
+
+def user_label(name: str, model: RobotModel) -> str:
+    """A parameter in words: 'link1.gamma' -> 'shoulder axis skew (link1.gamma)'."""
+    owner, _, what = name.partition(".")
+    if owner == "base":
+        return f"body axis {what} ({name})"
+    if owner == "camera":
+        return f"camera mount {what}" if what in MOUNT_PARAMETERS else f"camera {what}"
+    if owner == "target":
+        line, _, axis = what.partition(".")
+        return f"position of line {line} ({axis})" if axis in ("x", "y") and len(line) == 1 \
+            else f"height of light {line}"
+    index = model.link_index(owner)
+    joints = model.joint_names
+    if what in ("alpha", "gamma"):
+        axis = joints[index + 1] if index + 1 < len(joints) else f"{owner} end"
+        return f"{axis} axis {'twist' if what == 'alpha' else 'skew'} ({name})"
+    if what == "theta_offset":
+        return f"{joints[index]} joint offset ({name})"
+    return f"{owner} length {what} ({name})"
+
+
+class _Problem:
+    """The residual function over a session's observations."""
+
+    def __init__(self, nominal: RobotModel, rig: Rig, observations: Mapping[str, Observation],
+                 options: LsqOptions) -> None:
+        self.nominal = nominal
+        self.rig = rig
+        self.options = options
+        self.observations = [o for o in observations.values() if o.ok and o.targets]
+        self.names: list[str] = []
+        self.nominal_values: list[float] = []
+        self.prior_sigma: list[float] = []  # inf: no prior
+        self._build_unknowns()
+        self._build_measurements()
+
+    def _add(self, name: str, value: float, prior: float = math.inf) -> None:
+        self.names.append(name)
+        self.nominal_values.append(value)
+        self.prior_sigma.append(prior)
+
+    def _build_unknowns(self) -> None:
+        model, options = self.nominal, self.options
+        if options.orientations:
+            self._add("base.twist", model.base.twist)
+            self._add("base.skew", model.base.skew)
+        for link in model.links:
+            if options.joint_offsets:
+                self._add(f"{link.name}.theta_offset", link.theta_offset)
+            if options.orientations:
+                self._add(f"{link.name}.alpha", link.alpha)
+                self._add(f"{link.name}.gamma", link.gamma)
+        for name in options.lengths:
+            self._add(name, model.parameter(name))
+        self.robot_count = len(self.names)
+        mount = self.rig.mount
+        if options.mount:
+            for axis, value in zip(MOUNT_PARAMETERS, (*mount.offset_mm, mount.roll, mount.pitch,
+                                                       mount.yaw), strict=True):
+                self._add(f"camera.{axis}", value)
+        k = self.rig.camera.intrinsics
+        if options.intrinsics:
+            for axis in INTRINSIC_PARAMETERS:
+                self._add(f"camera.{axis}", float(getattr(k, axis)))
+        self.target_index: dict[str, tuple[int | None, int | None, int | None]] = {}
+        for reference in self.rig.references:
+            line_x = line_y = None
+            for target in reference.targets:
+                x, y, z = target.position_mm
+                sx, sy, sz = target.sigma_mm
+                if not options.targets:
+                    self.target_index[target.id] = (None, None, None)
+                    continue
+                if target.role == "vertical":
+                    if line_x is None:
+                        line_x, line_y = len(self.names), len(self.names) + 1
+                        self._add(f"target.{reference.name}.x", x, sx)
+                        self._add(f"target.{reference.name}.y", y, sy)
+                    ix, iy = line_x, line_y
+                else:
+                    ix, iy = len(self.names), len(self.names) + 1
+                    self._add(f"target.{target.id}.x", x, sx)
+                    self._add(f"target.{target.id}.y", y, sy)
+                iz = len(self.names)
+                self._add(f"target.{target.id}.z", z, sz)
+                self.target_index[target.id] = (ix, iy, iz)
+        self.taped = {t.id: np.array(t.position_mm, dtype=float) for t in self.rig.targets}
+
+    def _build_measurements(self) -> None:
+        picture, target, measured, sigma = [], [], [], []
+        ids = list(self.taped)
+        floor = PIXEL_SIGMA_FLOOR_PX
+        for index, observation in enumerate(self.observations):
+            for target_id, m in observation.targets.items():
+                if target_id not in self.taped:
+                    continue
+                frames = self.options.frames or max(m.frames, 1)
+                if self.options.pixel_sigma_px is not None:
+                    sx, sy = self.options.pixel_sigma_px
+                else:
+                    sx, sy = m.sigma_x_px, m.sigma_y_px
+                picture.append(index)
+                target.append(ids.index(target_id))
+                measured.append((m.x_px, m.y_px))
+                sigma.append((max(sx, floor) / math.sqrt(frames),
+                              max(sy, floor) / math.sqrt(frames)))
+        self.target_ids = ids
+        self.picture = np.array(picture, dtype=int)
+        self.target = np.array(target, dtype=int)
+        self.measured = np.array(measured, dtype=float).reshape(-1, 2)
+        self.sigma = np.array(sigma, dtype=float).reshape(-1, 2)
+        self.joints = np.array([o.joints_rad for o in self.observations], dtype=float)
+        self.priors = np.array([math.isfinite(s) for s in self.prior_sigma])
+        self.prior_scale = np.array([s if math.isfinite(s) else 1.0 for s in self.prior_sigma])
+
+    # --- evaluation -------------------------------------------------------------------
+    def unpack(self, values: FloatArray) -> tuple[RobotModel, CameraMount, Intrinsics,
+                                                  FloatArray]:
+        named = dict(zip(self.names, values, strict=True))
+        model = self.nominal.with_parameters(
+            {n: v for n, v in list(named.items())[: self.robot_count]})
+        mount = self.rig.mount
+        if self.options.mount:
+            mount = CameraMount((named["camera.x"], named["camera.y"], named["camera.z"]),
+                                named["camera.roll"], named["camera.pitch"], named["camera.yaw"])
+        intrinsics = self.rig.camera.intrinsics
+        if self.options.intrinsics:
+            intrinsics = replace(intrinsics, **{a: named[f"camera.{a}"]
+                                                for a in INTRINSIC_PARAMETERS})
+        points = np.array([self.taped[i] for i in self.target_ids])
+        for row, target_id in enumerate(self.target_ids):
+            for axis, index in enumerate(self.target_index.get(target_id, (None, None, None))):
+                if index is not None:
+                    points[row, axis] = values[index]
+        return model, mount, intrinsics, points
+
+    def predict(self, values: FloatArray) -> FloatArray:
+        """Predicted pixels of every measurement, (M, 2)."""
+        model, mount, intrinsics, points = self.unpack(values)
+        cameras = forward_batch(model, self.joints) @ mount.transform()
+        rotation = cameras[self.picture, :3, :3]
+        origin = cameras[self.picture, :3, 3]
+        in_camera = np.einsum("mji,mj->mi", rotation, points[self.target] - origin)
+        return self.rig.camera.with_intrinsics(intrinsics).project(in_camera)
+
+    def residuals(self, values: FloatArray) -> FloatArray:
+        pixels = (self.predict(values) - self.measured) / self.sigma
+        prior = ((values - np.array(self.nominal_values)) / self.prior_scale)[self.priors]
+        data = np.nan_to_num(pixels.ravel(), nan=1e6)  # a point behind the camera: far off
+        return np.concatenate([data, prior])
+
+    def jacobian(self, values: FloatArray, step: FloatArray) -> FloatArray:
+        """Central differences of the residuals (columns scaled by `step`)."""
+        columns = []
+        for index, h in enumerate(step):
+            ahead, behind = values.copy(), values.copy()
+            ahead[index] += h
+            behind[index] -= h
+            columns.append((self.residuals(ahead) - self.residuals(behind)) / (2 * h))
+        return np.array(columns).T
+
+
+def _steps(names: Sequence[str]) -> FloatArray:
+    """Finite-difference steps per unknown: 1e-6 rad for angles, 1e-4 mm or px otherwise."""
+    angular = ("twist", "skew", "alpha", "gamma", "theta_offset", "roll", "pitch", "yaw")
+    return np.array([1e-6 if name.split(".")[-1] in angular else 1e-4 for name in names])
+
+
+def _priority(name: str) -> int:
+    """Which unknown to keep when several explain the same: lower is kept first. Skews go
+    last, so that an unobservable combination is reported as the skew, e.g. "the shoulder
+    skew is the same as a body joint offset"."""
+    what = name.split(".")[-1]
+    if name.startswith("target."):
+        return 0
+    if name.startswith("camera."):
+        return 1  # the mount is arbitrary anyway: keep it, drop the wrist's equivalents
+    if what == "theta_offset":
+        return 2
+    if what in ("twist", "alpha", "l", "r"):
+        return 3
+    return 4  # skew, gamma
+
+
+def _is_angle(name: str) -> bool:
+    return name.split(".")[-1] in ("twist", "skew", "alpha", "gamma", "theta_offset", "roll",
+                                   "pitch", "yaw")
+
+
+def _ratio(coefficient: float, dropped: str, kept: str) -> str:
+    """A coefficient in the users' units: '+1 x', '-0.035 deg/mm x'."""
+    if _is_angle(dropped) == _is_angle(kept):
+        return f"{coefficient:+.3g} x"
+    if _is_angle(dropped):
+        return f"{math.degrees(coefficient):+.3g} deg/mm x"
+    return f"{math.radians(coefficient):+.3g} mm/deg x"
+
+
+def identify(jacobian: FloatArray, names: Sequence[str], model: RobotModel
+             ) -> tuple[np.ndarray, tuple[Unobservable, ...]]:
+    """Which unknowns the pictures determine. Columns are scaled to unit length and taken in
+    order of preference; a column is kept when it adds a direction the kept ones do not span
+    (relative part above RELATIVE_SINGULAR_LIMIT). Each dropped unknown is written as
+    the combination of kept ones it equals."""
+    norms = np.linalg.norm(jacobian, axis=0)
+    scaled = jacobian / np.where(norms > 0, norms, 1.0)
+    order = sorted(range(len(names)), key=lambda i: (_priority(names[i]), i))
+    kept: list[int] = []
+    basis = np.zeros((scaled.shape[0], 0))
+    identifiable = np.zeros(len(names), dtype=bool)
+    dropped: list[int] = []
+    threshold = RELATIVE_SINGULAR_LIMIT
+    for index in order:
+        column = scaled[:, index]
+        if norms[index] == 0:
+            dropped.append(index)
+            continue
+        rest = column - basis @ (basis.T @ column)
+        if np.linalg.norm(rest) > threshold:
+            kept.append(index)
+            identifiable[index] = True
+            basis = np.column_stack([basis, rest / np.linalg.norm(rest)])
+        else:
+            dropped.append(index)
+    combinations: list[Unobservable] = []
+    for index in dropped:
+        label = user_label(names[index], model)
+        if norms[index] == 0:
+            combinations.append(Unobservable((names[index],), (1.0,),
+                                             f"{label} does not change any picture"))
+            continue
+        # Say it with robot and camera parameters when they suffice (the users' terms: "the
+        # shoulder skew is the same as a body joint offset"), else with the targets too.
+        # The sparsest good explanation first: one parameter, then all of them.
+        candidates = [k for k in kept if not names[k].startswith("target.")]
+        target = jacobian[:, index]
+        singles = [([k], np.array([jacobian[:, k] @ target / (jacobian[:, k] @ jacobian[:, k])]))
+                   for k in candidates]
+        tolerance = 0.05 * norms[index]
+        choice: tuple[list[int], FloatArray] | None = None
+        for columns, coefficients in sorted(
+                singles, key=lambda c: float(np.linalg.norm(jacobian[:, c[0]] @ c[1] - target))):
+            if np.linalg.norm(jacobian[:, columns] @ coefficients - target) <= tolerance:
+                choice = (columns, coefficients)
+            break
+        if choice is None:
+            for columns in (candidates, kept):
+                coefficients = np.linalg.lstsq(jacobian[:, columns], target, rcond=None)[0]
+                if np.linalg.norm(jacobian[:, columns] @ coefficients - target) <= tolerance:
+                    break
+            choice = (columns, coefficients)
+        columns, coefficients = choice
+        weight = np.abs(coefficients) * norms[columns] / norms[index]
+        significant = [k for k in np.argsort(-weight) if weight[k] > 0.05][:4]
+        terms = [f"{_ratio(coefficients[k], names[index], names[columns[k]])} "
+                 f"{user_label(names[columns[k]], model)}" for k in significant]
+        combinations.append(Unobservable(
+            (names[index], *(names[columns[k]] for k in significant)),
+            (1.0, *(float(coefficients[k]) for k in significant)),
+            f"{label} is the same as {' '.join(terms)}" if terms else
+            f"{label} is not seen by these pictures"))
+    return identifiable, tuple(combinations)
+
+
+class LsqSolver:
+    def __init__(self, nominal: RobotModel, rig: Rig, observations: Mapping[str, Observation],
+                 options: LsqOptions | None = None) -> None:
+        self.problem = _Problem(nominal, rig, observations, options or LsqOptions())
+
+    def predicted_covariance(self, values: FloatArray | None = None
+                             ) -> tuple[np.ndarray, FloatArray, tuple[Unobservable, ...]]:
+        """(identifiable mask, covariance of the identifiable unknowns, unobservable) at
+        `values` (default nominal): the Cramer-Rao bound for these poses and this noise."""
+        problem = self.problem
+        at = np.array(problem.nominal_values) if values is None else values
+        jacobian = problem.jacobian(at, _steps(problem.names))
+        identifiable, unobservable = identify(jacobian, problem.names, problem.nominal)
+        sub = jacobian[:, identifiable]
+        covariance = np.asarray(np.linalg.pinv(sub.T @ sub), dtype=float)
+        return identifiable, covariance, unobservable
+
+    def solve(self) -> LsqResult:
+        start = time.perf_counter()
+        problem = self.problem
+        names = problem.names
+        nominal = np.array(problem.nominal_values)
+        if len(problem.measured) == 0:
+            return self._failed("no light was measured in any picture", start)
+        steps = _steps(names)
+        jacobian = problem.jacobian(nominal, steps)
+        identifiable, unobservable = identify(jacobian, names, problem.nominal)
+        free = np.flatnonzero(identifiable)
+
+        def residuals(x: FloatArray) -> FloatArray:
+            values = nominal.copy()
+            values[free] = x
+            return problem.residuals(values)
+
+        options = problem.options
+        try:
+            # Levenberg-Marquardt for the plain loss (fast on small, well-posed problems);
+            # the trust-region method where a robust loss needs it.
+            method = "lm" if options.loss == "linear" else "trf"
+            solution = least_squares(
+                residuals, nominal[free], method=method, x_scale="jac",
+                loss=options.loss, f_scale=options.loss_scale,
+                xtol=1e-10, ftol=1e-12, gtol=1e-10, max_nfev=100 * (len(free) + 1))
+        except (ValueError, np.linalg.LinAlgError) as error:
+            return self._failed(f"least squares failed: {error}", start)
+        values = nominal.copy()
+        values[free] = solution.x
+        final = problem.jacobian(values, steps)[:, free]
+        covariance = np.asarray(np.linalg.pinv(final.T @ final), dtype=float)
+        sigma = np.full(len(names), np.nan)
+        sigma[free] = np.sqrt(np.clip(np.diag(covariance), 0.0, None))
+        pixels = problem.predict(values) - problem.measured
+        data = len(problem.measured) * 2
+        chi2 = float(np.sum(np.square(pixels / problem.sigma)))
+        dof = max(data - len(free), 1)
+        model, mount, _, _ = problem.unpack(values)
+        result = LsqResult(
+            ok=bool(solution.success), reason="" if solution.success else solution.message,
+            names=tuple(names), nominal=nominal, values=values, sigma=sigma,
+            identifiable=tuple(bool(v) for v in identifiable), unobservable=unobservable,
+            covariance=covariance, model=model, mount=mount,
+            residual_rms_px=float(np.sqrt(np.mean(np.square(pixels)))),
+            chi2_per_dof=chi2 / dof, images=len(problem.observations),
+            measurements=len(problem.measured), iterations=int(solution.nfev),
+            solve_time_s=time.perf_counter() - start)
+        return replace(result, misalignments=misalignments(result, problem.nominal))
+
+    def _failed(self, reason: str, start: float) -> LsqResult:
+        problem = self.problem
+        count = len(problem.names)
+        nominal = np.array(problem.nominal_values)
+        return LsqResult(False, reason, tuple(problem.names), nominal, nominal,
+                         np.full(count, np.nan), (False,) * count, (), np.zeros((0, 0)),
+                         problem.nominal, problem.rig.mount, float("nan"), float("nan"),
+                         len(problem.observations), 0, 0, time.perf_counter() - start)
+
+
+def axis_parameters(model: RobotModel) -> dict[str, tuple[str, str]]:
+    """Joint axis -> (twist, skew) parameter: body in B, joint k in link k-1."""
+    axes = {"body": ("base.twist", "base.skew")}
+    for index, name in enumerate(AXIS_NAMES[1:]):
+        if index < model.dof - 1:
+            link = model.links[index].name
+            axes[name] = (f"{link}.alpha", f"{link}.gamma")
+    return axes
+
+
+def misalignments(result: LsqResult, nominal: RobotModel
+                  ) -> dict[str, dict[str, tuple[float | None, float | None]]]:
+    """Per joint axis: (true-minus-nominal value, sigma) in radians, None where not seen."""
+    index = {name: i for i, name in enumerate(result.names)}
+    table: dict[str, dict[str, tuple[float | None, float | None]]] = {}
+    for axis, pair in axis_parameters(nominal).items():
+        table[axis] = {}
+        for kind, name in zip(("twist", "skew"), pair, strict=True):
+            i = index.get(name)
+            if i is None or not result.identifiable[i]:
+                table[axis][kind] = (None, None)
+                continue
+            table[axis][kind] = (float(result.values[i] - result.nominal[i]),
+                                 float(result.sigma[i]))
+    return table
+
+
+def result_document(result: LsqResult, nominal: RobotModel) -> dict[str, object]:
+    """The `armcal.result/1` document of a least-squares identification (mm and degrees)."""
+    angular = ("twist", "skew", "alpha", "gamma", "theta_offset", "roll", "pitch", "yaw")
+
+    def unit(name: str) -> tuple[str, float]:
+        what = name.split(".")[-1]
+        if what in angular:
+            return "deg", math.degrees(1.0)
+        return ("px", 1.0) if what in INTRINSIC_PARAMETERS else ("mm", 1.0)
+
+    parameters = []
+    for i, name in enumerate(result.names):
+        label, scale = unit(name)
+        seen = result.identifiable[i]
+        parameters.append({
+            "name": name, "nominal": result.nominal[i] * scale,
+            "value": result.values[i] * scale,
+            "sigma": float(result.sigma[i] * scale) if seen else None,
+            "unit": label, "identifiable": seen,
+        })
+    table: dict[str, dict[str, float | None]] = {}
+    sigmas: dict[str, dict[str, float | None]] = {}
+    reasons: dict[str, str] = {}
+    by_parameter = {p: u for u in result.unobservable for p in u.parameters}
+    for axis, kinds in result.misalignments.items():
+        table[axis], sigmas[axis] = {}, {}
+        for kind, (value, sigma) in kinds.items():
+            table[axis][kind] = None if value is None else math.degrees(value)
+            sigmas[axis][kind] = None if sigma is None else math.degrees(sigma)
+            if value is None:
+                name = axis_parameters(nominal)[axis][kind == "skew"]
+                combination = by_parameter.get(name)
+                reasons[f"{axis}.{kind}"] = (
+                    f"not observable: {combination.description}" if combination else
+                    "not observable with these pictures")
+    return {
+        "format": "armcal.result/1", "method": "lsq", "software": f"armcal {__version__}",
+        "ok": result.ok, "reason": result.reason,
+        "misalignments": table, "misalignment_sigma": sigmas, "unobservable": reasons,
+        "unobservable_combinations": [
+            {"parameters": list(u.parameters), "weights": list(u.weights),
+             "description": u.description} for u in result.unobservable],
+        "parameters": parameters,
+        "residual_rms_px": result.residual_rms_px if math.isfinite(result.residual_rms_px)
+        else None,
+        "chi2_per_dof": result.chi2_per_dof if math.isfinite(result.chi2_per_dof) else None,
+        "images": result.images, "measurements": result.measurements,
+        "solver": {"evaluations": result.iterations, "converged": result.ok},
+        "solve_time_s": result.solve_time_s,
+    }

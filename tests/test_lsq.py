@@ -1,0 +1,107 @@
+"""Least-squares identification: exactness, identifiability, sigma, and the CLI."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from armcal.cli import main
+from armcal.commands.calibration import RIGS
+from armcal.lsq import LsqSolver, result_document
+from armcal.plan import make_plan
+from armcal.rig import Rig
+from armcal.robot import RobotModel
+from armcal.simulation import SimWorld, acquire_synthetic, perturbed_rig
+from tests.conftest import ROBOT_FILES
+
+MISALIGNMENTS = {"base.twist": 0.4, "base.skew": -0.3, "link1.alpha": 0.25,
+                 "link2.alpha": -0.5, "link2.gamma": 0.35}
+
+
+def _truth(nominal: RobotModel) -> RobotModel:
+    deltas = {name: math.radians(value) for name, value in MISALIGNMENTS.items()}
+    deltas["link2.theta_offset"] = math.radians(0.08)
+    return nominal.with_parameter_deltas(deltas)
+
+
+@pytest.fixture(scope="module")
+def setup() -> tuple[RobotModel, Rig]:
+    return RobotModel.load(ROBOT_FILES["rm101"]), Rig.load(RIGS["hd"])
+
+
+def test_noise_free_pictures_give_the_truth(setup: tuple[RobotModel, Rig]) -> None:
+    nominal, rig = setup
+    truth = _truth(nominal)
+    true_rig = perturbed_rig(rig, np.random.default_rng(4), tape=False)
+    world = SimWorld(truth, true_rig, seed=1)
+    observations = acquire_synthetic(world, make_plan(nominal, rig), nominal, rig, (0.0, 0.0))
+    result = LsqSolver(nominal, rig, observations).solve()
+    assert result.ok, result.reason
+    # Parameters held at nominal absorb the true rig's mount error only to first order.
+    assert result.residual_rms_px < 1e-3
+    for axis, (twist, skew) in {"body": ("base.twist", "base.skew"),
+                                "elbow": ("link2.alpha", "link2.gamma")}.items():
+        got = result.misalignments[axis]
+        assert got["twist"][0] == pytest.approx(math.radians(MISALIGNMENTS[twist]), abs=2e-7)
+        assert got["skew"][0] == pytest.approx(math.radians(MISALIGNMENTS[skew]), abs=2e-7)
+    assert result.misalignments["shoulder"]["twist"][0] == pytest.approx(
+        math.radians(0.25), abs=2e-7)
+
+
+def test_shoulder_skew_is_named_unobservable_without_sigma(
+        setup: tuple[RobotModel, Rig]) -> None:
+    nominal, rig = setup
+    world = SimWorld(_truth(nominal), rig, seed=2)
+    observations = acquire_synthetic(world, make_plan(nominal, rig), nominal, rig, (0.01, 0.01))
+    result = LsqSolver(nominal, rig, observations).solve()
+    document = result_document(result, nominal)
+    assert document["misalignments"]["shoulder"]["skew"] is None
+    assert document["misalignment_sigma"]["shoulder"]["skew"] is None
+    reason = document["unobservable"]["shoulder.skew"]
+    assert "shoulder axis skew" in reason and "body joint offset" in reason
+    skew = next(p for p in document["parameters"] if p["name"] == "link1.gamma")
+    assert skew["identifiable"] is False and skew["sigma"] is None
+    assert all(p["sigma"] is not None for p in document["parameters"] if p["identifiable"])
+
+
+def test_sigma_matches_the_scatter(setup: tuple[RobotModel, Rig]) -> None:
+    """The covariance from the noise model against 30 noisy repetitions."""
+    nominal, rig = setup
+    truth = _truth(nominal)
+    plan = make_plan(nominal, rig)
+    errors, sigmas = [], []
+    for seed in range(30):
+        world = SimWorld(truth, rig, seed=100 + seed)
+        observations = acquire_synthetic(world, plan, nominal, rig, (0.05, 0.05))
+        result = LsqSolver(nominal, rig, observations).solve()
+        value, sigma = result.misalignments["body"]["twist"]
+        assert value is not None and sigma is not None
+        errors.append(value - math.radians(MISALIGNMENTS["base.twist"]))
+        sigmas.append(sigma)
+    rmse = float(np.sqrt(np.mean(np.square(errors))))
+    assert rmse == pytest.approx(float(np.mean(sigmas)), rel=0.35)
+
+
+def test_calibrate_and_predict_with_lsq(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "result.json"
+    truth = tmp_path / "truth.json"
+    _truth(RobotModel.load(ROBOT_FILES["rm101"])).save(truth)
+    assert main(["calibrate", "--sim", "--truth", str(truth), "--method", "lsq",
+                 "--session", str(tmp_path / "s"), "--json", str(out)]) == 0
+    document = json.loads(out.read_text())
+    assert document["method"] == "lsq" and document["format"] == "armcal.result/1"
+    body = document["misalignments"]["body"]
+    sigma = document["misalignment_sigma"]["body"]
+    assert abs(body["twist"] - 0.4) < 4 * sigma["twist"]
+    assert main(["solve", str(tmp_path / "s"), "--method", "lsq",
+                 "--json", str(tmp_path / "again.json")]) == 0
+    prediction = tmp_path / "prediction.json"
+    assert main(["predict", "--camera", "thesis", "--json", str(prediction)]) == 0
+    predicted = json.loads(prediction.read_text())
+    assert predicted["misalignment_sigma_deg"]["shoulder"]["skew"] is None
+    assert 0 < predicted["misalignment_sigma_deg"]["body"]["twist"] < 0.05
+    assert "predicted sigma" in capsys.readouterr().out
