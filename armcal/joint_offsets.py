@@ -287,7 +287,7 @@ def _weighted_system(model: RobotModel, readings: FloatArray, points: FloatArray
     jacobian = _position_jacobian(model, readings, columns)
     error = points - forward_batch(model, readings)[:, :3, 3]
     weights = 1.0 / sigmas
-    return ((jacobian * weights[:, None, None]).reshape(-1, len(columns)),
+    return ((jacobian * weights[:, None, None]).reshape(3 * len(sigmas), len(columns)),
             (error * weights[:, None]).reshape(-1))
 
 
@@ -308,7 +308,7 @@ def _observable_joints(
     solved = list(candidates)
     confounded: dict[int, list[int]] = {}
     jacobian = _position_jacobian(model, readings, [columns[j] for j in candidates])
-    weighted_all = (jacobian / sigmas[:, None, None]).reshape(-1, len(candidates))
+    weighted_all = (jacobian / sigmas[:, None, None]).reshape(3 * len(sigmas), len(candidates))
     while solved:
         weighted = weighted_all[:, [candidates.index(j) for j in solved]]
         _, singular, v_transposed = np.linalg.svd(weighted)
@@ -362,7 +362,8 @@ def read_touches(path: str | Path, model: RobotModel) -> list[Touch]:
 
 def parse_touches(text: str, model: RobotModel, *, source: str = "<touches>") -> list[Touch]:
     """Parse touch CSV text: a header `j1_deg,...,jn_deg,x_mm,y_mm,z_mm[,sigma_mm]`, one touch a
-    line; '#' starts a comment; blank lines are skipped. An empty sigma means 0.1 mm."""
+    line with every column; '#' starts a comment; blank lines are skipped. Without the sigma
+    column, or with an empty sigma cell, the sigma is 0.1 mm."""
     header: list[str] | None = None
     touches: list[Touch] = []
     for number, raw in enumerate(text.splitlines(), start=1):
@@ -397,16 +398,17 @@ def _checked_header(cells: list[str], model: RobotModel, source: str, number: in
 
 def _touch_from_cells(cells: list[str], header: list[str], model: RobotModel, source: str,
                       number: int) -> Touch:
-    has_sigma = header[-1] == _SIGMA_COLUMN
-    if len(cells) != len(header) and not (has_sigma and len(cells) == len(header) - 1):
+    # Every line has every column of the header: a missing value could not be placed.
+    if len(cells) != len(header):
+        then_sigma = (", then sigma (an empty cell means the default)"
+                      if header[-1] == _SIGMA_COLUMN else "")
         raise TouchFileError(
             source, number,
             f"{len(cells)} values where the header has {len(header)} ({','.join(header)}): a "
             f"touch needs {model.dof} joint angles for robot '{model.name}' "
-            f"({', '.join(model.joint_names)}), then x, y, z"
-            + (" and optionally sigma" if has_sigma else ""))
+            f"({', '.join(model.joint_names)}), then x, y, z{then_sigma}")
     values = []
-    for column, cell in zip(header, cells, strict=False):
+    for column, cell in zip(header, cells, strict=True):
         if column == _SIGMA_COLUMN and not cell:
             values.append(DEFAULT_TOUCH_SIGMA_MM)
             continue
