@@ -316,7 +316,9 @@ def _observable_joints(
         if rank == len(solved):
             break
         share = np.linalg.norm(v_transposed[rank:], axis=0)
-        involved = [j for j, s in zip(solved, share, strict=True) if s > _NULL_SHARE]
+        # The squared shares sum to the null space's dimension: the largest is >= 1/sqrt(k).
+        involved = [j for j, s in zip(solved, share, strict=True)
+                    if s > _NULL_SHARE or s == share.max()]
         for j in involved:
             confounded[j] = [k for k in involved if k != j]
         solved = [j for j in solved if j not in involved]

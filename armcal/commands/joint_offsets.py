@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from typing import Any
 
 from armcal.cli import CommandError, write_json
@@ -25,6 +26,9 @@ def command_joint_offsets(args: argparse.Namespace) -> int:
     model = RobotModel.load(args.robot)
     joints = None if args.joints is None else _joint_numbers(args.joints)
     touches = read_touches(args.touches, model)
+    for index, touch in enumerate(touches):
+        for problem in model.limit_violations(touch.joints_rad):
+            print(f"warning: {args.touches}, {touch.label(index)}: {problem}", file=sys.stderr)
     result = estimate_joint_offsets(model, touches, joints)
     write_json(args.json, result.to_dict())
     if args.calibrated:
@@ -64,8 +68,8 @@ def register(commands: Any) -> None:
     parser.add_argument("--json", required=True, metavar="OUT",
                         help="write the offsets, their sigmas and the residuals as JSON")
     parser.add_argument("--joints", metavar="LIST",
-                        help="joint numbers to estimate, e.g. 1,2,3 (default: every joint the "
-                             "touches can observe)")
+                        help="joint numbers to estimate, e.g. 1,2,3 (default: all; those the "
+                             "touches cannot observe are reported as not identifiable)")
     parser.add_argument("--calibrated", metavar="OUT.json",
                         help="write the robot model with the estimated offsets applied")
     parser.set_defaults(handler=command_joint_offsets)
