@@ -145,8 +145,9 @@ def touches_needed(offset_count: int) -> int:
 def estimate_joint_offsets(
     model: RobotModel, touches: Sequence[Touch], joints: Sequence[int] | None = None
 ) -> JointOffsetResult:
-    """Estimate the `theta_offset` corrections of `joints` (1-based; default: every joint the
-    touches can observe) by iterated weighted least squares on the chapter-2 error model."""
+    """Estimate the `theta_offset` corrections of `joints` (1-based; default: all, those the
+    touches cannot observe reported as not identifiable) by iterated weighted least squares on
+    the chapter-2 error model."""
     requested = _requested_joints(model, joints)
     readings, points, sigmas = _touch_arrays(model, touches)
     columns = _theta_columns(model)
@@ -195,7 +196,7 @@ def estimate_joint_offsets(
         else:
             offsets.append(JointOffset(j + 1, model.joint_names[j], link.name, None, None,
                                        False, reasons[j]))
-    residual = (rhs.reshape(-1, 3) * sigmas[:, None])
+    residual = rhs.reshape(-1, 3) * sigmas[:, None]
     distances = np.linalg.norm(residual, axis=1)
     redundancy = rhs.size - len(solved)
     sigma0 = math.sqrt(float(rhs @ rhs) / redundancy) if solved and redundancy > 0 else None
