@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from armcal.errors import InputError
-from armcal.transforms import FloatArray
+from armcal.transforms import FloatArray, rot_x, rot_y, rot_z, skew
 
 CAMERA_FORMAT: Final = "armcal.camera/1"
 
@@ -98,6 +98,28 @@ class CameraModel:
                             self.intrinsics.distortion)
         k = self.intrinsics
         return np.column_stack([k.fx * x_d + k.cx, k.fy * y_d + k.cy])
+
+    def project_jacobian(self, points_camera_mm: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """`project` and its derivative: pixels (N, 2) and d pixel / d point (N, 2, 3).
+
+        Points at or behind the camera plane give NaN pixels and NaN derivatives.
+        """
+        points = np.atleast_2d(np.asarray(points_camera_mm, dtype=float))
+        depth = points[:, 2]
+        inverse_depth = 1.0 / np.where(depth > 1e-9, depth, np.nan)
+        x, y = points[:, 0] * inverse_depth, points[:, 1] * inverse_depth
+        x_d, y_d = _distort(x, y, self.intrinsics.distortion)
+        k = self.intrinsics
+        # d (x_d, y_d) / d (x, y), then d (x, y) / d point = [[1, 0, -x], [0, 1, -y]] / z.
+        distortion = _distortion_jacobian(x, y, k.distortion)
+        normalised = np.zeros((len(points), 2, 3))
+        normalised[:, 0, 0] = normalised[:, 1, 1] = inverse_depth
+        normalised[:, 0, 2] = -x * inverse_depth
+        normalised[:, 1, 2] = -y * inverse_depth
+        jacobian = np.einsum("nij,njk->nik", distortion, normalised)
+        jacobian[:, 0] *= k.fx
+        jacobian[:, 1] *= k.fy
+        return np.column_stack([k.fx * x_d + k.cx, k.fy * y_d + k.cy]), jacobian
 
     def rays(self, pixels: ArrayLike) -> FloatArray:
         """Unit direction vectors (N, 3) in the camera frame through the pixels (N, 2)."""
@@ -190,6 +212,23 @@ def _distort(
     return x_d, y_d
 
 
+def _distortion_jacobian(
+    x: FloatArray, y: FloatArray, coefficients: tuple[float, float, float, float, float]
+) -> FloatArray:
+    """d (x_d, y_d) / d (x, y) of `_distort`, (N, 2, 2)."""
+    k1, k2, p1, p2, k3 = coefficients
+    r2 = x * x + y * y
+    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    slope = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)  # d radial / d r2
+    jacobian = np.empty((len(x), 2, 2))
+    across = 2.0 * x * y * slope + 2.0 * p1 * x + 2.0 * p2 * y
+    jacobian[:, 0, 0] = radial + 2.0 * x * x * slope + 2.0 * p1 * y + 6.0 * p2 * x
+    jacobian[:, 0, 1] = across
+    jacobian[:, 1, 0] = across
+    jacobian[:, 1, 1] = radial + 2.0 * y * y * slope + 6.0 * p1 * y + 2.0 * p2 * x
+    return jacobian
+
+
 @dataclass(frozen=True)
 class CameraMount:
     """Tool frame to camera frame: Trans(offset) Rot(z, roll) Rot(x, pitch) Rot(y, yaw).
@@ -223,6 +262,14 @@ class CameraMount:
         ))
         matrix.setflags(write=False)
         return matrix
+
+    def rotation_derivatives(self) -> FloatArray:
+        """d R / d (roll, pitch, yaw) of the mount's rotation R = Rz Rx Ry, (3, 3, 3)."""
+        z = rot_z(self.roll)[:3, :3]
+        x = rot_x(self.pitch)[:3, :3]
+        y = rot_y(self.yaw)[:3, :3]
+        return np.array([z @ skew((0.0, 0.0, 1.0)) @ x @ y, z @ x @ skew((1.0, 0.0, 0.0)) @ y,
+                         z @ x @ y @ skew((0.0, 1.0, 0.0))])
 
 
 def world_to_camera(camera_pose_world: ArrayLike, points_world_mm: ArrayLike) -> FloatArray:

@@ -31,6 +31,7 @@ from scipy.optimize import least_squares
 
 from armcal import __version__
 from armcal.camera import CameraMount, Intrinsics
+from armcal.error_model import parameter_jacobian_batch
 from armcal.kinematics import forward_batch
 from armcal.observation import Observation
 from armcal.rig import Rig
@@ -58,6 +59,10 @@ class LsqOptions:
     loss_scale: float = 3.0  # in sigmas, for the robust losses
     pixel_sigma_px: tuple[float, float] | None = None  # None: the recorded repeatability
     frames: int | None = None  # frames per picture for the noise model (None: as recorded)
+    # "analytic": the chained analytic Jacobian everywhere; "numeric": central differences
+    # for identifiability and covariance and scipy's 2-point differences in the solve (the
+    # first implementation, kept as the check and the benchmarks' baseline; much slower).
+    jacobian: Literal["analytic", "numeric"] = "analytic"
 
 
 @dataclass(frozen=True)
@@ -127,6 +132,7 @@ class _Problem:
         self.prior_sigma: list[float] = []  # inf: no prior
         self._build_unknowns()
         self._build_measurements()
+        self._prepare()
 
     def _add(self, name: str, value: float, prior: float = math.inf) -> None:
         self.names.append(name)
@@ -208,11 +214,29 @@ class _Problem:
         self.prior_scale = np.array([s if math.isfinite(s) else 1.0 for s in self.prior_sigma])
 
     # --- evaluation -------------------------------------------------------------------
+    def _prepare(self) -> None:
+        """Index arrays for the evaluation: robot unknowns as columns of the parameter
+        Jacobian, mount and intrinsic columns, and each target's coordinate columns."""
+        model_names = {name: i for i, name in enumerate(self.nominal.parameter_names())}
+        self.robot_columns = np.array([model_names[n] for n in self.names[: self.robot_count]],
+                                      dtype=int)
+        where = {name: i for i, name in enumerate(self.names)}
+        self.mount_columns = np.array([where[f"camera.{a}"] for a in MOUNT_PARAMETERS]
+                                      if self.options.mount else [], dtype=int)
+        self.intrinsic_columns = np.array([where[f"camera.{a}"] for a in INTRINSIC_PARAMETERS]
+                                          if self.options.intrinsics else [], dtype=int)
+        self.taped_points = np.array([self.taped[i] for i in self.target_ids],
+                                     dtype=float).reshape(-1, 3)
+        self.target_columns = np.array(
+            [[-1 if i is None else i for i in self.target_index.get(t, (None, None, None))]
+             for t in self.target_ids], dtype=int).reshape(-1, 3)
+        self.nominal_array = np.array(self.nominal_values, dtype=float)
+
     def unpack(self, values: FloatArray) -> tuple[RobotModel, CameraMount, Intrinsics,
                                                   FloatArray]:
-        named = dict(zip(self.names, values, strict=True))
+        named = dict(zip(self.names, values.tolist(), strict=True))
         model = self.nominal.with_parameters(
-            {n: v for n, v in list(named.items())[: self.robot_count]})
+            {n: named[n] for n in self.names[: self.robot_count]})
         mount = self.rig.mount
         if self.options.mount:
             mount = CameraMount((named["camera.x"], named["camera.y"], named["camera.z"]),
@@ -221,30 +245,90 @@ class _Problem:
         if self.options.intrinsics:
             intrinsics = replace(intrinsics, **{a: named[f"camera.{a}"]
                                                 for a in INTRINSIC_PARAMETERS})
-        points = np.array([self.taped[i] for i in self.target_ids])
-        for row, target_id in enumerate(self.target_ids):
-            for axis, index in enumerate(self.target_index.get(target_id, (None, None, None))):
-                if index is not None:
-                    points[row, axis] = values[index]
+        points = self.taped_points.copy()
+        free = self.target_columns >= 0
+        points[free] = values[self.target_columns[free]]
         return model, mount, intrinsics, points
+
+    def _cameras(self, model: RobotModel, mount: CameraMount, points: FloatArray
+                 ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """(tool poses (N, 4, 4), camera rotation (M, 3, 3), light in camera (M, 3)) per
+        measurement."""
+        tools = forward_batch(model, self.joints)
+        cameras = tools @ mount.transform()
+        rotation = cameras[self.picture, :3, :3]
+        origin = cameras[self.picture, :3, 3]
+        in_camera = np.einsum("mji,mj->mi", rotation, points[self.target] - origin)
+        return tools, rotation, in_camera
 
     def predict(self, values: FloatArray) -> FloatArray:
         """Predicted pixels of every measurement, (M, 2)."""
         model, mount, intrinsics, points = self.unpack(values)
-        cameras = forward_batch(model, self.joints) @ mount.transform()
-        rotation = cameras[self.picture, :3, :3]
-        origin = cameras[self.picture, :3, 3]
-        in_camera = np.einsum("mji,mj->mi", rotation, points[self.target] - origin)
+        _, _, in_camera = self._cameras(model, mount, points)
         return self.rig.camera.with_intrinsics(intrinsics).project(in_camera)
 
     def residuals(self, values: FloatArray) -> FloatArray:
         pixels = (self.predict(values) - self.measured) / self.sigma
-        prior = ((values - np.array(self.nominal_values)) / self.prior_scale)[self.priors]
+        prior = ((values - self.nominal_array) / self.prior_scale)[self.priors]
         data = np.nan_to_num(pixels.ravel(), nan=1e6)  # a point behind the camera: far off
         return np.concatenate([data, prior])
 
-    def jacobian(self, values: FloatArray, step: FloatArray) -> FloatArray:
-        """Central differences of the residuals (columns scaled by `step`)."""
+    def jacobian(self, values: FloatArray, step: FloatArray | None = None) -> FloatArray:
+        """d residuals / d unknowns, (residuals, unknowns): analytic, or central differences
+        with the given per-unknown steps (the check of the analytic one).
+
+        The camera frame is C = T M (tool pose T, mount M) and a light P is seen at
+        p = R_C^T (P - o_C). A change of the robot parameters moves the tool by dT (position
+        d, small rotation delta, world axes: `parameter_jacobian_batch`), so the camera moves
+        rigidly with it and p changes by -R_C^T (d + delta x (P - o_T)). The mount enters as
+        p = R_M^T (R_T^T (P - o_T) - m), a light's coordinates as R_C^T dP, and the pixel
+        follows through the derivative of the projection (pinhole and distortion).
+        """
+        if step is not None:
+            return self._central_differences(values, step)
+        model, mount, intrinsics, points = self.unpack(values)
+        tools, rotation, in_camera = self._cameras(model, mount, points)
+        pixels, projection = self.rig.camera.with_intrinsics(intrinsics).project_jacobian(
+            in_camera)
+        count = len(in_camera)
+        jacobian = np.zeros((count, 2, len(self.names)))
+        # d pixel / d light position in world axes.
+        to_pixel = np.einsum("mij,mkj->mik", projection, rotation)
+        lights = points[self.target]
+        if self.robot_count:
+            pose = parameter_jacobian_batch(model, self.joints, frame="world")
+            pose = pose[:, :, self.robot_columns][self.picture]
+            lever = (lights - tools[self.picture, :3, 3])[:, :, None]
+            moved = pose[:, :3] - np.cross(lever, pose[:, 3:], axis=1)
+            jacobian[:, :, : self.robot_count] = -to_pixel @ moved
+        if self.options.mount:
+            mount_rotation = mount.transform()[:3, :3]
+            in_tool = np.einsum("mji,mj->mi", tools[self.picture, :3, :3],
+                                lights - tools[self.picture, :3, 3]) - mount.offset_mm
+            offset = -projection @ mount_rotation.T
+            angles = np.einsum("ajk,mj->mka", mount.rotation_derivatives(), in_tool)
+            jacobian[:, :, self.mount_columns[:3]] = offset
+            jacobian[:, :, self.mount_columns[3:]] = projection @ angles
+        if self.options.intrinsics:
+            fx, fy, cx, cy = self.intrinsic_columns
+            jacobian[:, 0, fx] = (pixels[:, 0] - intrinsics.cx) / intrinsics.fx
+            jacobian[:, 1, fy] = (pixels[:, 1] - intrinsics.cy) / intrinsics.fy
+            jacobian[:, 0, cx] = jacobian[:, 1, cy] = 1.0
+        columns = self.target_columns[self.target]
+        for axis in range(3):
+            rows = np.flatnonzero(columns[:, axis] >= 0)
+            jacobian[rows, :, columns[rows, axis]] = to_pixel[rows, :, axis]
+        data = np.nan_to_num(jacobian / self.sigma[:, :, None], nan=0.0)
+        prior = np.diag(1.0 / self.prior_scale)[self.priors]
+        return np.concatenate([data.reshape(2 * count, -1), prior])
+
+    def derivative(self, values: FloatArray) -> FloatArray:
+        """The Jacobian the options ask for (analytic, or central differences)."""
+        if self.options.jacobian == "numeric":
+            return self.jacobian(values, _steps(self.names))
+        return self.jacobian(values)
+
+    def _central_differences(self, values: FloatArray, step: FloatArray) -> FloatArray:
         columns = []
         for index, h in enumerate(step):
             ahead, behind = values.copy(), values.copy()
@@ -366,8 +450,8 @@ class LsqSolver:
         """(identifiable mask, covariance of the identifiable unknowns, unobservable) at
         `values` (default nominal): the Cramer-Rao bound for these poses and this noise."""
         problem = self.problem
-        at = np.array(problem.nominal_values) if values is None else values
-        jacobian = problem.jacobian(at, _steps(problem.names))
+        at = problem.nominal_array if values is None else values
+        jacobian = problem.derivative(at)
         identifiable, unobservable = identify(jacobian, problem.names, problem.nominal)
         sub = jacobian[:, identifiable]
         covariance = np.asarray(np.linalg.pinv(sub.T @ sub), dtype=float)
@@ -380,8 +464,7 @@ class LsqSolver:
         nominal = np.array(problem.nominal_values)
         if len(problem.measured) == 0:
             return self._failed("no light was measured in any picture", start)
-        steps = _steps(names)
-        jacobian = problem.jacobian(nominal, steps)
+        jacobian = problem.derivative(nominal)
         identifiable, unobservable = identify(jacobian, names, problem.nominal)
         free = np.flatnonzero(identifiable)
 
@@ -390,20 +473,26 @@ class LsqSolver:
             values[free] = x
             return problem.residuals(values)
 
+        def jacobian_of(x: FloatArray) -> FloatArray:
+            values = nominal.copy()
+            values[free] = x
+            return problem.jacobian(values)[:, free]
+
         options = problem.options
         try:
             # Levenberg-Marquardt for the plain loss (fast on small, well-posed problems);
             # the trust-region method where a robust loss needs it.
             method = "lm" if options.loss == "linear" else "trf"
             solution = least_squares(
-                residuals, nominal[free], method=method, x_scale="jac",
+                residuals, nominal[free], method=method,
+                jac="2-point" if options.jacobian == "numeric" else jacobian_of, x_scale="jac",
                 loss=options.loss, f_scale=options.loss_scale,
                 xtol=1e-10, ftol=1e-12, gtol=1e-10, max_nfev=100 * (len(free) + 1))
         except (ValueError, np.linalg.LinAlgError) as error:
             return self._failed(f"least squares failed: {error}", start)
         values = nominal.copy()
         values[free] = solution.x
-        final = problem.jacobian(values, steps)[:, free]
+        final = problem.derivative(values)[:, free]
         covariance = np.asarray(np.linalg.pinv(final.T @ final), dtype=float)
         sigma = np.full(len(names), np.nan)
         sigma[free] = np.sqrt(np.clip(np.diag(covariance), 0.0, None))
