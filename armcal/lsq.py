@@ -43,6 +43,12 @@ MOUNT_PARAMETERS: Final = ("x", "y", "z", "roll", "pitch", "yaw")
 INTRINSIC_PARAMETERS: Final = ("fx", "fy", "cx", "cy")
 # A unit Jacobian column this close to the span of the others is not observed.
 RELATIVE_SINGULAR_LIMIT: Final = 1e-6
+# An unknown whose Cramer-Rao sigma exceeds this is not measured by the pictures either: the
+# misalignments the linear error model is for are fractions of a degree, and a fit free to
+# move an unknown by degrees only follows the noise along a nearly flat valley (the thesis
+# camera's 15 pictures: wrist skew against camera pitch, sigma 24 deg) far from nominal.
+SIGMA_LIMIT_RAD: Final = math.radians(2.0)
+SIGMA_LIMIT_MM: Final = 20.0  # and px for the intrinsics
 PIXEL_SIGMA_FLOOR_PX: Final = 0.01
 Loss = Literal["linear", "soft_l1", "huber", "cauchy"]
 
@@ -379,7 +385,9 @@ def identify(jacobian: FloatArray, names: Sequence[str], model: RobotModel
     """Which unknowns the pictures determine. Columns are scaled to unit length and taken in
     order of preference; a column is kept when it adds a direction the kept ones do not span
     (relative part above RELATIVE_SINGULAR_LIMIT). Each dropped unknown is written as
-    the combination of kept ones it equals."""
+    the combination of kept ones it equals. The rows being in sigmas, an unknown the kept
+    ones leave with a sigma over SIGMA_LIMIT_RAD (angles) or SIGMA_LIMIT_MM (mm, px) is
+    dropped too, the least preferred first, as "not determined by these pictures"."""
     norms = np.linalg.norm(jacobian, axis=0)
     scaled = jacobian / np.where(norms > 0, norms, 1.0)
     order = sorted(range(len(names)), key=lambda i: (_priority(names[i]), i))
@@ -400,7 +408,28 @@ def identify(jacobian: FloatArray, names: Sequence[str], model: RobotModel
             basis = np.column_stack([basis, rest / np.linalg.norm(rest)])
         else:
             dropped.append(index)
+    # Rows are in sigmas, so (J^T J)^-1 is the covariance: drop the least preferred unknown
+    # whose sigma is over its limit and look again, until none is.
+    weak: dict[int, float] = {}
+    while True:
+        columns = [k for k in order if identifiable[k]]
+        sub = jacobian[:, columns]
+        sigma = np.sqrt(np.clip(np.diag(np.linalg.pinv(sub.T @ sub)), 0.0, None))
+        over = [(k, float(v)) for k, v in zip(columns, sigma, strict=True)
+                if v > (SIGMA_LIMIT_RAD if _is_angle(names[k]) else SIGMA_LIMIT_MM)]
+        if not over:
+            break
+        index, value = over[-1]
+        identifiable[index] = False
+        weak[index] = value
+    kept = [k for k in kept if identifiable[k]]
     combinations: list[Unobservable] = []
+    for index, value in weak.items():
+        amount = f"{math.degrees(value):.3g} deg" if _is_angle(names[index]) else f"{value:.3g}"
+        combinations.append(Unobservable(
+            (names[index],), (1.0,),
+            f"{user_label(names[index], model)} is not determined by these pictures "
+            f"(sigma {amount})"))
     for index in dropped:
         label = user_label(names[index], model)
         if norms[index] == 0:
