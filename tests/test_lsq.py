@@ -9,9 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from armcal.camera import CameraModel, Intrinsics
 from armcal.cli import main
 from armcal.commands.calibration import RIGS
-from armcal.lsq import LsqSolver, result_document
+from armcal.lsq import LsqOptions, LsqSolver, _steps, result_document
 from armcal.plan import make_plan
 from armcal.rig import Rig
 from armcal.robot import RobotModel
@@ -105,3 +106,74 @@ def test_calibrate_and_predict_with_lsq(tmp_path: Path, capsys: pytest.CaptureFi
     assert predicted["misalignment_sigma_deg"]["shoulder"]["skew"] is None
     assert 0 < predicted["misalignment_sigma_deg"]["body"]["twist"] < 0.05
     assert "predicted sigma" in capsys.readouterr().out
+
+
+def _relative_column_error(analytic: np.ndarray, numeric: np.ndarray) -> np.ndarray:
+    scale = np.maximum(np.abs(numeric).max(axis=0), 1e-300)
+    return np.asarray(np.abs(analytic - numeric).max(axis=0) / scale)
+
+
+@pytest.mark.parametrize("options", [LsqOptions(), LsqOptions(
+    intrinsics=True, lengths=("link2.l", "link3.r"))], ids=["default", "intrinsics-lengths"])
+def test_analytic_jacobian_matches_central_differences(
+        setup: tuple[RobotModel, Rig], options: LsqOptions) -> None:
+    """Every column (robot, mount, intrinsics, targets, priors) away from nominal, through
+    the hd camera's distortion."""
+    nominal, rig = setup
+    world = SimWorld(_truth(nominal), rig, seed=3)
+    observations = acquire_synthetic(world, make_plan(nominal, rig), nominal, rig, (0.05, 0.05))
+    problem = LsqSolver(nominal, rig, observations, options).problem
+    values = problem.nominal_array + np.random.default_rng(5).normal(0.0, 1e-3, len(problem.names))
+    analytic = problem.jacobian(values)
+    numeric = problem.jacobian(values, _steps(problem.names))
+    assert analytic.shape == numeric.shape
+    error = _relative_column_error(analytic, numeric)
+    worst = int(np.argmax(error))
+    assert error[worst] < 1e-6, problem.names[worst]
+
+
+def test_projection_derivative_with_every_distortion_term() -> None:
+    camera = CameraModel("test", Intrinsics(1280, 720, 4600.0, 4500.0, 640.0, 360.0,
+                                            (-0.08, 0.02, 0.001, -0.002, 0.01)))
+    points = np.random.default_rng(6).normal(0.0, 60.0, (20, 3)) + np.array([0.0, 0.0, 900.0])
+    pixels, derivative = camera.project_jacobian(points)
+    assert np.allclose(pixels, camera.project(points))
+    step = 1e-4
+    numeric = np.stack([(camera.project(points + step * axis)
+                         - camera.project(points - step * axis)) / (2 * step)
+                        for axis in np.eye(3)], axis=-1)
+    assert np.max(np.abs(derivative - numeric)) < 1e-6 * np.max(np.abs(numeric))
+
+
+def test_analytic_and_numeric_jacobians_solve_alike(setup: tuple[RobotModel, Rig]) -> None:
+    nominal, rig = setup
+    world = SimWorld(_truth(nominal), perturbed_rig(rig, np.random.default_rng(7)), seed=7)
+    observations = acquire_synthetic(world, make_plan(nominal, rig), nominal, rig, (0.05, 0.05))
+    fast = LsqSolver(nominal, rig, observations).solve()
+    slow = LsqSolver(nominal, rig, observations, LsqOptions(jacobian="numeric")).solve()
+    assert fast.ok and slow.ok
+    assert fast.identifiable == slow.identifiable
+    seen = np.array(fast.identifiable)
+    assert np.all(np.abs(fast.values - slow.values)[seen] < 0.01 * fast.sigma[seen])
+    # The differences' truncation errors (about 1e-6) grow through the covariance's condition.
+    assert np.allclose(fast.sigma[seen], slow.sigma[seen], rtol=1e-3)
+
+
+def test_a_combination_left_to_the_noise_is_not_determined() -> None:
+    """The thesis camera's plan sees the wrist skew only against the camera pitch (Cramer-Rao
+    sigma of degrees): it is held at nominal and named, and the solve stays short."""
+    nominal = RobotModel.load(ROBOT_FILES["rm101"])
+    rig = Rig.load(RIGS["thesis"])
+    world = SimWorld(_truth(nominal), perturbed_rig(rig, np.random.default_rng(0)), seed=0)
+    observations = acquire_synthetic(world, make_plan(nominal, rig), nominal, rig, (0.2, 0.32))
+    result = LsqSolver(nominal, rig, observations).solve()
+    assert result.ok, result.reason
+    assert result.iterations < 100
+    document = result_document(result, nominal)
+    assert document["misalignments"]["wrist"]["skew"] is None
+    assert "not determined by these pictures" in document["unobservable"]["wrist.skew"]
+    sigma = document["misalignment_sigma"]
+    assert all(value is None or value < 0.1 for kinds in sigma.values()
+               for value in kinds.values())
+    body = document["misalignments"]["body"]
+    assert abs(body["twist"] - 0.4) < 4 * sigma["body"]["twist"]
