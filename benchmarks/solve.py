@@ -16,6 +16,7 @@ grows with the pictures. It asserts nothing.
 
 from __future__ import annotations
 
+import itertools
 import math
 import statistics
 import time
@@ -93,7 +94,7 @@ def main() -> None:
         print(f"{count:>8} {measurements:>12} {fast * 1000:>8.0f}ms {fast_evals:>5} "
               f"{slow * 1000:>8.0f}ms {slow_evals:>5} {slow / fast:>5.0f}x{flags}")
         rows.append((count, fast, slow))
-    for (n1, f1, s1), (n2, f2, s2) in zip(rows, rows[1:], strict=False):
+    for (n1, f1, s1), (n2, f2, s2) in itertools.pairwise(rows):
         print(f"growth {n1} -> {n2} pictures (x{n2 / n1:.0f}): analytic x{f2 / f1:.1f} "
               f"(exponent {math.log(f2 / f1) / math.log(n2 / n1):.2f}), baseline x{s2 / s1:.1f} "
               f"(exponent {math.log(s2 / s1) / math.log(n2 / n1):.2f})")
