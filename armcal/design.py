@@ -182,7 +182,7 @@ def candidate_poses(model: RobotModel, rig: Rig, count: int, rng: np.random.Gene
             ids = lights_in_view(model, rig, row, reference.name, margin_px)
             if len(ids) >= 2:
                 candidates.append(Candidate(row, reference.name, ids, "random"))
-    rng.shuffle(candidates)  # type: ignore[arg-type]
+    rng.shuffle(candidates)
     return candidates[:count]
 
 
@@ -248,7 +248,7 @@ def select(blocks: FloatArray, prior: FloatArray, interest: np.ndarray, weights:
     """`count` distinct candidates minimising the weighted A-criterion: greedy, then
     exchanges of one chosen picture for a better candidate until none improves it."""
     information = prior + _RIDGE * np.diag(np.einsum("nrp,nrp->p", blocks, blocks))
-    covariance = np.linalg.inv(information)
+    covariance: FloatArray = np.asarray(np.linalg.inv(information), dtype=float)
     chosen: list[int] = []
     available = np.ones(len(blocks), dtype=bool)
     for _ in range(min(count, len(blocks))):
@@ -337,7 +337,7 @@ def design_poses(model: RobotModel, rig: Rig, camera: str, thesis: Plan,
     information = prior + _RIDGE * np.diag(np.einsum("nrp,nrp->p", blocks, blocks))
     for c in chosen:
         information += blocks[c].T @ blocks[c]
-    covariance = np.linalg.inv(information)
+    covariance: FloatArray = np.asarray(np.linalg.inv(information), dtype=float)
     explanations = []
     for c in chosen:
         without = _update(covariance, blocks[c], -1.0)
