@@ -42,6 +42,7 @@ from typing import Any, Final
 
 import numpy as np
 
+from armcal.lsq import LsqOptions, LsqSolver, axis_parameters
 from armcal.plan import Plan
 from armcal.rig import Rig
 from armcal.robot import RobotModel
@@ -54,6 +55,7 @@ from armcal.simulation import (
     perturbed_rig,
 )
 from armcal.thesis_solver import ThesisSolver
+from armcal.thesis_solver import result_document as thesis_document
 
 SHIM_MM: Final = 1.27
 FOOT_SPACING_MM: Final = 145.5  # assumed (Fig. 5-1 missing): one pair of shims = 0.50 deg
@@ -349,3 +351,119 @@ def plot_shim_study(document: dict[str, Any], prefix: str | Path) -> tuple[Path,
     figure.savefig(error_path, dpi=110)
     plt.close(figure)
     return measured_path, error_path
+
+
+# --- Monte Carlo of the least-squares identification -------------------------------------
+
+MONTE_CARLO_FORMAT: Final = "armcal.study.montecarlo/1"
+# The misalignments the study reports (the shoulder skew is not observable: it equals a body
+# joint offset).
+MISALIGNMENTS: Final = (("body", "twist"), ("body", "skew"), ("shoulder", "twist"),
+                        ("elbow", "twist"), ("elbow", "skew"))
+
+
+def random_truth(nominal: RobotModel, rng: np.random.Generator, *, lengths_mm: float = 0.2,
+                 wrist_offsets: bool = True) -> RobotModel:
+    """A random true arm: misalignments (body twist and skew, shoulder twist, elbow twist and
+    skew) up to 1 deg, every link's r and l up to `lengths_mm`, joint offsets up to 0.1 deg
+    (uniform), as the calibration tests draw them. Without `wrist_offsets` the joints after
+    the elbow keep their nominal offsets."""
+    deltas = {name: math.radians(rng.uniform(-1, 1)) for name in
+              ("base.twist", "base.skew", "link1.alpha", "link2.alpha", "link2.gamma")}
+    for index, link in enumerate(nominal.links):
+        deltas[f"{link.name}.r"] = rng.uniform(-lengths_mm, lengths_mm)
+        deltas[f"{link.name}.l"] = rng.uniform(-lengths_mm, lengths_mm)
+        offset = math.radians(rng.uniform(-0.1, 0.1))
+        deltas[f"{link.name}.theta_offset"] = offset if wrist_offsets or index < 3 else 0.0
+    return nominal.with_parameter_deltas(deltas)
+
+
+@dataclass(frozen=True)
+class MonteCarloOptions:
+    camera: str = "thesis"
+    trials: int = 200
+    method: str = "lsq"  # or "thesis"
+    seed: int = 0
+    # One frame's centroid noise (x, y) px: the camera's (CAMERA_NOISE_PX of the calibration
+    # commands); averaged over the plan's frames.
+    noise_px: tuple[float, float] = (0.20, 0.32)
+    # Link lengths the lsq solve identifies too: random_truth perturbs them (0.2 mm), and a
+    # length held at nominal would bias the misalignments (most visibly with the hd camera).
+    # Those the pictures cannot see are held at nominal by the solver (an equivalent
+    # combination absorbs them). Empty: misalignments, offsets, mount and targets only.
+    lengths: tuple[str, ...] = ()
+    # "full": random_truth as the tests draw it; "identifiable": only what the solver
+    # represents exactly (no length errors, no wrist joint offsets), see run_monte_carlo.
+    truth: str = "full"
+
+
+def run_monte_carlo(nominal: RobotModel, rig: Rig, plan: Plan, options: MonteCarloOptions,
+                    report: Callable[[str], None] = lambda line: None) -> dict[str, Any]:
+    """`options.trials` full simulated calibrations, each of a fresh random truth (random_truth)
+    seen through a fresh true rig (the camera mounted off, the lights off their taped places,
+    perturbed_rig), with the camera's centroid noise on every light (synthetic pictures, aimed
+    as the runner aims). Per misalignment: the RMSE of the identified value against the truth,
+    and for lsq the mean predicted sigma and the share of trials within 2 sigma."""
+    start = time.perf_counter()
+    axes = axis_parameters(nominal)
+    errors: dict[str, list[float]] = {f"{a}.{k}": [] for a, k in MISALIGNMENTS}
+    sigmas: dict[str, list[float]] = {f"{a}.{k}": [] for a, k in MISALIGNMENTS}
+    failed: list[dict[str, Any]] = []
+    for trial in range(options.trials):
+        rng = np.random.default_rng([options.seed, trial])
+        truth = (random_truth(nominal, rng) if options.truth == "full" else
+                 random_truth(nominal, rng, lengths_mm=0.0, wrist_offsets=False))
+        world = SimWorld(truth, perturbed_rig(rig, rng), seed=int(rng.integers(2**31)))
+        try:
+            observations = acquire_synthetic(world, plan, nominal, rig, options.noise_px)
+            if options.method == "lsq":
+                lengths = tuple(f"{link.name}.{p}" for link in nominal.links for p in ("r", "l")
+                                ) if options.lengths == ("all",) else options.lengths
+                result = LsqSolver(nominal, rig, observations,
+                                   LsqOptions(lengths=lengths)).solve()
+                ok, reason = result.ok, result.reason
+                table = {f"{a}.{k}": result.misalignments.get(a, {}).get(k, (None, None))
+                         for a, k in MISALIGNMENTS}
+            else:
+                thesis = ThesisSolver(nominal, rig, plan, observations).solve()
+                ok, reason = thesis.ok, thesis.reason
+                document = thesis_document(thesis, nominal)
+                table = {}
+                for a, k in MISALIGNMENTS:
+                    value = document["misalignments"].get(a, {}).get(k)
+                    table[f"{a}.{k}"] = (None if value is None else math.radians(value), None)
+        except (AcquisitionError, ArithmeticError, ValueError) as error:
+            ok, reason, table = False, f"{type(error).__name__}: {error}", {}
+        if not ok:
+            failed.append({"trial": trial, "reason": reason})
+            continue
+        for (a, k), key in zip(MISALIGNMENTS, errors, strict=True):
+            value, sigma = table[key]
+            if value is None:
+                continue
+            name = axes[a][k == "skew"]
+            errors[key].append(math.degrees(value - (truth.parameter(name)
+                                                     - nominal.parameter(name))))
+            if sigma is not None:
+                sigmas[key].append(math.degrees(sigma))
+        if (trial + 1) % 10 == 0 or trial + 1 == options.trials:
+            report(f"[{trial + 1}/{options.trials}] {time.perf_counter() - start:.0f} s")
+    summary: dict[str, Any] = {}
+    for key, values in errors.items():
+        if not values:
+            summary[key] = {"trials": 0}
+            continue
+        array = np.array(values)
+        entry: dict[str, Any] = {"trials": len(values), "rmse_deg": float(np.sqrt(np.mean(
+            array ** 2))), "mean_error_deg": float(np.mean(array))}
+        if sigmas[key]:
+            sigma = np.array(sigmas[key])
+            entry["mean_predicted_sigma_deg"] = float(np.mean(sigma))
+            entry["rmse_over_sigma"] = entry["rmse_deg"] / entry["mean_predicted_sigma_deg"]
+            entry["within_2_sigma"] = float(np.mean(np.abs(array) <= 2 * sigma))
+        summary[key] = entry
+    return {"format": MONTE_CARLO_FORMAT, "study": "montecarlo", "camera": options.camera,
+            "method": options.method, "trials": options.trials, "seed": options.seed,
+            "centroid_sigma_px": list(options.noise_px), "pictures": len(plan.captures()),
+            "failed_trials": failed, "wall_time_s": time.perf_counter() - start,
+            "misalignments": summary}

@@ -7,8 +7,15 @@ import sys
 from typing import Any
 
 from armcal.cli import CommandError, write_json
-from armcal.commands.calibration import load_setup, plan_for
-from armcal.studies import DEFAULT_PAIRS, StudyOptions, plot_shim_study, run_shim_study
+from armcal.commands.calibration import CAMERA_NOISE_PX, RIGS, load_setup, plan_for
+from armcal.studies import (
+    DEFAULT_PAIRS,
+    MonteCarloOptions,
+    StudyOptions,
+    plot_shim_study,
+    run_monte_carlo,
+    run_shim_study,
+)
 
 
 def _pairs(text: str) -> tuple[int, ...]:
@@ -82,3 +89,44 @@ def register(commands: Any) -> None:
     shims.add_argument("--plot", metavar="PREFIX",
                        help="write PREFIX-measured.png (Fig. 5-6) and PREFIX-error.png (5-7)")
     shims.set_defaults(handler=command_shims)
+    register_montecarlo(kinds)
+
+
+def command_montecarlo(args: argparse.Namespace) -> int:
+    if args.trials < 1:
+        raise CommandError(f"--trials must be at least 1, got {args.trials}")
+    setup = load_setup(None, None, args.camera)
+    plan = plan_for(setup)
+    options = MonteCarloOptions(camera=setup.camera, trials=args.trials, method=args.method,
+                                seed=args.seed, noise_px=CAMERA_NOISE_PX[setup.camera])
+    print(f"Monte Carlo: {args.trials} simulated calibrations, {setup.camera} camera, "
+          f"{args.method}", file=sys.stderr)
+    document = run_monte_carlo(setup.nominal, setup.rig, plan, options, _progress)
+    write_json(args.json, document)
+    for name, entry in document["misalignments"].items():
+        if not entry["trials"]:
+            print(f"{name:<16} not observable")
+            continue
+        line = f"{name:<16} RMSE {entry['rmse_deg']:.5f} deg"
+        if "mean_predicted_sigma_deg" in entry:
+            line += (f"  predicted sigma {entry['mean_predicted_sigma_deg']:.5f} deg  "
+                     f"RMSE/sigma {entry['rmse_over_sigma']:.3f}  within 2 sigma "
+                     f"{100 * entry['within_2_sigma']:.1f} %")
+        print(line)
+    print(f"{document['trials']} trials ({len(document['failed_trials'])} failed) in "
+          f"{document['wall_time_s']:.0f} s; result written to {args.json}")
+    return 1 if len(document["failed_trials"]) == document["trials"] else 0
+
+
+def register_montecarlo(kinds: Any) -> None:
+    montecarlo = kinds.add_parser(
+        "montecarlo", help="many simulated calibrations of random true arms: the error of each "
+                           "misalignment against its predicted sigma")
+    montecarlo.add_argument("--camera", default="thesis", choices=sorted(RIGS),
+                            help="camera preset and its rig (default: thesis)")
+    montecarlo.add_argument("--trials", type=int, default=200, help="calibrations (default 200)")
+    montecarlo.add_argument("--method", default="lsq", choices=["lsq", "thesis"],
+                            help="solver (thesis: RMSE only, it gives no sigma)")
+    montecarlo.add_argument("--seed", type=int, default=0, help="seed of every random draw")
+    montecarlo.add_argument("--json", required=True, metavar="OUT", help="result file")
+    montecarlo.set_defaults(handler=command_montecarlo)
