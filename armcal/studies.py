@@ -429,8 +429,10 @@ def run_monte_carlo(nominal: RobotModel, rig: Rig, plan: Plan, options: MonteCar
                 ok, reason = thesis.ok, thesis.reason
                 document = thesis_document(thesis, nominal)
                 table = {}
+                measured: dict[str, dict[str, float | None]] = document[  # type: ignore[assignment]
+                    "misalignments"]
                 for a, k in MISALIGNMENTS:
-                    value = document["misalignments"].get(a, {}).get(k)
+                    value = measured.get(a, {}).get(k)
                     table[f"{a}.{k}"] = (None if value is None else math.radians(value), None)
         except (AcquisitionError, ArithmeticError, ValueError) as error:
             ok, reason, table = False, f"{type(error).__name__}: {error}", {}
@@ -457,10 +459,10 @@ def run_monte_carlo(nominal: RobotModel, rig: Rig, plan: Plan, options: MonteCar
         entry: dict[str, Any] = {"trials": len(values), "rmse_deg": float(np.sqrt(np.mean(
             array ** 2))), "mean_error_deg": float(np.mean(array))}
         if sigmas[key]:
-            sigma = np.array(sigmas[key])
-            entry["mean_predicted_sigma_deg"] = float(np.mean(sigma))
+            predicted = np.array(sigmas[key])
+            entry["mean_predicted_sigma_deg"] = float(np.mean(predicted))
             entry["rmse_over_sigma"] = entry["rmse_deg"] / entry["mean_predicted_sigma_deg"]
-            entry["within_2_sigma"] = float(np.mean(np.abs(array) <= 2 * sigma))
+            entry["within_2_sigma"] = float(np.mean(np.abs(array) <= 2 * predicted))
         summary[key] = entry
     return {"format": MONTE_CARLO_FORMAT, "study": "montecarlo", "camera": options.camera,
             "method": options.method, "trials": options.trials, "seed": options.seed,
