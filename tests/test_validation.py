@@ -34,7 +34,7 @@ def session() -> tuple:
 
 
 def test_held_out_pictures_are_predicted_to_their_noise(session: tuple) -> None:
-    setup, truth, _, observations = session
+    setup, _, _, observations = session
     fit, held = split_pictures(list(observations), 5, 1)
     assert len(held) == 3 and not set(fit) & set(held)
     report = held_out_residuals(setup.nominal, setup.rig, observations, held)
