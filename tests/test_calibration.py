@@ -17,6 +17,7 @@ from armcal.robot import RobotModel
 from armcal.runner import Runner
 from armcal.session import Session
 from armcal.simulation import SimWorld, acquire_synthetic, perturbed_rig
+from armcal.studies import random_truth
 from armcal.thesis_solver import ThesisSolver, result_document
 from devices.sim.camera import SimCamera
 from devices.sim.robot import SimRobot
@@ -29,17 +30,6 @@ TOLERANCE_DEG = {"thesis": {"body": 0.1, "shoulder": 0.06, "elbow": 0.06},
                  "hd": {"body": 0.01, "shoulder": 0.01, "elbow": 0.01}}
 # One frame's centroid repeatability of the detector on rendered pictures (x, y), px.
 PIXEL_SIGMA = {"thesis": (0.20, 0.32), "hd": (0.01, 0.01)}
-
-
-def random_truth(nominal: RobotModel, rng: np.random.Generator) -> RobotModel:
-    """Misalignments up to 1 deg, lengths up to 0.2 mm, joint offsets up to 0.1 deg."""
-    deltas = {name: math.radians(rng.uniform(-1, 1)) for name in
-              ("base.twist", "base.skew", "link1.alpha", "link2.alpha", "link2.gamma")}
-    for link in nominal.links:
-        deltas[f"{link.name}.r"] = rng.uniform(-0.2, 0.2)
-        deltas[f"{link.name}.l"] = rng.uniform(-0.2, 0.2)
-        deltas[f"{link.name}.theta_offset"] = math.radians(rng.uniform(-0.1, 0.1))
-    return nominal.with_parameter_deltas(deltas)
 
 
 def errors_deg(document: dict, truth: RobotModel, nominal: RobotModel) -> dict[str, float]:
