@@ -44,7 +44,7 @@ RELAXATION: Final = 0.9  # under-relaxation of the Gauss-Seidel updates
 MAX_ITERATIONS: Final = 50
 TOLERANCE_RAD: Final = 1e-9
 MAX_SWEEPS: Final = 10
-SWEEP_TOLERANCE_RAD: Final = 5e-7  # 3e-5 deg, far below any accuracy claimed
+SWEEP_TOLERANCE_RAD: Final = 2e-6  # 1e-4 deg: a hundredth of the best accuracy claimed (hd)
 FIRST_SWEEP_TOLERANCE_RAD: Final = 1e-6
 SHOULDER_SKEW_REASON: Final = (
     "not observable with vertical references: a shoulder skew is indistinguishable from an "
@@ -130,7 +130,7 @@ class _Geometry:
         """The light's base-frame position from its pixel and its taped distance c_z."""
         pose = self.pose(model, mount, step_id)
         ray = self.ray(step_id, target_id)
-        depth = world_to_camera(pose, self.taped[target_id])[0, 2]
+        depth = float(pose[:3, 2] @ (self.taped[target_id] - pose[:3, 3]))  # c_z
         point = ray / ray[2] * depth
         return pose[:3, :3] @ point + pose[:3, 3]
 
@@ -149,7 +149,7 @@ class _Geometry:
         Rot(y, yaw) r. Its y row, cos(pitch) u_y + sin(pitch) u_z = r_y, gives the pitch (the
         root nearest the current one); the x-z rows then give the yaw.
         """
-        before = self.tool(model, step_id) @ replace(mount, pitch=0.0, yaw=0.0).transform()
+        before = self.tool(model, step_id) @ CameraMount(mount.offset_mm, mount.roll).transform()
         direction = world_to_camera(before, self.taped[target_id])[0]
         u = direction / np.linalg.norm(direction)
         r = self.ray(step_id, target_id)
@@ -166,8 +166,8 @@ class _Geometry:
         c, s = math.cos(pitch), math.sin(pitch)
         v = np.array([u[0], c * u[1] + s * u[2], -s * u[1] + c * u[2]])
         yaw = math.atan2(v[0], v[2]) - math.atan2(r[0], r[2])
-        return replace(mount, pitch=math.remainder(pitch, math.tau),
-                       yaw=math.remainder(yaw, math.tau))
+        return CameraMount(mount.offset_mm, mount.roll, math.remainder(pitch, math.tau),
+                           math.remainder(yaw, math.tau))
 
     def seen(self, step_id: str, target_ids: list[str]) -> list[str]:
         return [i for i in target_ids if i in self.observations[step_id].targets]
@@ -188,13 +188,14 @@ class _Geometry:
                        for picture, ids in pictures]
 
         def angle_error(roll: float) -> float:
-            trial = self.solve_pitch_yaw(model, replace(mount, roll=roll), step_id, py_id)
+            trial = self.solve_pitch_yaw(model, CameraMount(mount.offset_mm, roll), step_id,
+                                         py_id)
             # Line directions are defined modulo 180 deg (a portrait camera sees the vertical
             # near +-90 deg from the image's y axis).
             errors = [math.remainder(_line_angle(self.predicted(model, trial, picture, ids))
                                      - seen, math.pi)
                       for (picture, ids), seen in zip(pictures, seen_angles, strict=True)]
-            return float(np.mean(errors))
+            return sum(errors) / len(errors)
 
         # The line's angle follows the roll almost one to one: chord steps with a slope taken
         # once per picture converge in one or two evaluations from the previous roll.
@@ -213,9 +214,12 @@ class _Geometry:
 def _line_angle(points: FloatArray) -> float:
     """Direction of the least-squares line through image points, as the angle from the image's
     y axis (radians): total least squares via the principal axis."""
-    centred = points - points.mean(axis=0)
-    sxx, syy = float(centred[:, 0] @ centred[:, 0]), float(centred[:, 1] @ centred[:, 1])
-    sxy = float(centred[:, 0] @ centred[:, 1])
+    # Plain floats: a line has a handful of lights, where numpy's call overhead dominates.
+    xs, ys = points[:, 0].tolist(), points[:, 1].tolist()
+    mean_x, mean_y = sum(xs) / len(xs), sum(ys) / len(ys)
+    sxx = sum((x - mean_x) ** 2 for x in xs)
+    syy = sum((y - mean_y) ** 2 for y in ys)
+    sxy = sum((x - mean_x) * (y - mean_y) for x, y in zip(xs, ys, strict=True))
     # Principal axis of the 2 x 2 scatter matrix, measured from the y axis.
     return 0.5 * math.atan2(2.0 * sxy, syy - sxx)
 
@@ -291,7 +295,7 @@ class ThesisSolver:
         differences = [self.geometry.reconstruct(model, mount, first_id, light)[2]
                        - self.geometry.reconstruct(model, mount, second_id, light)[2]
                        for light in lights]
-        return float(np.mean(differences))
+        return sum(differences) / len(differences)
 
     # --- horizontal axes: y-equations with PY ----------------------------------------
     def _horizontal_residual(self, model: RobotModel, axis: str, kind: str) -> float:
