@@ -195,7 +195,7 @@ class _Geometry:
             errors = [math.remainder(_line_angle(self.predicted(model, trial, picture, ids))
                                      - seen, math.pi)
                       for (picture, ids), seen in zip(pictures, seen_angles, strict=True)]
-            return sum(errors) / len(errors)
+            return float(sum(errors) / len(errors))
 
         # The line's angle follows the roll almost one to one: chord steps with a slope taken
         # once per picture converge in one or two evaluations from the previous roll.
@@ -295,7 +295,7 @@ class ThesisSolver:
         differences = [self.geometry.reconstruct(model, mount, first_id, light)[2]
                        - self.geometry.reconstruct(model, mount, second_id, light)[2]
                        for light in lights]
-        return sum(differences) / len(differences)
+        return float(sum(differences) / len(differences))
 
     # --- horizontal axes: y-equations with PY ----------------------------------------
     def _horizontal_residual(self, model: RobotModel, axis: str, kind: str) -> float:
@@ -363,7 +363,7 @@ class ThesisSolver:
             if change < tolerance_rad:
                 break
         residuals = [twist_residual] + ([skew_residual] if skew_equation is not None else [])
-        converged = change < tolerance_rad
+        converged = bool(change < tolerance_rad)
         return AxisSolution(
             axis, twist, skew if skew_equation is not None else None, len(history), converged,
             "" if converged else f"Gauss-Seidel did not converge in {MAX_ITERATIONS} iterations "
