@@ -30,6 +30,10 @@ from armcal.transforms import FloatArray
 AXIS_JOINT: Final = {"body": 0, "shoulder": 1, "elbow": 2, "wrist": 3}
 MAX_ATTEMPTS: Final = 4
 TOLERANCE_FRACTION: Final = 0.06  # accept offsets below this share of the image size
+# Every picture's pose is approached from below by this much, so the gears always push the
+# same way and backlash shifts every picture alike instead of shrinking the turns measured.
+APPROACH_RAD: Final = math.radians(1.0)
+STILL_RAD: Final = math.radians(0.05)  # a joint this close to its target does not move
 _STEP_RAD: Final = 1e-5
 
 
@@ -41,6 +45,17 @@ class CentringVerdict:
     accept: bool
     joints_rad: FloatArray | None = None
     reason: str = ""
+
+
+def approach_pose(joints_rad: FloatArray, current_rad: FloatArray, limits_rad: FloatArray,
+                  still_rad: float = STILL_RAD) -> FloatArray:
+    """The pose to pass through on the way from `current_rad` to `joints_rad`: each joint that
+    has to move a little below its target (kept inside its limits), so that it arrives moving
+    upwards. Joints within `still_rad` of their target stay: a stepper commanded to the step it
+    is on does not move, and moving it would only add step errors."""
+    moving = np.abs(joints_rad - current_rad) > still_rad
+    below = np.maximum(joints_rad - APPROACH_RAD, limits_rad[:, 0])
+    return np.where(moving, below, joints_rad)
 
 
 def group_of(step: Step) -> str:

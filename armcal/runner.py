@@ -21,7 +21,7 @@ from typing import Any, Final
 
 import numpy as np
 
-from armcal.centring import MAX_ATTEMPTS, Centring, group_of
+from armcal.centring import MAX_ATTEMPTS, Centring, approach_pose, group_of
 from armcal.detection import AveragedSpot, associate, average_detections, detect_spots
 from armcal.device_interfaces import Camera, MoveState, Robot
 from armcal.observation import Observation, TargetMeasurement
@@ -167,9 +167,13 @@ class LightLabeller:
         return best[0][2], []
 
     def remember(self, step: Step, joints: FloatArray, labels: Mapping[str, AveragedSpot]) -> None:
-        if not labels:
+        self.remember_pixels(step, joints, {i: np.array([s.x, s.y]) for i, s in labels.items()})
+
+    def remember_pixels(self, step: Step, joints: FloatArray,
+                        pixels: Mapping[str, FloatArray]) -> None:
+        if not pixels:
             return
-        entry = (joints.copy(), {i: np.array([s.x, s.y]) for i, s in labels.items()})
+        entry = (joints.copy(), dict(pixels))
         self.references[group_of(step)] = entry
         self.by_line[step.reference] = entry
 
@@ -255,11 +259,16 @@ class Runner:
             self.session.log_event("stop_failed", reason=f"{type(error).__name__}: {error}")
 
     def _relearn_corrections(self) -> None:
-        """On resume, the aim corrections of finished pictures are learnt again from them."""
+        """On resume, the aim corrections and the lights' tracks of finished pictures are learnt
+        again from them."""
         for step in self.plan.captures():
             observation = self._observations.get(step.id)
             if observation is not None:
-                self.centring.judge(step, observation.joints, observation, attempt=1)
+                commanded = (np.array(observation.commanded_rad) if observation.commanded_rad
+                             else observation.joints)
+                self.centring.judge(step, commanded, observation, attempt=1)
+                self.labeller.remember_pixels(
+                    step, commanded, {i: m.pixel for i, m in observation.targets.items()})
 
     def _connect(self) -> None:
         for device, what in ((self.robot, "robot"), (self.camera, "camera")):
@@ -331,10 +340,17 @@ class Runner:
                                 f"{math.degrees(high):.1f}] deg")
         if problems:
             raise StepFailedError(f"{step.id}: refusing to move: {'; '.join(problems)}")
-        status = self.robot.move_to(joints)
-        state = status.wait(self.move_timeout_s)
-        if state is not MoveState.DONE:
-            raise StepFailedError(f"{step.id}: the move failed ({state.value}): {status.reason}")
+        # Through a pose just below, so that every moving joint arrives moving the same way.
+        reading = self.robot.read_joints()
+        if not reading.ok or reading.joints_rad is None:
+            raise StepFailedError(f"{step.id}: cannot read the joints: {reading.reason}")
+        lower = np.maximum(limits, self.nominal.limits_rad)
+        for pose in (approach_pose(joints, reading.joints_rad, lower), joints):
+            status = self.robot.move_to(pose)
+            state = status.wait(self.move_timeout_s)
+            if state is not MoveState.DONE:
+                raise StepFailedError(
+                    f"{step.id}: the move failed ({state.value}): {status.reason}")
 
     def _picture(self, step: Step, commanded: FloatArray
                  ) -> tuple[Observation, dict[str, AveragedSpot],

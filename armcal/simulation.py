@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from armcal.camera import CameraModel, CameraMount, world_to_camera
-from armcal.centring import Centring
+from armcal.centring import Centring, approach_pose
 from armcal.detection import associate, average_detections, detect_spots
 from armcal.kinematics import forward
 from armcal.observation import Observation, TargetMeasurement
@@ -266,7 +266,7 @@ Observe = Callable[[SimWorld, str, ArrayLike, tuple[str, ...], int], Observation
 
 
 def acquire(world: SimWorld, plan: Plan, nominal: RobotModel, rig: Rig,
-            observe: Observe) -> dict[str, Observation]:
+            observe: Observe, approach: bool = True) -> dict[str, Observation]:
     """Every picture of the plan through `observe`, aimed like the runner aims (see
     armcal.centring). Raises AcquisitionError naming the step, light and pose when a picture
     cannot be made."""
@@ -276,6 +276,10 @@ def acquire(world: SimWorld, plan: Plan, nominal: RobotModel, rig: Rig,
         joints = centring.joints_for(step)
         attempt = 1
         while True:
+            if approach:
+                target = world.quantise(np.asarray(joints, dtype=float))
+                world.command(approach_pose(target, world.readings(), world.truth.limits_rad,
+                                            still_rad=1e-9))
             observation = observe(world, step.id, joints, step.targets, step.frames)
             verdict = centring.judge(step, joints, observation, attempt)
             if verdict.accept:
