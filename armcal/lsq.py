@@ -366,6 +366,21 @@ def _priority(name: str) -> int:
     return 4  # skew, gamma
 
 
+def covariance_of(jacobian: FloatArray) -> FloatArray:
+    """(J^T J)^-1 for residuals in sigmas, computed on unit-scaled columns.
+
+    The unknowns span many orders of magnitude (a plumb line's position is known from the tape
+    measure to 5 mm while a misalignment is seen to micro-radians): unscaled, the normal matrix
+    has a condition number beyond 1e16, and a pseudo-inverse would silently drop the weakly
+    determined directions, understating every sigma correlated with them.
+    """
+    norms = np.linalg.norm(jacobian, axis=0)
+    norms = np.where(norms > 0, norms, 1.0)
+    scaled = jacobian / norms
+    inverse = np.linalg.pinv(scaled.T @ scaled, rcond=1e-12, hermitian=True)
+    return np.asarray(inverse / np.outer(norms, norms), dtype=float)
+
+
 def _is_angle(name: str) -> bool:
     return name.split(".")[-1] in ("twist", "skew", "alpha", "gamma", "theta_offset", "roll",
                                    "pitch", "yaw")
@@ -414,7 +429,7 @@ def identify(jacobian: FloatArray, names: Sequence[str], model: RobotModel
     while True:
         columns = [k for k in order if identifiable[k]]
         sub = jacobian[:, columns]
-        sigma = np.sqrt(np.clip(np.diag(np.linalg.pinv(sub.T @ sub)), 0.0, None))
+        sigma = np.sqrt(np.clip(np.diag(covariance_of(sub)), 0.0, None))
         over = [(k, float(v)) for k, v in zip(columns, sigma, strict=True)
                 if v > (SIGMA_LIMIT_RAD if _is_angle(names[k]) else SIGMA_LIMIT_MM)]
         if not over:
@@ -483,7 +498,7 @@ class LsqSolver:
         jacobian = problem.derivative(at)
         identifiable, unobservable = identify(jacobian, problem.names, problem.nominal)
         sub = jacobian[:, identifiable]
-        covariance = np.asarray(np.linalg.pinv(sub.T @ sub), dtype=float)
+        covariance = covariance_of(sub)
         return identifiable, covariance, unobservable
 
     def solve(self) -> LsqResult:
@@ -522,7 +537,7 @@ class LsqSolver:
         values = nominal.copy()
         values[free] = solution.x
         final = problem.derivative(values)[:, free]
-        covariance = np.asarray(np.linalg.pinv(final.T @ final), dtype=float)
+        covariance = covariance_of(final)
         sigma = np.full(len(names), np.nan)
         sigma[free] = np.sqrt(np.clip(np.diag(covariance), 0.0, None))
         pixels = problem.predict(values) - problem.measured
