@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import json
 import pkgutil
 import sys
 from collections.abc import Callable, Sequence
@@ -18,6 +17,7 @@ from typing import Any
 
 from armcal import __version__
 from armcal.errors import InputError
+from armcal.files import write_json_atomic
 
 RESOURCES = Path(__file__).resolve().parent.parent / "resources"
 DEFAULT_ROBOT = RESOURCES / "robots" / "rm101.json"
@@ -30,12 +30,8 @@ class CommandError(InputError):
 
 def write_json(path: str | Path, document: Any) -> None:
     """Write a JSON result atomically; a failure to write is the user's to fix (path, rights)."""
-    target = Path(path)
-    temporary = target.with_name(target.name + ".tmp")
     try:
-        temporary.write_text(json.dumps(document, indent=2, allow_nan=False) + "\n",
-                             encoding="utf-8")
-        temporary.replace(target)
+        write_json_atomic(path, document)
     except OSError as error:
         raise CommandError(f"cannot write --json {path}: {error.strerror or error}") from None
 

@@ -44,11 +44,11 @@ import numpy as np
 from armcal.camera import world_to_camera
 from armcal.commands.calibration import CAMERA_NOISE_PX, predicted_document
 from armcal.kinematics import forward_batch
-from armcal.lsq import LsqOptions, LsqSolver, axis_parameters, identify
+from armcal.lsq import LsqOptions, LsqSolver, identify
 from armcal.observation import Observation
 from armcal.plan import WRIST_PITCH, Plan, PlanError, Step
 from armcal.rig import Rig
-from armcal.robot import RobotModel
+from armcal.robot import RobotModel, axis_parameters
 from armcal.simulation import SimWorld, synthetic_observation
 from armcal.transforms import FloatArray
 

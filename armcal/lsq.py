@@ -35,10 +35,9 @@ from armcal.error_model import parameter_jacobian_batch
 from armcal.kinematics import forward_batch
 from armcal.observation import Observation
 from armcal.rig import Rig
-from armcal.robot import RobotModel
+from armcal.robot import RobotModel, axis_parameters, is_angular
 from armcal.transforms import FloatArray
 
-AXIS_NAMES: Final = ("body", "shoulder", "elbow", "wrist")
 MOUNT_PARAMETERS: Final = ("x", "y", "z", "roll", "pitch", "yaw")
 INTRINSIC_PARAMETERS: Final = ("fx", "fy", "cx", "cy")
 # A unit Jacobian column this close to the span of the others is not observed.
@@ -346,8 +345,7 @@ class _Problem:
 
 def _steps(names: Sequence[str]) -> FloatArray:
     """Finite-difference steps per unknown: 1e-6 rad for angles, 1e-4 mm or px otherwise."""
-    angular = ("twist", "skew", "alpha", "gamma", "theta_offset", "roll", "pitch", "yaw")
-    return np.array([1e-6 if name.split(".")[-1] in angular else 1e-4 for name in names])
+    return np.array([1e-6 if is_angular(name) else 1e-4 for name in names])
 
 
 def _priority(name: str) -> int:
@@ -381,16 +379,11 @@ def covariance_of(jacobian: FloatArray) -> FloatArray:
     return np.asarray(inverse / np.outer(norms, norms), dtype=float)
 
 
-def _is_angle(name: str) -> bool:
-    return name.split(".")[-1] in ("twist", "skew", "alpha", "gamma", "theta_offset", "roll",
-                                   "pitch", "yaw")
-
-
 def _ratio(coefficient: float, dropped: str, kept: str) -> str:
     """A coefficient in the users' units: '+1 x', '-0.035 deg/mm x'."""
-    if _is_angle(dropped) == _is_angle(kept):
+    if is_angular(dropped) == is_angular(kept):
         return f"{coefficient:+.3g} x"
-    if _is_angle(dropped):
+    if is_angular(dropped):
         return f"{math.degrees(coefficient):+.3g} deg/mm x"
     return f"{math.radians(coefficient):+.3g} mm/deg x"
 
@@ -431,7 +424,7 @@ def identify(jacobian: FloatArray, names: Sequence[str], model: RobotModel
         sub = jacobian[:, columns]
         sigma = np.sqrt(np.clip(np.diag(covariance_of(sub)), 0.0, None))
         over = [(k, float(v)) for k, v in zip(columns, sigma, strict=True)
-                if v > (SIGMA_LIMIT_RAD if _is_angle(names[k]) else SIGMA_LIMIT_MM)]
+                if v > (SIGMA_LIMIT_RAD if is_angular(names[k]) else SIGMA_LIMIT_MM)]
         if not over:
             break
         index, value = over[-1]
@@ -440,7 +433,7 @@ def identify(jacobian: FloatArray, names: Sequence[str], model: RobotModel
     kept = [k for k in kept if identifiable[k]]
     combinations: list[Unobservable] = []
     for index, value in weak.items():
-        amount = f"{math.degrees(value):.3g} deg" if _is_angle(names[index]) else f"{value:.3g}"
+        amount = f"{math.degrees(value):.3g} deg" if is_angular(names[index]) else f"{value:.3g}"
         combinations.append(Unobservable(
             (names[index],), (1.0,),
             f"{user_label(names[index], model)} is not determined by these pictures "
@@ -566,16 +559,6 @@ class LsqSolver:
                          len(problem.observations), 0, 0, time.perf_counter() - start)
 
 
-def axis_parameters(model: RobotModel) -> dict[str, tuple[str, str]]:
-    """Joint axis -> (twist, skew) parameter: body in B, joint k in link k-1."""
-    axes = {"body": ("base.twist", "base.skew")}
-    for index, name in enumerate(AXIS_NAMES[1:]):
-        if index < model.dof - 1:
-            link = model.links[index].name
-            axes[name] = (f"{link}.alpha", f"{link}.gamma")
-    return axes
-
-
 def misalignments(result: LsqResult, nominal: RobotModel
                   ) -> dict[str, dict[str, tuple[float | None, float | None]]]:
     """Per joint axis: (true-minus-nominal value, sigma) in radians, None where not seen."""
@@ -595,13 +578,10 @@ def misalignments(result: LsqResult, nominal: RobotModel
 
 def result_document(result: LsqResult, nominal: RobotModel) -> dict[str, object]:
     """The `armcal.result/1` document of a least-squares identification (mm and degrees)."""
-    angular = ("twist", "skew", "alpha", "gamma", "theta_offset", "roll", "pitch", "yaw")
-
     def unit(name: str) -> tuple[str, float]:
-        what = name.split(".")[-1]
-        if what in angular:
+        if is_angular(name):
             return "deg", math.degrees(1.0)
-        return ("px", 1.0) if what in INTRINSIC_PARAMETERS else ("mm", 1.0)
+        return ("px", 1.0) if name.split(".")[-1] in INTRINSIC_PARAMETERS else ("mm", 1.0)
 
     parameters = []
     for i, name in enumerate(result.names):

@@ -18,7 +18,6 @@ body-shoulder-elbow topology (vertical first axis, then parallel horizontal axes
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -29,6 +28,7 @@ from scipy.optimize import brentq
 
 from armcal.camera import world_to_camera
 from armcal.errors import InputError
+from armcal.files import write_json_atomic
 from armcal.kinematics import forward
 from armcal.rig import Rig
 from armcal.robot import RobotModel
@@ -110,7 +110,7 @@ class Plan:
                    tuple(steps), dict(document.get("options", {})))
 
     def save(self, path: str | Path) -> None:
-        Path(path).write_text(json.dumps(self.to_dict(), indent=2) + "\n", encoding="utf-8")
+        write_json_atomic(path, self.to_dict())
 
     def summary(self) -> str:
         """A readable listing: one line per step, what it does and why."""

@@ -21,6 +21,7 @@ from typing import Any, Final
 
 from armcal.camera import CameraFileError, CameraModel, CameraMount, camera_preset
 from armcal.errors import InputError
+from armcal.files import write_json_atomic
 from armcal.targets import (
     DEFAULT_HEIGHT_SIGMA_MM,
     DEFAULT_POSITION_SIGMA_MM,
@@ -73,10 +74,7 @@ class Rig:
         }
 
     def save(self, path: str | Path) -> None:
-        target = Path(path)
-        temporary = target.with_name(target.name + ".tmp")
-        temporary.write_text(json.dumps(self.to_dict(), indent=2) + "\n", encoding="utf-8")
-        temporary.replace(target)
+        write_json_atomic(path, self.to_dict())
 
     @classmethod
     def load(cls, path: str | Path) -> Rig:

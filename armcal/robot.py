@@ -19,11 +19,17 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from armcal.errors import InputError
+from armcal.files import write_json_atomic
 from armcal.transforms import FloatArray, rot_x, rot_y, rot_z, rpy_to_transform, trans, trans_vec
 
 ROBOT_FORMAT: Final = "armcal.robot/1"
 LINK_PARAMETERS: Final = ("theta_offset", "r", "l", "alpha", "gamma")
 ANGULAR_LINK_PARAMETERS: Final = frozenset({"theta_offset", "alpha", "gamma"})
+# The last part of every angular parameter name (robot, base and camera mount): radians inside,
+# degrees in files and on screen.
+ANGULAR_NAMES: Final = frozenset({"twist", "skew", "roll", "pitch", "yaw"}
+                                 | ANGULAR_LINK_PARAMETERS)
+AXIS_NAMES: Final = ("body", "shoulder", "elbow", "wrist")
 BASE_PARAMETERS: Final = ("twist", "skew")
 # Digits kept when writing degrees, so that file -> model -> file is exact for any value
 # written with at most this many decimals, and the model changes by < 1e-12 deg.
@@ -250,10 +256,7 @@ class RobotModel:
 
     def save(self, path: str | Path) -> None:
         """Write the model file atomically (a crash never leaves half a file)."""
-        target = Path(path)
-        temporary = target.with_name(target.name + ".tmp")
-        temporary.write_text(json.dumps(self.to_dict(), indent=2) + "\n", encoding="utf-8")
-        temporary.replace(target)
+        write_json_atomic(path, self.to_dict())
 
     @classmethod
     def from_dict(cls, document: Any, *, source: str = "<robot model>") -> RobotModel:
@@ -281,6 +284,22 @@ class RobotModel:
                 f"{error.msg})"
             ) from None
         return cls.from_dict(document, source=source)
+
+
+def is_angular(parameter_name: str) -> bool:
+    """Whether a parameter ('base.twist', 'link2.l', 'camera.yaw', ...) is an angle."""
+    return parameter_name.rpartition(".")[2] in ANGULAR_NAMES
+
+
+def axis_parameters(model: RobotModel) -> dict[str, tuple[str, str]]:
+    """Joint axis -> its (twist, skew) parameters: the body's are in the base transform B, the
+    axis of joint k >= 2 is in link k-1 (ARCHITECTURE.md)."""
+    axes = {"body": ("base.twist", "base.skew")}
+    for index, name in enumerate(AXIS_NAMES[1:]):
+        if index < model.dof - 1:
+            link = model.links[index].name
+            axes[name] = (f"{link}.alpha", f"{link}.gamma")
+    return axes
 
 
 def _deg(angle_rad: float) -> float:

@@ -22,7 +22,7 @@ import numpy as np
 
 from armcal.error_model import parameter_jacobian_batch
 from armcal.kinematics import forward_batch
-from armcal.robot import ANGULAR_LINK_PARAMETERS, RobotModel
+from armcal.robot import RobotModel, is_angular
 from armcal.transforms import FloatArray
 
 LENGTH_ERROR_MM: Final = 0.1
@@ -103,7 +103,7 @@ def parameter_sensitivity(model: RobotModel, max_poses: int = _MAX_GRID_POSES) -
     """Worst tool position error per parameter over a joint-space grid (linear error model)."""
     grid = joint_grid(model, max_poses)
     names = model.parameter_names()
-    angular = np.array([_is_angular(name) for name in names])
+    angular = np.array([is_angular(name) for name in names])
     scale = np.where(angular, math.radians(ANGLE_ERROR_DEG), LENGTH_ERROR_MM)
     best = np.zeros(len(names))
     best_pose = np.zeros((len(names), model.dof))
@@ -129,11 +129,6 @@ def parameter_sensitivity(model: RobotModel, max_poses: int = _MAX_GRID_POSES) -
         for name, value, pose, is_angular in zip(names, best, best_pose, angular, strict=True)
     )
     return SensitivityReport(model.name, rows, len(grid), reach)
-
-
-def _is_angular(parameter_name: str) -> bool:
-    owner, _, attribute = parameter_name.partition(".")
-    return owner == "base" or attribute in ANGULAR_LINK_PARAMETERS
 
 
 def _reach(model: RobotModel, joints: FloatArray) -> float:

@@ -31,6 +31,7 @@ import numpy as np
 
 from armcal import __version__
 from armcal.errors import InputError
+from armcal.files import write_atomic
 from armcal.observation import Observation
 from armcal.plan import Plan, Step
 from armcal.rig import Rig
@@ -69,34 +70,12 @@ def _to_json(value: Any, what: str) -> str:
                            "booleans, lists and dicts") from None
 
 
-def _fsync_folder(folder: Path) -> None:
-    """Make a rename in `folder` durable (best effort: some systems cannot open folders)."""
-    try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
 def _write_atomic(path: Path, data: bytes) -> None:
-    """Write to a temporary file, fsync, then rename over `path`: readers see the old or the
-    new content, never half of it."""
-    temporary = path.with_name(f".{path.name}.tmp")
     try:
-        with temporary.open("wb") as stream:
-            stream.write(data)
-            stream.flush()
-            os.fsync(stream.fileno())
-        temporary.replace(path)
+        write_atomic(path, data)
     except OSError as error:
         raise SessionError(f"{path}: cannot be written ({error.strerror or error}); check the "
                            "free disk space and that the folder is writable") from None
-    _fsync_folder(path.parent)
 
 
 def _write_all(fd: int, data: bytes) -> None:

@@ -42,10 +42,10 @@ from typing import Any, Final
 
 import numpy as np
 
-from armcal.lsq import LsqOptions, LsqSolver, axis_parameters
+from armcal.lsq import LsqOptions, LsqSolver
 from armcal.plan import Plan
 from armcal.rig import Rig
-from armcal.robot import RobotModel
+from armcal.robot import RobotModel, axis_parameters
 from armcal.simulation import (
     AcquisitionError,
     Mechanics,

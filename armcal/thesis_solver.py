@@ -37,7 +37,7 @@ from armcal.kinematics import forward
 from armcal.observation import Observation
 from armcal.plan import Plan
 from armcal.rig import Rig
-from armcal.robot import RobotModel
+from armcal.robot import RobotModel, axis_parameters, is_angular
 from armcal.transforms import FloatArray
 
 RELAXATION: Final = 0.9  # under-relaxation of the Gauss-Seidel updates
@@ -78,12 +78,8 @@ class ThesisResult:
 
 
 def _parameter_names(model: RobotModel, axis: str) -> tuple[str, str]:
-    """The parameters holding a joint axis's (twist, skew): body in B, joint k in link k-1."""
-    index = {"body": 0, "shoulder": 1, "elbow": 2, "wrist": 3}[axis]
-    if index == 0:
-        return "base.twist", "base.skew"
-    link = model.links[index - 1].name
-    return f"{link}.alpha", f"{link}.gamma"
+    """The parameters holding a joint axis's (twist, skew)."""
+    return axis_parameters(model)[axis]
 
 
 class _Geometry:
@@ -474,8 +470,7 @@ def result_document(result: ThesisResult, nominal: RobotModel) -> dict[str, obje
         misalignments["shoulder"]["skew"] = None
     parameters = []
     for name in nominal.parameter_names():
-        angular = name.startswith("base.") or name.split(".")[1] in ("theta_offset", "alpha",
-                                                                      "gamma")
+        angular = is_angular(name)
         scale = math.degrees(1.0) if angular else 1.0
         parameters.append({
             "name": name,

@@ -43,10 +43,10 @@ from typing import Any
 import numpy as np
 
 from armcal.kinematics import forward_batch
-from armcal.lsq import LsqOptions, LsqResult, LsqSolver, axis_parameters
+from armcal.lsq import LsqOptions, LsqResult, LsqSolver
 from armcal.observation import Observation
 from armcal.rig import Rig
-from armcal.robot import RobotModel, Tool
+from armcal.robot import RobotModel, Tool, axis_parameters
 from armcal.transforms import FloatArray
 
 WRIST_CENTRE_LINKS = 3  # body, shoulder, elbow: the wrist-pitch frame's origin ends link 3

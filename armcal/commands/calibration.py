@@ -17,12 +17,12 @@ import numpy as np
 
 from armcal.camera import camera_preset
 from armcal.cli import DEFAULT_ROBOT, RESOURCES, CommandError, write_json
-from armcal.lsq import LsqOptions, LsqSolver, axis_parameters
+from armcal.lsq import LsqOptions, LsqSolver
 from armcal.lsq import result_document as lsq_document
 from armcal.plan import Plan, PlanOptions, make_plan
 from armcal.registry import create
 from armcal.rig import Rig
-from armcal.robot import RobotModel, parse_joint_list_deg
+from armcal.robot import RobotModel, axis_parameters, parse_joint_list_deg
 from armcal.runner import RunEvent, Runner
 from armcal.session import Session
 from armcal.simulation import (
@@ -35,8 +35,6 @@ from armcal.simulation import (
 from armcal.thesis_solver import ThesisSolver, result_document
 
 TRUTH_EXAMPLE = RESOURCES / "robots" / "rm101-truth-example.json"
-AXIS_PARAMETERS = {"body": ("base.twist", "base.skew"), "shoulder": ("link1.alpha", "link1.gamma"),
-                   "elbow": ("link2.alpha", "link2.gamma")}
 RIGS = {"thesis": RESOURCES / "rigs" / "rm101.json", "hd": RESOURCES / "rigs" / "rm101-hd.json"}
 CENTROID_SIGMA_PX = {"thesis": 0.25, "hd": 0.02}
 # One frame's centroid repeatability (x, y) of the detector on each preset's pictures, px:
@@ -261,7 +259,9 @@ def command_demo(args: argparse.Namespace) -> int:
         return code
     document = json.loads(result_file.read_text(encoding="utf-8"))
     print("axis      kind   true (deg)  measured (deg)  error (deg)")
-    for axis, (twist_name, skew_name) in AXIS_PARAMETERS.items():
+    for axis, (twist_name, skew_name) in axis_parameters(nominal).items():
+        if axis not in document["misalignments"]:
+            continue
         for kind, name in (("twist", twist_name), ("skew", skew_name)):
             true = math.degrees(truth.parameter(name) - nominal.parameter(name))
             measured = document["misalignments"][axis][kind]

@@ -1,0 +1,42 @@
+"""Writing files so that a crash never leaves half of one: every model, rig, plan, result and
+session file of the project goes through here."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+
+def fsync_folder(folder: Path) -> None:
+    """Make a rename in `folder` durable (best effort: some systems cannot open folders)."""
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def write_atomic(path: str | Path, data: bytes) -> None:
+    """Write to a temporary file, fsync, then rename over `path`: readers see the old or the
+    new content, never half of it. Raises OSError (callers turn it into their own error)."""
+    target = Path(path)
+    temporary = target.with_name(f".{target.name}.tmp")
+    with temporary.open("wb") as stream:
+        stream.write(data)
+        stream.flush()
+        os.fsync(stream.fileno())
+    temporary.replace(target)
+    fsync_folder(target.parent)
+
+
+def write_json_atomic(path: str | Path, document: Any) -> None:
+    """`document` as indented JSON (NaN and infinities refused), atomically."""
+    text = json.dumps(document, indent=2, allow_nan=False) + "\n"
+    write_atomic(path, text.encode("utf-8"))
