@@ -2,7 +2,9 @@
 on bad input, and writes machine-readable results with --json PATH.
 
 Subcommands live in `armcal.commands.*`; each module has `register(subparsers)` and is found
-automatically, so adding a command never edits this file.
+automatically, so adding a command never edits this file. Packages outside the core add theirs
+through the `armcal.commands` entry point group (the desktop application adds `gui`), so the
+core never imports them; one that fails to load is skipped with its reason on stderr.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import importlib
 import pkgutil
 import sys
 from collections.abc import Callable, Sequence
+from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Any
 
@@ -19,9 +22,7 @@ from armcal import __version__
 from armcal.errors import InputError
 from armcal.files import write_json_atomic
 
-RESOURCES = Path(__file__).resolve().parent.parent / "resources"
-DEFAULT_ROBOT = RESOURCES / "robots" / "rm101.json"
-DEFAULT_RIG = RESOURCES / "rigs" / "rm101.json"
+COMMAND_GROUP = "armcal.commands"
 
 
 class CommandError(InputError):
@@ -48,6 +49,13 @@ def build_parser() -> argparse.ArgumentParser:
     for module_info in sorted(pkgutil.iter_modules(package.__path__), key=lambda m: m.name):
         module = importlib.import_module(f"armcal.commands.{module_info.name}")
         module.register(commands)
+    for point in sorted(entry_points(group=COMMAND_GROUP), key=lambda p: p.name):
+        try:
+            register = point.load()
+            register(commands)
+        except Exception as error:  # a broken plugin must not take the other commands down
+            print(f"armcal: skipped the {point.name!r} command ({point.value}): "
+                  f"{type(error).__name__}: {error}", file=sys.stderr)
     return parser
 
 

@@ -7,7 +7,6 @@ import json
 import math
 import sys
 import tempfile
-from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -15,58 +14,31 @@ from typing import Any
 import cv2
 import numpy as np
 
-from armcal.camera import camera_preset
-from armcal.cli import DEFAULT_ROBOT, RESOURCES, CommandError, write_json
+from armcal.cli import CommandError, write_json
 from armcal.lsq import LsqOptions, LsqSolver
-from armcal.lsq import result_document as lsq_document
-from armcal.plan import Plan, PlanOptions, make_plan
+from armcal.plan import Plan
 from armcal.registry import create
 from armcal.rig import Rig
 from armcal.robot import RobotModel, axis_parameters, parse_joint_list_deg
 from armcal.runner import RunEvent, Runner
 from armcal.session import Session
-from armcal.simulation import (
-    Mechanics,
-    SimWorld,
-    perturbed_rig,
-    simulated_picture,
-    synthetic_observation,
+from armcal.simulation import SimWorld, simulated_picture, synthetic_observation
+from armcal.workflow import (  # re-exported: other commands and tests take them from here
+    CAMERA_NOISE_PX,
+    CENTROID_SIGMA_PX,
+    DEFAULT_ROBOT,
+    METHODS,
+    RIGS,
+    TRUTH_EXAMPLE,
+    Setup,
+    load_setup,
+    make_world,
+    plan_for,
+    solve_observations,
 )
-from armcal.thesis_solver import ThesisSolver, result_document
 
-TRUTH_EXAMPLE = RESOURCES / "robots" / "rm101-truth-example.json"
-RIGS = {"thesis": RESOURCES / "rigs" / "rm101.json", "hd": RESOURCES / "rigs" / "rm101-hd.json"}
-CENTROID_SIGMA_PX = {"thesis": 0.25, "hd": 0.02}
-# One frame's centroid repeatability (x, y) of the detector on each preset's pictures, px:
-# the thesis's reported 0.20 / 0.32 px, and the hd benchmark's 0.01 px per axis.
-CAMERA_NOISE_PX = {"thesis": (0.20, 0.32), "hd": (0.01, 0.01)}
-METHODS = ("thesis", "lsq")
-
-
-@dataclass(frozen=True)
-class Setup:
-    nominal: RobotModel
-    rig: Rig
-    camera: str
-
-
-def load_setup(robot: str | None, rig: str | None, camera: str | None) -> Setup:
-    """The nominal model and the rig; --camera picks the preset (and its default rig)."""
-    nominal = RobotModel.load(robot or DEFAULT_ROBOT)
-    if rig is None:
-        name = camera or "thesis"
-        if name not in RIGS:
-            raise CommandError(f"unknown camera {name!r}; choose thesis or hd")
-        return Setup(nominal, Rig.load(RIGS[name]), name)
-    loaded = Rig.load(rig)
-    if camera is not None:
-        loaded = loaded.with_camera(camera_preset(camera), camera)
-    return Setup(nominal, loaded, loaded.camera_preset or loaded.camera.name)
-
-
-def plan_for(setup: Setup) -> Plan:
-    sigma = CENTROID_SIGMA_PX.get(setup.camera, 0.25)
-    return make_plan(setup.nominal, setup.rig, PlanOptions(centroid_sigma_px=sigma))
+__all__ = ["CAMERA_NOISE_PX", "CENTROID_SIGMA_PX", "RIGS", "Setup", "load_setup", "make_world",
+           "plan_for", "register"]
 
 
 def command_plan(args: argparse.Namespace) -> int:
@@ -76,18 +48,6 @@ def command_plan(args: argparse.Namespace) -> int:
     if args.json:
         write_json(args.json, plan.to_dict())
     return 0
-
-
-def make_world(truth: RobotModel, rig: Rig, seed: int, options: dict[str, Any]) -> SimWorld:
-    """The simulated rig: the truth arm, and the rig as it really is (the camera mounted a bit
-    off, the lights where they really hang), both drawn from `seed`."""
-    true_rig = perturbed_rig(rig, np.random.default_rng(seed))
-    mechanics = Mechanics(
-        backlash_rad=math.radians(options.get("backlash_deg", 0.0)),
-        steps_per_rad=(math.degrees(1.0) * options["steps_per_deg"]
-                       if options.get("steps_per_deg") else None),
-    )
-    return SimWorld(truth, true_rig, mechanics=mechanics, seed=seed)
 
 
 def _progress(event: RunEvent) -> None:
@@ -137,21 +97,15 @@ def command_calibrate(args: argparse.Namespace) -> int:
 
 def _solve_and_write(session: Session, observations: dict[str, Any], json_path: str,
                      method: str = "thesis") -> int:
-    if method == "lsq":
-        lsq = LsqSolver(session.robot, session.rig, observations).solve()
-        document, ok, reason, seconds = (lsq_document(lsq, session.robot), lsq.ok, lsq.reason,
-                                         lsq.solve_time_s)
-    else:
-        result = ThesisSolver(session.robot, session.rig, session.plan, observations).solve()
-        document, ok, reason, seconds = (result_document(result, session.robot), result.ok,
-                                         result.reason, result.solve_time_s)
+    outcome = solve_observations(session.robot, session.rig, session.plan, observations, method)
+    document, ok, reason, seconds = outcome.document, outcome.ok, outcome.reason, outcome.seconds
     document["session"] = str(session.folder)
     write_json(json_path, document)
     if not ok:
         print(f"armcal: the solver failed: {reason}", file=sys.stderr)
         return 1
     sigmas = document.get("misalignment_sigma", {})
-    for axis, values in document["misalignments"].items():  # type: ignore[attr-defined]
+    for axis, values in document["misalignments"].items():
         words = []
         for kind in ("twist", "skew"):
             value = values[kind]
@@ -166,8 +120,6 @@ def _solve_and_write(session: Session, observations: dict[str, Any], json_path: 
 
 
 def command_solve(args: argparse.Namespace) -> int:
-    if args.method not in METHODS:
-        raise CommandError(f"unknown method {args.method!r}; choose one of {', '.join(METHODS)}")
     session = Session.open(args.session)
     observations = session.observations()
     missing = [s.id for s in session.plan.captures() if s.id not in observations]

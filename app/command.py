@@ -1,0 +1,34 @@
+"""`armcal gui`: registered into the core's command line through the `armcal.commands`
+entry point, so the core never imports the application."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from armcal.workflow import METHODS, RIGS
+
+
+def register(commands: Any) -> None:
+    gui = commands.add_parser("gui", help="the desktop application")
+    gui.add_argument("--sim", action="store_true",
+                     help="drive the simulated rig (the only drivers in this version)")
+    gui.add_argument("--robot", help="nominal robot model file (default: the RM-101)")
+    gui.add_argument("--rig", help="rig file")
+    gui.add_argument("--camera", choices=sorted(RIGS), help="camera preset")
+    gui.add_argument("--truth", help="truth file of the simulated arm (default: the example)")
+    gui.add_argument("--method", choices=list(METHODS), default="thesis", help="solver")
+    gui.add_argument("--seed", type=int, default=0, help="simulation seed")
+    gui.add_argument("--session", help="session folder of the run (default: a new one)")
+    gui.add_argument("--autorun", action="store_true", help="start the calibration at once")
+    gui.add_argument("--screenshot", metavar="PNG", help="save the main window when done")
+    gui.add_argument("--exit-when-done", action="store_true",
+                     help="quit when the run has finished (exit 0) or failed (exit 1)")
+    gui.add_argument("--teaching", action="store_true", help="start in teaching mode")
+    gui.set_defaults(handler=command_gui)
+
+
+def command_gui(args: argparse.Namespace) -> int:
+    from app.main import run_gui
+
+    return run_gui(args)

@@ -1,0 +1,280 @@
+"""The controller: turns the window's requests into core calls and threads, and the threads'
+reports into changes of the AppState. Device I/O and solving happen on worker threads only."""
+
+from __future__ import annotations
+
+import tempfile
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from PySide6.QtCore import QObject, QThread, Signal
+
+from app.state import AppState, LiveFrame
+from app.worker import CameraFeed, RunRequest, RunWorker
+from armcal.errors import InputError
+from armcal.robot import RobotModel
+from armcal.runner import RunControl, RunEvent, RunResult
+from armcal.session import Session
+from armcal.simulation import SimWorld
+from armcal.teaching import what_if
+from armcal.workflow import (
+    TRUTH_EXAMPLE,
+    Setup,
+    SolveOutcome,
+    load_setup,
+    make_world,
+    plan_for,
+)
+
+
+class Controller(QObject):
+    error_raised = Signal(str)  # a problem the user must see (bad file, failed run, ...)
+
+    def __init__(self, state: AppState, *, seed: int = 0, realtime_factor: float = 0.0,
+                 live_feed: bool = True) -> None:
+        super().__init__()
+        self.state = state
+        self.seed = seed
+        self.realtime_factor = realtime_factor
+        self.live_feed = live_feed
+        self.session_root = Path(tempfile.gettempdir())
+        self._thread: QThread | None = None
+        self._worker: RunWorker | None = None
+        self._control: RunControl | None = None
+        self._feed: CameraFeed | None = None
+        self._world = self._new_world()
+
+    # --- set-up -----------------------------------------------------------------------
+    @classmethod
+    def initial_state(cls, robot: str | None = None, rig: str | None = None,
+                      camera: str | None = None, truth: str | None = None) -> AppState:
+        setup = load_setup(robot, rig, camera)
+        truth_model = RobotModel.load(truth) if truth else _example_truth(setup)
+        return AppState(setup, plan_for(setup), truth_model)
+
+    def _new_world(self) -> SimWorld:
+        options = {"backlash_deg": 0.0, "steps_per_deg": None}
+        return make_world(self.state.truth, self.state.setup.rig, self.seed, options)
+
+    def change_setup(self, robot: str | None = None, rig: str | None = None,
+                     camera: str | None = None, truth: str | None = None) -> bool:
+        """Load another robot, rig, camera preset or truth; False (and the reason reported)
+        when a file cannot be used. Not while a run holds the devices."""
+        if self.running:
+            self.error_raised.emit("stop the run before changing the set-up")
+            return False
+        try:
+            setup = load_setup(robot, rig, camera)
+            truth_model = RobotModel.load(truth) if truth else (
+                self.state.truth if self.state.truth.dof == setup.nominal.dof
+                else setup.nominal)
+            plan = plan_for(setup)
+        except (InputError, OSError, ValueError) as error:
+            self.error_raised.emit(str(error))
+            return False
+        self.stop_feed()
+        self.state.set_setup(setup, plan, truth_model)
+        self._world = self._new_world()
+        self.start_feed()
+        return True
+
+    def set_method(self, method: str) -> None:
+        self.state.set_method(method)
+
+    # --- the live picture -------------------------------------------------------------
+    def start_feed(self) -> None:
+        if not self.live_feed or self._feed is not None or self.running:
+            return
+        self._feed = CameraFeed(self._world, self.state.setup.nominal, self.state.setup.rig)
+        self._feed.frame.connect(self.state.set_frame)
+        self._feed.start()
+
+    def stop_feed(self) -> None:
+        if self._feed is not None:
+            self._feed.stop()
+            self._feed = None
+
+    def set_exposure_ms(self, exposure_ms: float) -> None:
+        if self._feed is not None:
+            self._feed.set_exposure_ms(exposure_ms)
+
+    def set_averaging(self, frames: int) -> None:
+        if self._feed is not None:
+            self._feed.frames = max(1, int(frames))
+
+    def move_idle_arm(self, step_id: str) -> None:
+        """Show the picture a step takes: move the simulated arm there while no run is on."""
+        if self.running:
+            return
+        step = self.state.plan.step(step_id)
+        move = step if step.kind == "move" else next(
+            (self.state.plan.step(d) for d in step.depends_on
+             if self.state.plan.step(d).kind == "move"), None)
+        if move is None:
+            return
+        joints = np.radians(move.joints_deg)
+        self._world.command(joints)
+        self.state.set_joints(joints)
+
+    # --- a run ------------------------------------------------------------------------
+    @property
+    def running(self) -> bool:
+        return self._thread is not None
+
+    def start_run(self, session_folder: str | Path | None = None, resume: bool = False) -> bool:
+        if self.running:
+            return False
+        state = self.state
+        if resume:
+            if session_folder is None:
+                self.error_raised.emit("choose the session folder to resume")
+                return False
+            try:
+                session = Session.open(session_folder)
+            except (InputError, OSError) as error:
+                self.error_raised.emit(str(error))
+                return False
+            options = session.options
+            truth = RobotModel.from_dict(options["truth"], source=f"{session_folder} (truth)") \
+                if "truth" in options else state.truth
+            setup = Setup(session.robot, session.rig, str(options.get("camera", "thesis")))
+            state.set_setup(setup, session.plan, truth)
+            for step_id in session.completed_steps(strict=False):
+                state.set_step_state(step_id, "done")
+            folder = Path(session_folder)
+        else:
+            folder = Path(session_folder) if session_folder else self.session_root / (
+                f"armcal-session-{datetime.now(UTC):%Y%m%d-%H%M%S-%f}")
+            options = {"camera": state.setup.camera, "seed": self.seed, "method": state.method,
+                       "truth": state.truth.to_dict(), "backlash_deg": 0.0,
+                       "steps_per_deg": None}
+            state.reset_steps()
+        self.stop_feed()
+        state.set_result(None)
+        state.session_folder = str(folder)
+        self._world = make_world(state.truth, state.setup.rig, int(options.get("seed", 0)),
+                                 options)
+        request = RunRequest(state.setup, state.plan, state.method, folder, resume, options,
+                             self.realtime_factor)
+        self._control = RunControl()
+        self._worker = RunWorker(request, self._world, self._control)
+        self._thread = QThread()
+        self._worker.moveToThread(self._thread)
+        self._thread.started.connect(self._worker.run)
+        self._worker.run_event.connect(self._on_event)
+        self._worker.frame.connect(self._on_frame)
+        self._worker.joints.connect(state.set_joints)
+        self._worker.step_pictures.connect(self._on_pictures)
+        self._worker.solved.connect(self._on_solved)
+        self._worker.finished.connect(self._on_finished)
+        state.set_run_state("running")
+        state.log_message(f"run started; session {folder}")
+        self._thread.start()
+        return True
+
+    def pause(self) -> None:
+        if self._control is not None:
+            self._control.pause()
+
+    def resume(self) -> None:
+        if self._control is not None:
+            self._control.resume()
+            self.state.set_run_state("running")
+
+    def step(self) -> None:
+        """Take the next picture, then hold."""
+        if self._worker is None or self._control is None:
+            self.start_run()
+            if self._worker is None:
+                return
+        assert self._worker is not None and self._control is not None
+        self._worker.pause_after_step = True
+        self._control.resume()
+        self.state.set_run_state("running")
+
+    def abort(self) -> None:
+        if self._control is not None:
+            self._control.abort()
+
+    def shutdown(self) -> None:
+        """Leave nothing running: abort a run (the robot is stopped by the runner), stop the
+        feed and join the threads."""
+        self.abort()
+        if self._thread is not None:
+            self._thread.quit()
+            self._thread.wait(30000)
+        self.stop_feed()
+
+    # --- reports from the run's thread (queued to the GUI thread) ---------------------
+    def _on_event(self, event: RunEvent) -> None:
+        state = self.state
+        if event.kind == "step_started":
+            state.set_step_state(event.step_id, "running", event.message)
+            step = state.plan.step(event.step_id)
+            for move_id in step.depends_on:
+                if move_id in state.steps:
+                    state.set_step_state(move_id, "done")
+        elif event.kind == "step_finished":
+            state.set_step_state(event.step_id, "done", event.message)
+        elif event.kind == "step_failed":
+            state.set_step_state(event.step_id, "failed", event.message)
+        elif event.kind == "paused":
+            state.set_run_state("paused")
+        elif event.kind == "resumed":
+            state.set_run_state("running")
+        if event.message and event.kind not in ("picture",):
+            state.log_message(f"[{event.done}/{event.total}] {event.kind} {event.step_id}: "
+                              f"{event.message}")
+        state.set_progress(event.done, event.total, f"{event.kind} {event.step_id}")
+
+    def _on_frame(self, frame: LiveFrame) -> None:
+        self.state.set_frame(frame)
+
+    def _on_pictures(self, step_id: str, images: Any, measured: Any) -> None:
+        self.state.record_picture(step_id, list(images), dict(measured))
+
+    def _on_solved(self, outcome: SolveOutcome) -> None:
+        state = self.state
+        for step in state.plan.steps:
+            if step.kind != "capture" and step.kind != "move":
+                state.set_step_state(step.id, "done" if outcome.ok else "failed",
+                                     "" if outcome.ok else outcome.reason)
+        state.set_result(outcome)
+        state.log_message("solved" if outcome.ok else f"the solver failed: {outcome.reason}")
+
+    def _on_finished(self, outcome: RunResult) -> None:
+        state = self.state
+        if self._thread is not None:
+            self._thread.quit()
+            self._thread.wait(30000)
+        self._thread, self._worker, self._control = None, None, None
+        if outcome.ok:
+            state.set_run_state("finished")
+        elif outcome.aborted:
+            state.set_run_state("aborted")
+            state.log_message(f"aborted; resume the session {state.session_folder}")
+        else:
+            state.set_run_state("failed")
+            self.error_raised.emit(f"the run stopped: {outcome.reason} (session kept in "
+                                   f"{state.session_folder}; resume it from File)")
+        self.start_feed()
+
+    # --- teaching -----------------------------------------------------------------------
+    def inject(self, step_id: str, axis: str, twist_deg: float, skew_deg: float) -> None:
+        """The what-if: the step's light paths with a misalignment injected."""
+        state = self.state
+        try:
+            result = what_if(state.setup.nominal, state.setup.rig, state.plan, step_id, axis,
+                             twist_deg, skew_deg)
+        except KeyError as error:
+            self.error_raised.emit(str(error))
+            return
+        state.set_what_if(result)
+
+
+def _example_truth(setup: Setup) -> RobotModel:
+    example = RobotModel.load(TRUTH_EXAMPLE)
+    return example if example.dof == setup.nominal.dof else setup.nominal
+

@@ -1,0 +1,171 @@
+"""The main window: docked panels over one AppState and one Controller; menus for files,
+runs and views; progress and messages in the status bar; settings kept between runs."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from PySide6.QtCore import QSettings, Qt
+from PySide6.QtGui import QAction, QCloseEvent, QKeySequence
+from PySide6.QtWidgets import (
+    QDockWidget,
+    QFileDialog,
+    QLabel,
+    QMainWindow,
+    QMessageBox,
+    QPlainTextEdit,
+    QProgressBar,
+    QPushButton,
+    QWidget,
+)
+
+from app.controller import Controller
+from app.panels.camera import CameraPanel
+from app.panels.results import ResultsPanel
+from app.state import AppState
+
+ORGANISATION = "ArmCal"
+APPLICATION = "ArmCal"
+
+
+class MainWindow(QMainWindow):
+    def __init__(self, state: AppState, controller: Controller, *,
+                 settings: QSettings | None = None, quiet: bool = False) -> None:
+        super().__init__()
+        self.state = state
+        self.controller = controller
+        self.settings = settings or QSettings(ORGANISATION, APPLICATION)
+        self.quiet = quiet  # scripted runs: errors go to the log, not to dialogs
+        self.setWindowTitle("ArmCal - joint-axis calibration")
+        self.setDockNestingEnabled(True)
+        self.panels: dict[str, QWidget] = {}
+        self.docks: dict[str, QDockWidget] = {}
+        self.camera_panel = CameraPanel(state, controller)
+        self.setCentralWidget(self.camera_panel)
+        self.panels["camera"] = self.camera_panel
+        self.results_panel = ResultsPanel(state)
+        self._dock("results", "Results", self.results_panel,
+                   Qt.DockWidgetArea.BottomDockWidgetArea)
+        self.log_view = QPlainTextEdit()
+        self.log_view.setReadOnly(True)
+        self._dock("log", "Log", self.log_view, Qt.DockWidgetArea.BottomDockWidgetArea)
+        self.progress = QProgressBar()
+        self.progress.setMaximumWidth(240)
+        self.progress_text = QLabel("idle")
+        self.cancel_button = QPushButton("Abort")
+        self.cancel_button.setEnabled(False)
+        self.cancel_button.clicked.connect(controller.abort)
+        self.statusBar().addWidget(self.progress_text, 1)
+        self.statusBar().addPermanentWidget(self.progress)
+        self.statusBar().addPermanentWidget(self.cancel_button)
+        self._menus()
+        state.progress_changed.connect(self._progress)
+        state.run_state_changed.connect(self._run_state)
+        state.message_logged.connect(self.log_view.appendPlainText)
+        controller.error_raised.connect(self.show_error)
+        self.errors: list[str] = []
+        geometry = self.settings.value("window/geometry")
+        if geometry is not None:
+            self.restoreGeometry(geometry)
+        else:
+            self.resize(1500, 950)
+
+    def _dock(self, name: str, title: str, widget: QWidget, area: Qt.DockWidgetArea) -> None:
+        dock = QDockWidget(title, self)
+        dock.setObjectName(f"dock-{name}")
+        dock.setWidget(widget)
+        self.addDockWidget(area, dock)
+        self.panels[name] = widget
+        self.docks[name] = dock
+
+    def _menus(self) -> None:
+        files = self.menuBar().addMenu("&File")
+        self._action(files, "Open robot file...", self.open_robot, QKeySequence.StandardKey.Open)
+        self._action(files, "Open rig file...", self.open_rig)
+        self._action(files, "Open truth file (simulated arm)...", self.open_truth)
+        self._action(files, "Save rig file...", self.save_rig)
+        files.addSeparator()
+        self._action(files, "Resume session...", self.resume_session)
+        files.addSeparator()
+        self._action(files, "Quit", self.close, QKeySequence.StandardKey.Quit)
+        run = self.menuBar().addMenu("&Run")
+        self._action(run, "Run", lambda: self.controller.start_run(), "F5")
+        self._action(run, "Step", self.controller.step, "F10")
+        self._action(run, "Pause", self.controller.pause)
+        self._action(run, "Resume", self.controller.resume)
+        self._action(run, "Abort", self.controller.abort)
+        view = self.menuBar().addMenu("&View")
+        for dock in self.docks.values():
+            view.addAction(dock.toggleViewAction())
+
+    def _action(self, menu: object, text: str, slot: Callable[[], object],
+                shortcut: QKeySequence.StandardKey | str | None = None) -> QAction:
+        action = QAction(text, self)
+        if shortcut is not None:
+            action.setShortcut(QKeySequence(shortcut))
+        action.triggered.connect(slot)
+        menu.addAction(action)  # type: ignore[attr-defined]
+        return action
+
+    # --- files ------------------------------------------------------------------------
+    def _ask_open(self, title: str, key: str) -> str:
+        start = str(self.settings.value(f"files/{key}", ""))
+        path, _ = QFileDialog.getOpenFileName(self, title, start, "JSON files (*.json)")
+        if path:
+            self.settings.setValue(f"files/{key}", path)
+        return path
+
+    def open_robot(self) -> None:
+        path = self._ask_open("Open the nominal robot file", "robot")
+        if path:
+            self.controller.change_setup(robot=path, rig=self.settings.value("files/rig")
+                                         or None)
+
+    def open_rig(self) -> None:
+        path = self._ask_open("Open a rig file", "rig")
+        if path:
+            self.controller.change_setup(robot=self.settings.value("files/robot") or None,
+                                         rig=path)
+
+    def open_truth(self) -> None:
+        path = self._ask_open("Open the simulated arm's truth file", "truth")
+        if path:
+            self.controller.change_setup(robot=self.settings.value("files/robot") or None,
+                                         rig=self.settings.value("files/rig") or None,
+                                         truth=path)
+
+    def save_rig(self) -> None:
+        path, _ = QFileDialog.getSaveFileName(self, "Save the rig", "rig.json",
+                                              "JSON files (*.json)")
+        if path:
+            try:
+                self.state.setup.rig.save(path)
+            except OSError as error:
+                self.show_error(f"cannot write {path}: {error.strerror or error}")
+
+    def resume_session(self) -> None:
+        folder = QFileDialog.getExistingDirectory(self, "Resume a session")
+        if folder:
+            self.controller.start_run(folder, resume=True)
+
+    # --- status -----------------------------------------------------------------------
+    def _progress(self, done: int, total: int, message: str) -> None:
+        self.progress.setMaximum(max(total, 1))
+        self.progress.setValue(done)
+        self.progress_text.setText(message)
+
+    def _run_state(self, state: str) -> None:
+        self.cancel_button.setEnabled(state in ("running", "paused"))
+        if state not in ("running", "paused"):
+            self.progress_text.setText(state)
+
+    def show_error(self, text: str) -> None:
+        self.errors.append(text)
+        self.state.log_message(f"error: {text}")
+        if not self.quiet:
+            QMessageBox.warning(self, "ArmCal", text)
+
+    def closeEvent(self, event: QCloseEvent) -> None:
+        self.settings.setValue("window/geometry", self.saveGeometry())
+        self.controller.shutdown()
+        super().closeEvent(event)

@@ -1,0 +1,145 @@
+"""The camera panel: the live picture with the detected lights and their ids, where the model
+expects each light, the fitted vertical, the spots not taken with the reason, the teaching
+mode's light paths; exposure and frame-averaging controls; zoom and pan; the frame rate."""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from typing import Final
+
+import numpy as np
+import pyqtgraph as pg
+from PySide6.QtCore import Qt
+from PySide6.QtWidgets import QDoubleSpinBox, QHBoxLayout, QLabel, QSpinBox, QVBoxLayout, QWidget
+
+from app.controller import Controller
+from app.state import AppState
+
+RATE_WINDOW: Final = 30  # frames over which the shown frame rate is measured
+
+
+class CameraPanel(QWidget):
+    def __init__(self, state: AppState, controller: Controller,
+                 parent: QWidget | None = None) -> None:
+        super().__init__(parent)
+        self.state = state
+        self.controller = controller
+        self.plot = pg.PlotWidget()
+        self.plot.setAspectLocked(True)
+        self.plot.invertY(True)  # image rows grow downwards
+        self.plot.setMenuEnabled(False)
+        self.image = pg.ImageItem(axisOrder="row-major")
+        self.plot.addItem(self.image)
+        self.detected = pg.ScatterPlotItem(symbol="o", size=14, pen=pg.mkPen("#2ecc40", width=2),
+                                           brush=None)
+        self.unlabelled = pg.ScatterPlotItem(symbol="o", size=10, pen=pg.mkPen("#ffdc00"),
+                                             brush=None)
+        self.rejected = pg.ScatterPlotItem(symbol="x", size=12, pen=pg.mkPen("#ff4136", width=2),
+                                           brush=pg.mkBrush("#ff4136"))
+        self.expected = pg.ScatterPlotItem(symbol="+", size=16, pen=pg.mkPen("#39cccc", width=2))
+        self.vertical = pg.PlotDataItem(pen=pg.mkPen("#b10dc9", width=1,
+                                                     style=Qt.PenStyle.DashLine))
+        self.nominal_paths = pg.PlotDataItem(pen=pg.mkPen("#39cccc", width=1), connect="finite")
+        self.injected_paths = pg.PlotDataItem(pen=pg.mkPen("#ff851b", width=2), connect="finite")
+        for item in (self.vertical, self.nominal_paths, self.injected_paths, self.expected,
+                     self.detected, self.unlabelled, self.rejected):
+            self.plot.addItem(item)
+        self._labels: list[pg.TextItem] = []
+        self.rejected_reasons: list[str] = []
+        self.exposure = QDoubleSpinBox()
+        self.exposure.setRange(0.01, 1000.0)
+        self.exposure.setDecimals(2)
+        self.exposure.setSuffix(" ms")
+        self.exposure.setValue(float(state.setup.rig.camera.sensor.exposure_ms))
+        self.exposure.setToolTip("exposure of the live picture")
+        self.exposure.valueChanged.connect(controller.set_exposure_ms)
+        self.averaging = QSpinBox()
+        self.averaging.setRange(1, 50)
+        self.averaging.setSuffix(" frame(s)")
+        self.averaging.setToolTip("frames averaged for the centroids of the live picture")
+        self.averaging.valueChanged.connect(controller.set_averaging)
+        self.rate = QLabel("- frames/s")
+        self.status = QLabel("")
+        self.status.setWordWrap(True)
+        controls = QHBoxLayout()
+        controls.addWidget(QLabel("Exposure"))
+        controls.addWidget(self.exposure)
+        controls.addWidget(QLabel("Averaging"))
+        controls.addWidget(self.averaging)
+        controls.addStretch(1)
+        controls.addWidget(self.rate)
+        layout = QVBoxLayout(self)
+        layout.addLayout(controls)
+        layout.addWidget(self.plot, 1)
+        layout.addWidget(self.status)
+        self._times: deque[float] = deque(maxlen=RATE_WINDOW)
+        self.frames_shown = 0
+        state.frame_changed.connect(self.show_frame)
+        state.what_if_changed.connect(self.show_what_if)
+
+    @property
+    def frame_rate_hz(self) -> float:
+        if len(self._times) < 2:
+            return 0.0
+        span = self._times[-1] - self._times[0]
+        return (len(self._times) - 1) / span if span > 0 else 0.0
+
+    def show_frame(self) -> None:
+        frame = self.state.frame
+        if frame is None:
+            return
+        self.image.setImage(frame.image, autoLevels=False,
+                            levels=(0, 255 if frame.image.dtype == np.uint8 else 65535))
+        self._times.append(time.perf_counter())
+        self.frames_shown += 1
+        self.rate.setText(f"{self.frame_rate_hz:.0f} frames/s")
+        overlay = frame.overlay
+        if overlay is None:
+            return
+        for label in self._labels:
+            self.plot.removeItem(label)
+        self._labels = []
+        self.detected.setData([x for _, x, _ in overlay.labelled],
+                              [y for _, _, y in overlay.labelled])
+        for light_id, x, y in overlay.labelled:
+            label = pg.TextItem(light_id, color="#2ecc40", anchor=(-0.3, 1.2))
+            label.setPos(x, y)
+            self.plot.addItem(label)
+            self._labels.append(label)
+        self.unlabelled.setData([x for x, _ in overlay.unlabelled],
+                                [y for _, y in overlay.unlabelled])
+        self.rejected.setData([x for x, _, _ in overlay.rejected],
+                              [y for _, y, _ in overlay.rejected],
+                              data=[reason for _, _, reason in overlay.rejected],
+                              tip=lambda x, y, data: f"rejected: {data}")
+        self.rejected_reasons = [reason for _, _, reason in overlay.rejected]
+        self.expected.setData([x for _, x, _ in overlay.expected],
+                              [y for _, _, y in overlay.expected])
+        if overlay.vertical is not None:
+            (x0, y0), (x1, y1) = overlay.vertical
+            self.vertical.setData([x0, x1], [y0, y1])
+        else:
+            self.vertical.setData([], [])
+        words = [f"{frame.step_id}: " if frame.step_id else "live: ",
+                 f"{len(overlay.labelled)} light(s) identified"]
+        if overlay.unlabelled:
+            words.append(f", {len(overlay.unlabelled)} other spot(s)")
+        if overlay.rejected:
+            words.append("; rejected: " + "; ".join(sorted(set(self.rejected_reasons))))
+        if overlay.note:
+            words.append(f" ({overlay.note})")
+        self.status.setText("".join(words))
+
+    def show_what_if(self) -> None:
+        what = self.state.what_if
+        if what is None:
+            self.nominal_paths.setData([], [])
+            self.injected_paths.setData([], [])
+            return
+        for item, paths in ((self.nominal_paths, what.nominal_paths),
+                            (self.injected_paths, what.injected_paths)):
+            # One polyline with NaN gaps between the lights (connect="finite").
+            pieces = [np.vstack([path, [np.nan, np.nan]]) for path in paths.values()]
+            joined = np.vstack(pieces) if pieces else np.empty((0, 2))
+            item.setData(joined[:, 0], joined[:, 1])

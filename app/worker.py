@@ -1,0 +1,246 @@
+"""The threads: a run of the plan on the devices and the idle camera feed, each on its own
+QThread, reporting through Qt signals (the one bridge between the core and the window). The
+core objects they drive never know Qt."""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Final
+
+import numpy as np
+from PySide6.QtCore import QObject, QThread, Signal
+
+from app.state import LiveFrame
+from armcal.detection import associate, average_detections, detect_spots
+from armcal.device_interfaces import Camera, CameraSettings, Frame, MoveStatus, Robot
+from armcal.overlay import expected_pixels, picture_overlay
+from armcal.plan import Plan
+from armcal.registry import create
+from armcal.rig import Rig
+from armcal.robot import RobotModel
+from armcal.runner import RunControl, RunEvent, Runner, RunResult
+from armcal.session import Session
+from armcal.simulation import SimWorld
+from armcal.transforms import FloatArray
+from armcal.workflow import Setup, solve_observations
+
+FEED_GATE_FRACTION: Final = 0.05  # of the picture's size: a spot this near a light is it
+
+
+class ReportingRobot:
+    """A robot that tells the window where the arm is after each reading and move."""
+
+    def __init__(self, robot: Robot, on_joints: Any) -> None:
+        self._robot = robot
+        self._on_joints = on_joints
+        self.name = robot.name
+
+    def connect(self, timeout_s: float = 5.0) -> Any:
+        return self._robot.connect(timeout_s)
+
+    def joint_limits_rad(self) -> FloatArray:
+        return self._robot.joint_limits_rad()
+
+    def read_joints(self, timeout_s: float = 2.0) -> Any:
+        reading = self._robot.read_joints(timeout_s)
+        if reading.ok and reading.joints_rad is not None:
+            self._on_joints(np.array(reading.joints_rad))
+        return reading
+
+    def move_to(self, joints_rad: FloatArray) -> MoveStatus:
+        status = self._robot.move_to(joints_rad)
+        status.add_callback(self._moved)
+        return status
+
+    def _moved(self, status: MoveStatus) -> None:
+        if status.ok:
+            self._on_joints(np.array(status.target_rad))
+
+    def stop(self) -> Any:
+        return self._robot.stop()
+
+    def close(self) -> None:
+        self._robot.close()
+
+
+class ReportingCamera:
+    """A camera that hands every grabbed frame to the window too."""
+
+    def __init__(self, camera: Camera, on_frame: Any) -> None:
+        self._camera = camera
+        self._on_frame = on_frame
+        self.name = camera.name
+        self.last_image: np.ndarray | None = None
+
+    def connect(self, timeout_s: float = 5.0) -> Any:
+        return self._camera.connect(timeout_s)
+
+    def settings(self) -> CameraSettings:
+        return self._camera.settings()
+
+    def apply_settings(self, settings: CameraSettings) -> Any:
+        return self._camera.apply_settings(settings)
+
+    def grab(self, timeout_s: float = 2.0) -> Frame:
+        frame = self._camera.grab(timeout_s)
+        if frame.ok and frame.image is not None:
+            self.last_image = frame.image
+            self._on_frame(frame.image)
+        return frame
+
+    def close(self) -> None:
+        self._camera.close()
+
+
+@dataclass(frozen=True)
+class RunRequest:
+    setup: Setup
+    plan: Plan
+    method: str
+    session_folder: Path
+    resume: bool
+    options: dict[str, Any]  # the session's options (truth, seed, ...)
+    realtime_factor: float = 0.0
+
+
+class RunWorker(QObject):
+    """One run: take the pictures the session lacks, then solve. Emits every runner event,
+    every frame with its overlay, the arm's joints, and the solve's outcome."""
+
+    run_event = Signal(object)  # RunEvent
+    frame = Signal(object)  # LiveFrame
+    joints = Signal(object)  # joint angles, radians
+    step_pictures = Signal(str, object, object)  # step id, image paths, {light: (x, y)}
+    solved = Signal(object)  # SolveOutcome
+    finished = Signal(object)  # RunResult
+
+    def __init__(self, request: RunRequest, world: SimWorld, control: RunControl) -> None:
+        super().__init__()
+        self.request = request
+        self.world = world
+        self.control = control
+        self.pause_after_step = False
+        self._expected: dict[str, FloatArray] = {}
+        self._runner: Runner | None = None
+        self._camera: ReportingCamera | None = None
+        self._last_frame_s = 0.0
+
+    def run(self) -> None:
+        request = self.request
+        try:
+            if request.resume:
+                session = Session.open(request.session_folder)
+            else:
+                session = Session.create(request.session_folder, robot=request.setup.nominal,
+                                         rig=request.setup.rig, plan=request.plan,
+                                         options=request.options)
+        except Exception as error:  # reported to the user, never lost in the thread
+            self.finished.emit(RunResult(False, f"cannot open the session: {error}", {}))
+            return
+        robot = ReportingRobot(create("robot", "sim", world=self.world,
+                                      realtime_factor=request.realtime_factor),
+                               self.joints.emit)
+        self._camera = ReportingCamera(create("camera", "sim", world=self.world),
+                                       self._frame_grabbed)
+        self._runner = Runner(request.plan, robot, self._camera, session,
+                              nominal=request.setup.nominal, rig=request.setup.rig,
+                              on_event=self._on_event, control=self.control)
+        try:
+            outcome = self._runner.run()
+        finally:
+            robot.close()
+            self._camera.close()
+        if outcome.ok:
+            solved = solve_observations(request.setup.nominal, request.setup.rig, request.plan,
+                                        outcome.observations, request.method)
+            self.solved.emit(solved)
+        self.finished.emit(outcome)
+
+    def _frame_grabbed(self, image: np.ndarray) -> None:
+        now = time.monotonic()
+        if now - self._last_frame_s >= 1.0 / 30.0:  # the panel shows at most 30 frames/s
+            self._last_frame_s = now
+            self.frame.emit(LiveFrame(image, None, "", now))
+
+    def _on_event(self, event: RunEvent) -> None:
+        """Called on the run's thread, before the runner goes on: a pause asked for here
+        holds the arm before the next picture."""
+        runner = self._runner
+        if event.kind == "step_started" and runner is not None:
+            step = runner.plan.step(event.step_id)
+            line = tuple(t.id for t in runner.rig.reference(step.reference).targets) \
+                if step.reference else step.targets
+            self._expected = runner.centring.expected_pixels(step, line,
+                                                             runner.centring.joints_for(step))
+        if event.kind == "picture" and self._camera is not None and \
+                self._camera.last_image is not None:
+            image = self._camera.last_image
+            size = (image.shape[1], image.shape[0])
+            overlay = picture_overlay(detect_spots(image), event.data.get("matched"),
+                                      self._expected, size)
+            self.frame.emit(LiveFrame(image, overlay, event.step_id, time.monotonic()))
+            matched = event.data.get("matched") or {}
+            self.step_pictures.emit(event.step_id, [], {k: (float(s.x), float(s.y))
+                                                        for k, s in matched.items()})
+        if event.kind == "step_finished" and self.pause_after_step:
+            self.pause_after_step = False
+            self.control.pause()
+        self.run_event.emit(event)
+
+
+class CameraFeed(QThread):
+    """The live picture while no run holds the camera: grabs, detects and averages the
+    last `frames` detections, at most `rate_hz` times a second."""
+
+    frame = Signal(object)  # LiveFrame
+
+    def __init__(self, world: SimWorld, nominal: RobotModel, rig: Rig,
+                 rate_hz: float = 15.0) -> None:
+        super().__init__()
+        self.world = world
+        self.nominal = nominal
+        self.rig = rig
+        self.rate_hz = rate_hz
+        self.frames = 1
+        self._exposure_ms: float | None = None
+        self._stop = threading.Event()
+        self._lock = threading.Lock()
+
+    def set_exposure_ms(self, exposure_ms: float) -> None:
+        with self._lock:
+            self._exposure_ms = exposure_ms
+
+    def stop(self) -> None:
+        self._stop.set()
+        self.wait(5000)
+
+    def run(self) -> None:
+        camera = create("camera", "sim", world=self.world)
+        camera.connect()
+        recent: list[Any] = []
+        try:
+            while not self._stop.is_set():
+                began = time.monotonic()
+                with self._lock:
+                    exposure, self._exposure_ms = self._exposure_ms, None
+                if exposure is not None:
+                    camera.apply_settings(CameraSettings(exposure_ms=exposure))
+                grabbed = camera.grab()
+                if grabbed.ok and grabbed.image is not None:
+                    detection = detect_spots(grabbed.image)
+                    recent = ([*recent, detection])[-max(self.frames, 1):]
+                    averaged = average_detections(recent)
+                    size = (grabbed.image.shape[1], grabbed.image.shape[0])
+                    expected = expected_pixels(self.nominal, self.rig, self.world.readings())
+                    labels = associate(list(averaged.targets),
+                                       {k: (float(v[0]), float(v[1]))
+                                        for k, v in expected.items()},
+                                       gate_px=FEED_GATE_FRACTION * max(size)).by_id()
+                    overlay = picture_overlay(detection, labels, expected, size)
+                    self.frame.emit(LiveFrame(grabbed.image, overlay, "", began))
+                self._stop.wait(max(0.0, 1.0 / self.rate_hz - (time.monotonic() - began)))
+        finally:
+            camera.close()
