@@ -21,8 +21,9 @@ $(SYSTEM_STAMP): scripts/system-deps.sh | $(VENV)/bin/python
 	bash scripts/system-deps.sh
 	touch $@
 
+# The window on the simulated rig; without a display, the headless simulated calibration.
 run: setup
-	$(BIN)/armcal demo
+	$(BIN)/armcal gui --sim --headless-fallback
 
 lint: setup
 	$(BIN)/ruff check armcal app devices tests benchmarks

@@ -4,8 +4,10 @@ entry point, so the core never imports the application."""
 from __future__ import annotations
 
 import argparse
+import sys
 from typing import Any
 
+from armcal.commands.calibration import command_demo
 from armcal.workflow import METHODS, RIGS
 
 
@@ -25,10 +27,18 @@ def register(commands: Any) -> None:
     gui.add_argument("--exit-when-done", action="store_true",
                      help="quit when the run has finished (exit 0) or failed (exit 1)")
     gui.add_argument("--teaching", action="store_true", help="start in teaching mode")
+    gui.add_argument("--headless-fallback", action="store_true",
+                     help="without a display, say so and run the headless simulated "
+                          "calibration instead (make run)")
     gui.set_defaults(handler=command_gui)
 
 
 def command_gui(args: argparse.Namespace) -> int:
-    from app.main import run_gui
+    from app.main import display_available, run_gui
 
+    if args.headless_fallback and not display_available():
+        print("armcal gui: no display (DISPLAY is not set); running the headless simulated "
+              "calibration instead", file=sys.stderr)
+        return command_demo(argparse.Namespace(camera=args.camera or "thesis",
+                                               session=args.session))
     return run_gui(args)

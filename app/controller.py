@@ -91,6 +91,10 @@ class Controller(QObject):
         self._feed.frame.connect(self.state.set_frame)
         self._feed.start()
 
+    @property
+    def feed_running(self) -> bool:
+        return self._feed is not None
+
     def stop_feed(self) -> None:
         if self._feed is not None:
             self._feed.stop()

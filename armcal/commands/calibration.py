@@ -195,7 +195,7 @@ def command_render(args: argparse.Namespace) -> int:
 
 
 def command_demo(args: argparse.Namespace) -> int:
-    """The headless main job until the GUI lands: a simulated thesis calibration of an arm
+    """The headless simulated calibration (make run without a display): an arm
     with known misalignments, then the recovered against the true values."""
     nominal = RobotModel.load(DEFAULT_ROBOT)
     truth = RobotModel.load(TRUTH_EXAMPLE)

@@ -1,0 +1,43 @@
+"""GUI test fixtures. A test that leaves a run or the camera feed going fails: every
+Controller made during a test must be idle at its end (napari's leak check, for our threads)."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from pytestqt.qtbot import QtBot
+
+from app.controller import Controller
+from app.state import AppState
+
+
+@pytest.fixture(autouse=True)
+def no_thread_left_running(monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
+    made: list[Controller] = []
+    original = Controller.__init__
+
+    def recording(self: Controller, *args: object, **kwargs: object) -> None:
+        original(self, *args, **kwargs)  # type: ignore[arg-type]
+        made.append(self)
+
+    monkeypatch.setattr(Controller, "__init__", recording)
+    yield
+    leaked = [c for c in made if c.running or c.feed_running]
+    for controller in made:
+        controller.shutdown()
+    assert not leaked, "a test left a run or the camera feed running"
+
+
+@pytest.fixture
+def state() -> AppState:
+    return Controller.initial_state()
+
+
+@pytest.fixture
+def controller(state: AppState, tmp_path: Path, qtbot: QtBot) -> Iterator[Controller]:
+    made = Controller(state, live_feed=False)
+    made.session_root = tmp_path
+    yield made
+    made.shutdown()

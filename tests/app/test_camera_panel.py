@@ -1,0 +1,97 @@
+"""The camera panel draws what the core computed: labelled lights with ids, other spots,
+rejected spots with reasons, the model's expectation, the fitted vertical, the what-if paths."""
+
+from __future__ import annotations
+
+import numpy as np
+from pytestqt.qtbot import QtBot
+
+from app.controller import Controller
+from app.panels.camera import CameraPanel
+from app.state import AppState, LiveFrame
+from armcal.detection import DetectionResult, RejectedSpot, Spot
+from armcal.overlay import picture_overlay
+
+
+def _frame() -> LiveFrame:
+    image = np.zeros((720, 1280), dtype=np.uint8)
+    lights = [Spot(x=640.0 + 2.0 * k, y=100.0 + 150.0 * k, flux=900.0, area=20, peak=200.0)
+              for k in range(4)]
+    spots = (*lights, Spot(x=50.0, y=50.0, flux=300.0, area=9, peak=90.0))
+    rejected = (RejectedSpot(900.0, 300.0, "saturated: the light is overexposed"),)
+    detection = DetectionResult(spots, rejected, True, "")
+    labels = {f"A{k + 1}": spots[k] for k in range(4)}
+    expected = {f"A{k + 1}": np.array([645.0, 104.0 + 150.0 * k]) for k in range(4)}
+    return LiveFrame(image, picture_overlay(detection, labels, expected, (1280, 720)),
+                     "body.twist.vertical", 0.0)
+
+
+def test_overlay_items_follow_the_frame(qtbot: QtBot, state: AppState,
+                                        controller: Controller) -> None:
+    panel = CameraPanel(state, controller)
+    qtbot.addWidget(panel)
+    state.set_frame(_frame())
+    assert len(panel.detected.data) == 4
+    assert sorted(label.toPlainText() for label in panel._labels) == ["A1", "A2", "A3", "A4"]
+    assert len(panel.unlabelled.data) == 1
+    assert panel.rejected_reasons == ["saturated: the light is overexposed"]
+    assert len(panel.expected.data) == 4
+    xs, ys = panel.vertical.getData()
+    assert ys[0] == 0.0 and ys[-1] == 720.0  # drawn across the whole picture
+    assert abs(xs[-1] - xs[0] - 2.0 * 720.0 / 150.0) < 1e-6  # the lights' slope
+    assert "4 light(s) identified" in panel.status.text()
+    assert "saturated" in panel.status.text()
+
+
+def test_a_frame_without_overlay_keeps_the_last_overlay(qtbot: QtBot, state: AppState,
+                                                         controller: Controller) -> None:
+    panel = CameraPanel(state, controller)
+    qtbot.addWidget(panel)
+    state.set_frame(_frame())
+    state.set_frame(LiveFrame(np.full((720, 1280), 7, dtype=np.uint8)))
+    assert len(panel.detected.data) == 4
+    assert panel.image.image is not None and int(panel.image.image[0, 0]) == 7
+    assert panel.frames_shown == 2
+
+
+def test_frame_rate_is_measured(qtbot: QtBot, state: AppState, controller: Controller) -> None:
+    panel = CameraPanel(state, controller)
+    qtbot.addWidget(panel)
+    for _ in range(5):
+        state.set_frame(_frame())
+        qtbot.wait(20)
+    assert panel.frame_rate_hz > 0
+    assert "frames/s" in panel.rate.text()
+
+
+def test_what_if_paths_are_drawn_and_cleared(qtbot: QtBot, state: AppState,
+                                             controller: Controller) -> None:
+    panel = CameraPanel(state, controller)
+    qtbot.addWidget(panel)
+    controller.inject("elbow.twist.second", "elbow", 0.5, 0.0)
+    assert state.what_if is not None
+    xs, _ = panel.injected_paths.getData()
+    lights = len(state.what_if.injected_paths)
+    assert xs is not None and len(xs) == lights * (len(next(iter(
+        state.what_if.injected_paths.values()))) + 1)
+    state.set_what_if(None)
+    xs, _ = panel.injected_paths.getData()
+    assert xs is None or len(xs) == 0
+
+
+def test_live_feed_shows_the_simulated_camera(qtbot: QtBot, state: AppState) -> None:
+    live = Controller(state, live_feed=True)
+    panel = CameraPanel(state, live)
+    qtbot.addWidget(panel)
+    live.start_feed()
+    try:
+        qtbot.waitUntil(lambda: panel.frames_shown >= 3, timeout=10000)
+        panel.averaging.setValue(3)
+        panel.exposure.setValue(2.0)
+        shown = panel.frames_shown
+        qtbot.waitUntil(lambda: panel.frames_shown >= shown + 2, timeout=10000)
+    finally:
+        live.shutdown()
+    assert state.frame is not None and state.frame.overlay is not None
+    assert state.frame.image.shape == (state.setup.rig.camera.intrinsics.height_px,
+                                       state.setup.rig.camera.intrinsics.width_px)

@@ -1,0 +1,110 @@
+"""A full simulated calibration through the window: the run on its worker thread, the step
+states, the results table read back against the truth; and the scripted `armcal gui` run."""
+
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from PySide6.QtCore import QSettings
+from PySide6.QtGui import QImage
+from pytestqt.qtbot import QtBot
+
+from app.controller import Controller
+from app.main_window import MainWindow
+from app.state import AppState
+from armcal.robot import axis_parameters
+from armcal.session import Session
+
+
+def _settings(tmp_path: Path) -> QSettings:
+    return QSettings(str(tmp_path / "settings.ini"), QSettings.Format.IniFormat)
+
+
+def test_calibration_through_the_window(qtbot: QtBot, state: AppState, controller: Controller,
+                                        tmp_path: Path) -> None:
+    window = MainWindow(state, controller, settings=_settings(tmp_path), quiet=True)
+    qtbot.addWidget(window)
+    window.show()
+    assert controller.start_run(tmp_path / "session")
+    qtbot.waitUntil(lambda: state.run_state in ("finished", "failed"), timeout=120000)
+    assert state.run_state == "finished", window.errors
+    assert all(record.state == "done" for record in state.steps.values())
+    results = window.results_panel
+    rows = {results.cell("misalignments", r, 0): r
+            for r in range(results.views["misalignments"].rowCount())}
+    nominal, truth = state.setup.nominal, state.truth
+    checked = 0
+    for axis, names in axis_parameters(nominal).items():
+        if axis not in rows:
+            continue
+        for column, name in ((1, names[0]), (3, names[1])):
+            shown = results.cell("misalignments", rows[axis], column)
+            if shown == "not observable":
+                continue
+            true = math.degrees(truth.parameter(name) - nominal.parameter(name))
+            assert abs(float(shown) - true) < 0.1, (axis, name, shown, true)
+            checked += 1
+    assert checked == 5  # body twist and skew, shoulder twist, elbow twist and skew
+    session = Session.open(tmp_path / "session")
+    assert session.status == "finished"
+    assert len(session.observations()) == len(state.plan.captures())
+
+
+def test_abort_leaves_a_session_that_resumes(qtbot: QtBot, state: AppState,
+                                             controller: Controller) -> None:
+    controller.step()  # one picture, then held
+    qtbot.waitUntil(lambda: state.run_state == "paused", timeout=60000)
+    controller.abort()
+    qtbot.waitUntil(lambda: state.run_state == "aborted", timeout=60000)
+    folder = Path(state.session_folder)
+    taken = len(Session.open(folder).observations())
+    assert taken == 1
+    assert controller.start_run(folder, resume=True)
+    qtbot.waitUntil(lambda: state.run_state in ("finished", "failed"), timeout=120000)
+    assert state.run_state == "finished"
+    assert state.result is not None and state.result.ok
+
+
+def _run_gui(tmp_path: Path, screenshot: Path,
+             platform: str | None) -> subprocess.CompletedProcess[str]:
+    environment = dict(os.environ, HOME=str(tmp_path), XDG_CONFIG_HOME=str(tmp_path / "config"))
+    if platform:
+        environment["QT_QPA_PLATFORM"] = platform
+    return subprocess.run(
+        [sys.executable, "-m", "armcal", "gui", "--sim", "--autorun", "--screenshot",
+         str(screenshot), "--exit-when-done", "--session", str(tmp_path / "session")],
+        capture_output=True, text=True, timeout=300, env=environment, check=False)
+
+
+@pytest.mark.gl
+def test_scripted_run_saves_a_screenshot(tmp_path: Path) -> None:
+    screenshot = tmp_path / "window.png"
+    result = _run_gui(tmp_path, screenshot, None)
+    assert result.returncode == 0, result.stderr
+    image = QImage(str(screenshot))
+    assert image.width() >= 800 and image.height() >= 600
+
+
+def test_scripted_run_without_opengl(tmp_path: Path) -> None:
+    """The offscreen platform has no OpenGL widget: the app still runs and calibrates."""
+    screenshot = tmp_path / "window.png"
+    result = _run_gui(tmp_path, screenshot, "offscreen")
+    assert result.returncode == 0, result.stderr
+    assert QImage(str(screenshot)).width() >= 800
+
+
+def test_make_run_without_a_display_runs_the_headless_calibration(tmp_path: Path) -> None:
+    environment = {k: v for k, v in os.environ.items()
+                   if k not in ("DISPLAY", "WAYLAND_DISPLAY", "QT_QPA_PLATFORM")}
+    result = subprocess.run(
+        [sys.executable, "-m", "armcal", "gui", "--sim", "--headless-fallback", "--session",
+         str(tmp_path / "session")], capture_output=True, text=True, timeout=300,
+        env=environment, check=False)
+    assert result.returncode == 0, result.stderr
+    assert "no display" in result.stderr
+    assert "body" in result.stdout and "not observable" in result.stdout

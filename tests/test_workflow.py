@@ -1,0 +1,42 @@
+"""The shared calibration steps: set-up errors, and a solve's residuals per light."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from armcal.robot import RobotModel
+from armcal.simulation import SimWorld, acquire_synthetic
+from armcal.workflow import (
+    TRUTH_EXAMPLE,
+    SetupError,
+    load_setup,
+    plan_for,
+    solve_observations,
+)
+
+
+def test_unknown_preset_and_method_name_the_choices() -> None:
+    with pytest.raises(SetupError, match="choose thesis or hd"):
+        load_setup(None, None, "webcam")
+    setup = load_setup(None, None, "thesis")
+    with pytest.raises(SetupError, match="thesis, lsq"):
+        solve_observations(setup.nominal, setup.rig, plan_for(setup), {}, "magic")
+
+
+def test_lsq_residuals_are_predicted_minus_measured_per_light() -> None:
+    setup = load_setup(None, None, "hd")
+    plan = plan_for(setup)
+    world = SimWorld(RobotModel.load(TRUTH_EXAMPLE), setup.rig, seed=2)
+    observations = acquire_synthetic(world, plan, setup.nominal, setup.rig, (0.01, 0.01))
+    outcome = solve_observations(setup.nominal, setup.rig, plan, observations, "lsq")
+    assert outcome.ok
+    measured = sum(len(o.targets) for o in observations.values())
+    assert len(outcome.residuals) == measured
+    offsets = np.array([(r.dx_px, r.dy_px) for r in outcome.residuals])
+    rms = float(np.sqrt(np.mean(offsets**2)))
+    assert rms == pytest.approx(outcome.document["residual_rms_px"], rel=1e-6)
+    first = outcome.residuals[0]
+    assert first.step_id in observations and first.target_id in observations[first.step_id].targets
+    thesis = solve_observations(setup.nominal, setup.rig, plan, observations, "thesis")
+    assert thesis.ok and thesis.residuals == ()
