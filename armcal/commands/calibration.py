@@ -56,38 +56,78 @@ def _progress(event: RunEvent) -> None:
               file=sys.stderr)
 
 
+def driver_spec(text: str | None, default: str) -> tuple[str, str | None]:
+    """'scp1:/dev/ttyACM0' -> ('scp1', '/dev/ttyACM0'); 'sim' -> ('sim', None)."""
+    name, _, address = (text or default).partition(":")
+    if not name:
+        raise CommandError(f"a driver is DRIVER[:ADDRESS], got {text!r}; see armcal devices")
+    return name, address or None
+
+
+def _devices(args: argparse.Namespace, world: SimWorld | None) -> tuple[Any, Any]:
+    """The robot and camera drivers: simulated ones (or real driver code over the simulated
+    controller) with --sim, else the named drivers at their addresses."""
+    robot_name, robot_address = driver_spec(args.robot_driver, "sim")
+    camera_name, camera_address = driver_spec(args.camera_driver, "sim")
+    devices = []
+    for kind, name, address in (("robot", robot_name, robot_address),
+                                ("camera", camera_name, camera_address)):
+        options: dict[str, Any] = {}
+        if address is not None:
+            options["address"] = address
+        if world is not None and address is None:
+            options["world"] = world
+        elif name == "sim":
+            raise CommandError(f"the sim {kind} driver drives the simulated rig: add --sim")
+        devices.append(create(kind, name, **options))  # type: ignore[arg-type]
+    return devices[0], devices[1]
+
+
 def command_calibrate(args: argparse.Namespace) -> int:
-    if not args.sim:
-        raise CommandError("only the simulated rig is available in this version: add --sim "
-                           "(real drivers come with the device registry)")
     folder = Path(args.session or f"armcal-session-{datetime.now(UTC):%Y%m%d-%H%M%S}")
+    truth: RobotModel | None = None
     if args.resume:
         session = Session.open(folder)
         options = session.options
         setup = Setup(session.robot, session.rig, str(options.get("camera", "thesis")))
-        truth = RobotModel.from_dict(options["truth"], source=f"{folder} (truth)")
+        if "truth" in options:
+            truth = RobotModel.from_dict(options["truth"], source=f"{folder} (truth)")
         plan = session.plan
+        args.robot_driver = args.robot_driver or options.get("robot_driver")
+        args.camera_driver = args.camera_driver or options.get("camera_driver")
     else:
-        if args.truth is None:
-            raise CommandError("--sim needs --truth TRUTH.json: the geometry the simulated arm "
-                               "really has")
         setup = load_setup(args.robot, args.rig, args.camera)
-        truth = RobotModel.load(args.truth)
-        if truth.dof != setup.nominal.dof:
-            raise CommandError(f"the truth file has {truth.dof} joints, the nominal model "
-                               f"{setup.nominal.dof}")
+        if args.sim:
+            if args.truth is None:
+                raise CommandError("--sim needs --truth TRUTH.json: the geometry the simulated "
+                                   "arm really has")
+            truth = RobotModel.load(args.truth)
+            if truth.dof != setup.nominal.dof:
+                raise CommandError(f"the truth file has {truth.dof} joints, the nominal model "
+                                   f"{setup.nominal.dof}")
+        elif not (args.robot_driver and args.camera_driver):
+            raise CommandError("name the devices with --robot-driver DRIVER[:ADDRESS] and "
+                               "--camera-driver DRIVER[:ADDRESS] (see armcal devices), or use "
+                               "--sim for the simulated rig")
         plan = plan_for(setup)
         options = {"camera": setup.camera, "seed": args.seed, "method": args.method,
-                   "truth": truth.to_dict(), "truth_file": str(args.truth),
-                   "backlash_deg": args.backlash_deg, "steps_per_deg": args.steps_per_deg}
+                   "backlash_deg": args.backlash_deg, "steps_per_deg": args.steps_per_deg,
+                   "robot_driver": args.robot_driver or "sim",
+                   "camera_driver": args.camera_driver or "sim"}
+        if truth is not None:
+            options.update(truth=truth.to_dict(), truth_file=str(args.truth))
         session = Session.create(folder, robot=setup.nominal, rig=setup.rig, plan=plan,
                                  options=options)
-    world = make_world(truth, setup.rig, int(options.get("seed", 0)), options)
-    robot = create("robot", "sim", world=world)
-    camera = create("camera", "sim", world=world)
+    world = (make_world(truth, setup.rig, int(options.get("seed", 0)), options)
+             if truth is not None else None)
+    robot, camera = _devices(args, world)
     runner = Runner(plan, robot, camera, session, nominal=setup.nominal, rig=setup.rig,
                     on_event=_progress)
-    outcome = runner.run()
+    try:
+        outcome = runner.run()
+    finally:
+        robot.close()
+        camera.close()
     if not outcome.ok:
         print(f"armcal calibrate: the run stopped: {outcome.reason} (session kept in {folder}; "
               "continue it with --resume)", file=sys.stderr)
@@ -206,6 +246,7 @@ def command_demo(args: argparse.Namespace) -> int:
     code = command_calibrate(argparse.Namespace(
         sim=True, truth=str(TRUTH_EXAMPLE), robot=None, rig=None, camera=args.camera,
         method="thesis", seed=0, backlash_deg=0.0, steps_per_deg=None, session=str(folder),
+        robot_driver=None, camera_driver=None,
         resume=False, json=str(result_file)))
     if code != 0:
         return code
@@ -240,7 +281,12 @@ def register(commands: Any) -> None:
     plan.set_defaults(handler=command_plan)
 
     calibrate = commands.add_parser("calibrate", help="run a calibration and solve it")
-    calibrate.add_argument("--sim", action="store_true", help="use the simulated rig")
+    calibrate.add_argument("--sim", action="store_true",
+                           help="the simulated rig (both drivers simulated unless named)")
+    calibrate.add_argument("--robot-driver", metavar="DRIVER[:ADDRESS]",
+                           help="robot driver, e.g. scp1:/dev/ttyACM0; with --sim and no "
+                                "address the driver runs over the simulated controller")
+    calibrate.add_argument("--camera-driver", metavar="DRIVER[:ADDRESS]", help="camera driver")
     calibrate.add_argument("--truth", help="robot model file of the simulated arm's true "
                                            "geometry")
     calibrate.add_argument("--robot", help="nominal robot model file (default: the RM-101)")
