@@ -253,10 +253,15 @@ class Runner:
         return RunResult(False, reason, dict(self._observations), step_id)
 
     def _stop_robot(self) -> None:
+        """Tell the robot to stop; a stop that fails is recorded (the original failure is
+        still what the run reports)."""
         try:
-            self.robot.stop()
-        except Exception as error:  # still report the original failure
+            result = self.robot.stop()
+        except Exception as error:  # a driver bug must not hide the original failure
             self.session.log_event("stop_failed", reason=f"{type(error).__name__}: {error}")
+            return
+        if not result.ok:
+            self.session.log_event("stop_failed", reason=result.reason)
 
     def _relearn_corrections(self) -> None:
         """On resume, the aim corrections and the lights' tracks of finished pictures are learnt

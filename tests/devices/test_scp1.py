@@ -1,0 +1,175 @@
+"""SCP/1: the simulated controller answers the protocol of resources/firmware/SCP1.md through
+a real pyserial port (the simscp:// URL), and the scp1 driver turns every fault into a value
+with a reason and a stop."""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import serial
+
+import devices.scp1.driver  # noqa: F401  (puts simscp:// on pyserial's handler list)
+from armcal.rig import Rig
+from armcal.robot import RobotModel
+from armcal.simulation import SimWorld
+from armcal.workflow import DEFAULT_ROBOT, RIGS
+from devices.protocols import MoveState, Robot
+from devices.scp1.driver import Scp1Robot
+from devices.scp1.firmware import opened, register_world
+
+
+@pytest.fixture
+def world() -> SimWorld:
+    return SimWorld(RobotModel.load(DEFAULT_ROBOT), Rig.load(RIGS["thesis"]), seed=0)
+
+
+def _port(world: SimWorld, name: str, time_scale: float = 0.0) -> serial.SerialBase:
+    url = register_world(name, world, time_scale=time_scale)
+    return serial.serial_for_url(url, timeout=0.2)
+
+
+def _lines(port: serial.SerialBase, command: str) -> list[str]:
+    """Send a line, read until its final reply."""
+    port.write((command + "\n").encode())
+    lines: list[str] = []
+    deadline = time.monotonic() + 2.0
+    while time.monotonic() < deadline:
+        line = port.readline().decode().strip()
+        if line:
+            lines.append(line)
+        if line == "ok" or line.startswith("error:"):
+            break
+    return lines
+
+
+def test_banner_settings_status_and_a_move(world: SimWorld) -> None:
+    port = _port(world, "protocol")
+    assert port.readline().decode().startswith("SCP/1 armcal-sim 1.0 joints=5")
+    assert _lines(port, "MA 0 0 0 0 0") == ["error:9"]  # locked until homed or unlocked
+    assert _lines(port, "?")[0].startswith("<Alarm|")
+    assert _lines(port, "$X") == ["ok"]
+    settings = _lines(port, "$$")
+    assert "$1.spd=100.0000" in settings and settings[-1] == "ok" and len(settings) == 21
+    assert _lines(port, "MA 1000 500 -300 0 0") == ["ok"]
+    assert _lines(port, "W") == ["ok"]
+    assert _lines(port, "?") == ["<Idle|MPos:1000,500,-300,0,0>", "ok"]
+    assert np.allclose(np.degrees(world.readings()), [10.0, 5.0, -3.0, 0.0, 0.0])
+    assert _lines(port, "MR -1000 0 0 0 10") == ["ok"]
+    assert _lines(port, "?")[0] == "<Idle|MPos:0,500,-300,0,10>"
+
+
+@pytest.mark.parametrize(("line", "code"), [
+    ("JUMP", 1), ("MA 1 2 x 4 5", 2), ("MA 1 2 3", 3), ("MA 99999 0 0 0 0", 4),
+    ("$1.speed=3", 5), ("$9.spd=3", 5), ("M" * 90, 6)])
+def test_each_error_code(world: SimWorld, line: str, code: int) -> None:
+    port = _port(world, f"errors-{code}")
+    port.readline()
+    _lines(port, "$X")
+    assert _lines(port, line) == [f"error:{code}"]
+
+
+def test_hold_resume_stop_and_reset(world: SimWorld) -> None:
+    port = _port(world, "motion", time_scale=1.0)  # moves take their real time
+    port.readline()
+    _lines(port, "$X")
+    assert _lines(port, "MA 3000 0 0 0 0") == ["ok"]  # 30 deg at 57 deg/s
+    assert _lines(port, "MA 0 0 0 0 0") == ["error:8"]
+    assert _lines(port, "!") == ["ok"]
+    held = _lines(port, "?")[0]
+    time.sleep(0.05)
+    assert held.startswith("<Hold|") and _lines(port, "?")[0] == held  # holds still
+    assert _lines(port, "~") == ["ok"]
+    assert _lines(port, "?")[0].startswith("<Run|")
+    assert _lines(port, "S") == ["ok"]
+    stopped = _lines(port, "?")[0]
+    steps = int(stopped.split("MPos:")[1].split(",")[0])
+    assert stopped.startswith("<Idle|") and 0 < steps < 3000  # the rest discarded
+    assert math.isclose(math.degrees(world.readings()[0]), steps / 100.0)
+    _lines(port, "MA 3000 0 0 0 0")
+    port.write(b"\x18")  # soft reset in mid-move: position lost, locked
+    assert port.readline().decode().startswith("SCP/1 ")
+    assert _lines(port, "?")[0].startswith("<Alarm|MPos:0,0,0,0,0>")
+
+
+def test_driver_is_a_robot_and_moves(world: SimWorld, tmp_path: Path) -> None:
+    log = tmp_path / "traffic.log"
+    robot = Scp1Robot(world=world, traffic_log=log)
+    assert isinstance(robot, Robot)
+    assert robot.connect().ok
+    assert np.allclose(np.degrees(robot.joint_limits_rad()),
+                       np.degrees(world.truth.limits_rad), atol=1e-4)
+    target = np.radians([12.3456, -4.0, 7.5, 1.0, -2.0])
+    status = robot.move_to(target)
+    assert status.wait(5.0) is MoveState.DONE
+    reading = robot.read_joints()
+    assert reading.ok and np.allclose(reading.joints_rad, np.radians(
+        np.round(np.degrees(target) * 100) / 100))
+    refused = robot.move_to(np.radians([170.0, 0, 0, 0, 0]))
+    assert refused.state is MoveState.FAILED and "joint 1 at 170.000 deg" in refused.reason
+    robot.close()
+    traffic = log.read_text(encoding="utf-8")
+    assert "> MA 1235 -400 750 100 -200" in traffic
+    assert "MA 17000" not in traffic  # the limit was checked before anything was sent
+
+
+def test_connect_to_nothing_says_so(tmp_path: Path) -> None:
+    robot = Scp1Robot("simscp://nobody-registered")
+    result = robot.connect(timeout_s=0.5)
+    assert not result.ok and "nobody-registered" in result.reason
+
+
+@pytest.mark.parametrize(("fault", "expected"), [
+    ("error_next_move", "refused: error:2"),
+    ("garble_next_reply", "garbled reply"),
+    ("alarm_during_move", "ALARM:2 motor stall"),
+    ("silent_after_moves", "no reply"),
+    ("disconnect_after_moves", "connection"),
+])
+def test_driver_faults_fail_the_move_with_a_reason(world: SimWorld, fault: str,
+                                                   expected: str) -> None:
+    robot = Scp1Robot(world=world, exchange_timeout_s=0.5)
+    assert robot.connect().ok
+    assert robot.move_to(np.radians([1.0, 0, 0, 0, 0])).wait(5.0) is MoveState.DONE
+    firmware = opened(f"world-{id(world):x}")
+    value: object = {"error_next_move": 2, "garble_next_reply": True, "alarm_during_move": 2,
+                     "silent_after_moves": 1, "disconnect_after_moves": 1}[fault]
+    if fault in ("silent_after_moves", "disconnect_after_moves"):
+        value = firmware.moves + 1
+    setattr(firmware.faults, fault, value)
+    status = robot.move_to(np.radians([2.0, 0, 0, 0, 0]))
+    state = status.wait(10.0)
+    robot.close()
+    assert state is MoveState.FAILED
+    assert expected in status.reason
+
+
+def test_calibration_through_scp1_equals_the_in_process_robot(tmp_path: Path) -> None:
+    """The must-show: the same seed through the real driver code over the simulated controller
+    gives the same misalignments as the simulated robot, within 0.001 deg."""
+    import json
+
+    from armcal.cli import main
+    from armcal.workflow import TRUTH_EXAMPLE
+
+    results = {}
+    for driver in ("sim", "scp1"):
+        out = tmp_path / f"{driver}.json"
+        code = main(["calibrate", "--sim", "--robot-driver", driver, "--truth",
+                     str(TRUTH_EXAMPLE), "--steps-per-deg", "100", "--seed", "4", "--session",
+                     str(tmp_path / driver), "--json", str(out)])
+        assert code == 0
+        results[driver] = json.loads(out.read_text(encoding="utf-8"))["misalignments"]
+    compared = 0
+    for axis, kinds in results["sim"].items():
+        for kind, value in kinds.items():
+            other = results["scp1"][axis][kind]
+            if value is None:
+                assert other is None
+                continue
+            assert abs(value - other) <= 0.001, (axis, kind, value, other)
+            compared += 1
+    assert compared == 5
