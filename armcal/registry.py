@@ -5,6 +5,8 @@ kept for `armcal devices`."""
 
 from __future__ import annotations
 
+import inspect
+import logging
 from dataclasses import dataclass
 from importlib.metadata import EntryPoint, entry_points
 from typing import Any, Final, Literal
@@ -14,6 +16,9 @@ from armcal.errors import InputError
 ROBOT_GROUP: Final = "armcal.robots"
 CAMERA_GROUP: Final = "armcal.cameras"
 DriverKind = Literal["robot", "camera"]
+
+
+log = logging.getLogger("armcal.registry")
 
 
 class DriverError(InputError):
@@ -42,8 +47,10 @@ def available(kind: DriverKind) -> list[DriverInfo]:
         try:
             factory = point.load()
         except Exception as error:  # a broken plugin must not break the application
-            drivers.append(DriverInfo(point.name, kind, point.value, False,
-                                      f"{type(error).__name__}: {error}"))
+            reason = f"{type(error).__name__}: {error}"
+            log.warning("the %s driver %r (%s) failed to load and is skipped: %s", kind,
+                        point.name, point.value, reason)
+            drivers.append(DriverInfo(point.name, kind, point.value, False, reason))
             continue
         drivers.append(DriverInfo(point.name, kind, point.value, True, factory=factory))
     return drivers
@@ -59,3 +66,29 @@ def create(kind: DriverKind, name: str, **options: Any) -> Any:
     if not info.loaded:
         raise DriverError(f"the {kind} driver {name!r} failed to load: {info.reason}")
     return info.factory(**options)
+
+
+@dataclass(frozen=True)
+class DriverParameter:
+    name: str
+    default: str  # "" when required
+    annotation: str
+
+
+def parameters(info: DriverInfo) -> list[DriverParameter]:
+    """The keyword options a driver takes (from its constructor's signature)."""
+    if not info.loaded:
+        return []
+    try:
+        signature = inspect.signature(info.factory)
+    except (TypeError, ValueError):
+        return []
+    found = []
+    for parameter in signature.parameters.values():
+        if parameter.kind in (parameter.VAR_KEYWORD, parameter.VAR_POSITIONAL):
+            continue
+        default = "" if parameter.default is parameter.empty else repr(parameter.default)
+        annotation = "" if parameter.annotation is parameter.empty else str(
+            parameter.annotation)
+        found.append(DriverParameter(parameter.name, default, annotation))
+    return found

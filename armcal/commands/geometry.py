@@ -1,4 +1,4 @@
-"""Geometry commands: fk, sensitivity, demo (the headless main job until the GUI lands)."""
+"""Geometry commands: fk and sensitivity."""
 
 from __future__ import annotations
 

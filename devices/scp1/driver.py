@@ -197,8 +197,11 @@ class Scp1Robot:
 
     # --- Robot ------------------------------------------------------------------------
     def connect(self, timeout_s: float = 5.0) -> DeviceResult:
+        """Open the port and start the controller; after a fault, reconnect from scratch."""
         if self._reader is not None and not self.fault:
             return DeviceResult.success()
+        if self._reader is not None:
+            self.close()
         self.fault = ""
         self._closing.clear()
         self._banner.clear()

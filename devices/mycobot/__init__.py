@@ -1,0 +1,1 @@
+"""The Elephant Robotics myCobot 280 over its native serial frames."""

@@ -1,0 +1,164 @@
+"""The AR4 and myCobot drivers against scripted exchanges in their firmware's formats (the
+AR4 Teensy firmware of ar4_ros_driver 2.1.0; the myCobot frames as pymycobot builds them).
+Each test fails if the driver sends anything else or leaves an expected exchange unused."""
+
+from __future__ import annotations
+
+import struct
+
+import numpy as np
+import pytest
+
+from devices.ar4.driver import Ar4Robot
+from devices.mycobot.driver import (
+    GET_ANGLES,
+    GET_ERROR_INFO,
+    IS_MOVING,
+    IS_POWER_ON,
+    POWER_ON,
+    SEND_ANGLES,
+    STOP,
+    MyCobot280,
+    frame,
+)
+from devices.protocols import MoveState, Robot
+from tests.devices.scripted_port import ScriptedPort
+
+HANDSHAKE = (b"STA2.1.0Bmk3\n", b"STA1B2.1.0C1Dmk3\r\n")
+AT_ZERO = b"JPA0.000000B0.000000C0.000000D0.000000E0.000000F0.000000\r\n"
+
+
+def test_ar4_handshake_move_and_read() -> None:
+    port = ScriptedPort([
+        HANDSHAKE,
+        (b"MTA10.0000B-20.0000C5.5000D0.0000E90.0000F-1.2500\n", b"ES0\r\n"),
+        (b"JP\n", b"JPA4.000000B-8.000000C2.000000D0.000000E40.000000F0.000000\r\n"),
+        (b"JP\n", b"DB: moving\r\nJPA10.000000B-20.000000C5.500000D0.000000E90.000000"
+                  b"F-1.250000\r\n"),
+        (b"JP\n", b"JPA10.000000B-20.000000C5.500000D0.000000E90.000000F-1.250000\r\n"),
+    ])
+    robot = Ar4Robot(port=port, model="mk3")
+    assert isinstance(robot, Robot)
+    assert robot.connect().ok and robot.firmware_version == "2.1.0"
+    status = robot.move_to(np.radians([10.0, -20.0, 5.5, 0.0, 90.0, -1.25]))
+    assert status.wait(5.0) is MoveState.DONE
+    reading = robot.read_joints()
+    assert reading.ok and np.allclose(np.degrees(reading.joints_rad),
+                                      [10.0, -20.0, 5.5, 0.0, 90.0, -1.25])
+    port.check()
+
+
+def test_ar4_refuses_a_joint_beyond_its_model_limits_without_sending() -> None:
+    port = ScriptedPort([HANDSHAKE])
+    robot = Ar4Robot(port=port, model="mk3")
+    assert robot.connect().ok
+    status = robot.move_to(np.radians([0.0, 95.0, 0.0, 0.0, 0.0, 0.0]))
+    assert status.state is MoveState.FAILED and "joint 2 at 95.000 deg" in status.reason
+    port.check()
+
+
+def test_ar4_version_mismatch_names_both_versions() -> None:
+    port = ScriptedPort([(b"STA2.1.0Bmk3\n", b"STA0B2.0.1C1Dmk3\r\n")])
+    result = Ar4Robot(port=port).connect()
+    assert not result.ok and "2.0.1" in result.reason and "2.1.0" in result.reason
+    port.check()
+
+
+def test_ar4_estop_and_error_replies_fail_the_move_and_stop() -> None:
+    port = ScriptedPort([
+        HANDSHAKE,
+        (b"MTA1.0000B0.0000C0.0000D0.0000E0.0000F0.0000\n", b"ES1\r\n"),
+        (b"JP\n", AT_ZERO),  # the stop: hold where it stands
+        (b"MTA0.0000B0.0000C0.0000D0.0000E0.0000F0.0000\n", b"ES1\r\n"),
+        (b"RE\n", b"ES0\r\n"),
+        (b"MTA1.0000B0.0000C0.0000D0.0000E0.0000F0.0000\n",
+         b"ER: panic, joint A value 1.0 out of range\r\n"),
+        (b"JP\n", AT_ZERO),
+        (b"MTA0.0000B0.0000C0.0000D0.0000E0.0000F0.0000\n", b"ES0\r\n"),
+    ])
+    robot = Ar4Robot(port=port)
+    assert robot.connect().ok
+    pressed = robot.move_to(np.radians([1.0, 0, 0, 0, 0, 0]))
+    assert pressed.state is MoveState.FAILED and "E-stop is pressed" in pressed.reason
+    assert robot.reset_estop().ok
+    refused = robot.move_to(np.radians([1.0, 0, 0, 0, 0, 0]))
+    assert refused.state is MoveState.FAILED and "out of range" in refused.reason
+    port.check()
+
+
+def test_ar4_calibration_and_its_failure() -> None:
+    port = ScriptedPort([
+        HANDSHAKE,
+        (b"JC0012345\n", b"JCA7555B2333C4944D8960E2295F4000\r\n"),
+        (b"JC0012345\n", b"ER: Failed to move to limit switches.\r\n"),
+    ])
+    robot = Ar4Robot(port=port)
+    assert robot.connect().ok
+    assert robot.calibrate().ok
+    failed = robot.calibrate()
+    assert not failed.ok and "limit switches" in failed.reason
+    port.check()
+
+
+def _angles(*degrees: float) -> bytes:
+    return b"".join(struct.pack(">h", round(d * 100)) for d in degrees)
+
+
+def test_mycobot_frames_connect_move_and_read() -> None:
+    target = (10.0, -20.5, 30.25, 0.0, -45.0, 90.0)
+    port = ScriptedPort([
+        (frame(POWER_ON), b""),
+        (frame(IS_POWER_ON), frame(IS_POWER_ON, b"\x01")),
+        (frame(SEND_ANGLES, _angles(*target) + bytes([30])), b""),
+        (frame(IS_MOVING), frame(IS_MOVING, b"\x01")),
+        (frame(IS_MOVING), frame(IS_MOVING, b"\x00")),
+        (frame(GET_ANGLES), frame(GET_ANGLES, _angles(*target))),
+        (frame(GET_ANGLES), frame(GET_ANGLES, _angles(*target))),
+    ])
+    robot = MyCobot280(port=port, speed_percent=30)
+    assert isinstance(robot, Robot)
+    assert robot.connect().ok
+    status = robot.move_to(np.radians(target))
+    assert status.wait(5.0) is MoveState.DONE
+    reading = robot.read_joints()
+    assert reading.ok and np.allclose(np.degrees(reading.joints_rad), target)
+    port.check()
+    assert frame(GET_ANGLES) == bytes([0xFE, 0xFE, 0x02, 0x20, 0xFA])  # the SDK's bytes
+
+
+def test_mycobot_stopping_short_reports_the_error_information_and_stops() -> None:
+    port = ScriptedPort([
+        (frame(POWER_ON), b""),
+        (frame(IS_POWER_ON), frame(IS_POWER_ON, b"\x01")),
+        (frame(SEND_ANGLES, _angles(0, 0, 0, 0, 0, 170) + bytes([30])), b""),
+        (frame(IS_MOVING), frame(IS_MOVING, b"\x00")),
+        (frame(GET_ANGLES), frame(GET_ANGLES, _angles(0, 0, 0, 0, 0, 120))),
+        (frame(GET_ERROR_INFO), frame(GET_ERROR_INFO, b"\x06")),
+        (frame(STOP), b""),
+    ])
+    robot = MyCobot280(port=port)
+    assert robot.connect().ok
+    status = robot.move_to(np.radians([0, 0, 0, 0, 0, 170]))
+    assert status.wait(5.0) is MoveState.FAILED
+    assert "joint 6 beyond its limit" in status.reason
+    port.check()
+
+
+@pytest.mark.parametrize("reply", [b"", frame(IS_POWER_ON, b"\x00"),
+                                   bytes([0xFE, 0xFE, 0x03, 0x99, 0x01, 0xFA])])
+def test_mycobot_connect_faults_have_reasons(reply: bytes) -> None:
+    port = ScriptedPort([(frame(POWER_ON), b""), (frame(IS_POWER_ON), reply)])
+    result = MyCobot280(port=port).connect()
+    assert not result.ok
+    assert any(word in result.reason for word in ("no reply", "power on", "garbled"))
+    port.check()
+
+
+def test_mycobot_refuses_beyond_the_sdk_limits_without_sending() -> None:
+    port = ScriptedPort([(frame(POWER_ON), b""),
+                         (frame(IS_POWER_ON), frame(IS_POWER_ON, b"\x01"))])
+    robot = MyCobot280(port=port)
+    assert robot.connect().ok
+    status = robot.move_to(np.radians([0, 0, 0, 0, 0, 180]))
+    assert status.state is MoveState.FAILED and "joint 6 at 180.00 deg" in status.reason
+    port.check()
