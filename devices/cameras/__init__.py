@@ -1,0 +1,1 @@
+"""Camera drivers: OpenCV capture, a recorded session's pictures replayed, GenICam."""
