@@ -40,6 +40,8 @@ class Controller(QObject):
         self.realtime_factor = realtime_factor
         self.live_feed = live_feed
         self.session_root = Path(tempfile.gettempdir())
+        self.robot_driver = "sim"  # DRIVER[:ADDRESS] (armcal devices lists them)
+        self.camera_driver = "sim"
         self._thread: QThread | None = None
         self._worker: RunWorker | None = None
         self._control: RunControl | None = None
@@ -82,6 +84,10 @@ class Controller(QObject):
 
     def set_method(self, method: str) -> None:
         self.state.set_method(method)
+
+    def set_drivers(self, robot: str, camera: str) -> None:
+        """The drivers of the next run, as DRIVER[:ADDRESS]."""
+        self.robot_driver, self.camera_driver = robot, camera
 
     # --- the live picture -------------------------------------------------------------
     def start_feed(self) -> None:
@@ -161,7 +167,7 @@ class Controller(QObject):
         self._world = make_world(state.truth, state.setup.rig, int(options.get("seed", 0)),
                                  options)
         request = RunRequest(state.setup, state.plan, state.method, folder, resume, options,
-                             self.realtime_factor)
+                             self.realtime_factor, self.robot_driver, self.camera_driver)
         self._control = RunControl()
         self._worker = RunWorker(request, self._world, self._control)
         self._thread = QThread()

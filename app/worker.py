@@ -104,6 +104,16 @@ class RunRequest:
     resume: bool
     options: dict[str, Any]  # the session's options (truth, seed, ...)
     realtime_factor: float = 0.0
+    robot_driver: str = "sim"  # DRIVER[:ADDRESS]; without an address, over the simulated rig
+    camera_driver: str = "sim"
+
+
+def make_device(kind: str, spec: str, world: SimWorld, **sim_options: Any) -> Any:
+    """A driver from the registry: at its address, or on the simulated rig without one."""
+    name, _, address = spec.partition(":")
+    if address:
+        return create(kind, name, address=address)  # type: ignore[arg-type]
+    return create(kind, name, world=world, **(sim_options if name == "sim" else {}))  # type: ignore[arg-type]
 
 
 class RunWorker(QObject):
@@ -140,11 +150,15 @@ class RunWorker(QObject):
         except Exception as error:  # reported to the user, never lost in the thread
             self.finished.emit(RunResult(False, f"cannot open the session: {error}", {}))
             return
-        robot = ReportingRobot(create("robot", "sim", world=self.world,
-                                      realtime_factor=request.realtime_factor),
-                               self.joints.emit)
-        self._camera = ReportingCamera(create("camera", "sim", world=self.world),
-                                       self._frame_grabbed)
+        try:
+            robot = ReportingRobot(make_device("robot", request.robot_driver, self.world,
+                                               realtime_factor=request.realtime_factor),
+                                   self.joints.emit)
+            self._camera = ReportingCamera(make_device("camera", request.camera_driver,
+                                                       self.world), self._frame_grabbed)
+        except Exception as error:  # an unknown or broken driver: said, never lost
+            self.finished.emit(RunResult(False, f"cannot create the devices: {error}", {}))
+            return
         self._runner = Runner(request.plan, robot, self._camera, session,
                               nominal=request.setup.nominal, rig=request.setup.rig,
                               on_event=self._on_event, control=self.control)

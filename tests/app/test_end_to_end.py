@@ -108,3 +108,24 @@ def test_make_run_without_a_display_runs_the_headless_calibration(tmp_path: Path
     assert result.returncode == 0, result.stderr
     assert "no display" in result.stderr
     assert "body" in result.stdout and "not observable" in result.stdout
+
+
+def test_a_run_through_the_scp1_driver(qtbot: QtBot, state: AppState,
+                                       controller: Controller) -> None:
+    """The device choice reaches the run: the SCP/1 driver over the simulated controller."""
+    controller.set_drivers("scp1", "sim")
+    assert controller.start_run()
+    qtbot.waitUntil(lambda: state.run_state in ("finished", "failed"), timeout=180000)
+    assert state.run_state == "finished"
+    session = Session.open(state.session_folder)
+    assert len(session.observations()) == len(state.plan.captures())
+
+
+def test_an_unknown_driver_fails_the_run_with_its_name(qtbot: QtBot, state: AppState,
+                                                       controller: Controller) -> None:
+    errors: list[str] = []
+    controller.error_raised.connect(errors.append)
+    controller.set_drivers("warp-drive", "sim")
+    assert controller.start_run()
+    qtbot.waitUntil(lambda: state.run_state == "failed", timeout=30000)
+    assert errors and "warp-drive" in errors[0]
