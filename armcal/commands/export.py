@@ -1,0 +1,163 @@
+"""Export commands: export (calibrated robot file, URDF, tables, UR YAML), filter-program
+(correct off-line programs), report (HTML and PDF)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from armcal.cli import CommandError, write_json
+from armcal.export import (
+    ExportError,
+    calibrated_model,
+    mdh_table,
+    ur_yaml_text,
+    urdf_text,
+)
+from armcal.files import write_atomic
+from armcal.program_filter import (
+    FilterReport,
+    ProgramError,
+    filter_joint_csv,
+    filter_pose_csv,
+    filter_urscript,
+)
+from armcal.result_tables import parameter_table
+from armcal.robot import RobotModel
+from armcal.workflow import DEFAULT_ROBOT
+
+FORMATS = ("robot", "urdf", "mdh-csv", "ur-yaml", "deltas-csv")
+
+
+def load_result(path: str) -> dict[str, Any]:
+    try:
+        document = json.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise CommandError(f"{path}: file not found") from None
+    except json.JSONDecodeError as error:
+        raise CommandError(f"{path}: not JSON (line {error.lineno}: {error.msg})") from None
+    if not isinstance(document, dict) or document.get("format") != "armcal.result/1":
+        raise CommandError(f"{path}: not an armcal.result/1 file (from calibrate or solve)")
+    if not document.get("ok", False):
+        raise CommandError(f"{path}: the calibration failed ({document.get('reason', '')}); "
+                           "there is nothing to export")
+    return document
+
+
+def _write_text(path: str, text: str) -> None:
+    try:
+        write_atomic(path, text.encode("utf-8"))
+    except OSError as error:
+        raise CommandError(f"cannot write {path}: {error.strerror or error}") from None
+
+
+def command_export(args: argparse.Namespace) -> int:
+    document = load_result(args.result)
+    nominal = RobotModel.load(args.robot or DEFAULT_ROBOT)
+    try:
+        model = calibrated_model(nominal, document)
+        if args.format == "robot":
+            calibrated = model.to_dict()
+            calibrated["name"] = model.name
+            calibrated["description"] = (f"{model.description} Calibrated by ArmCal "
+                                         f"({document.get('method')}) from {args.result}.")
+            write_json(args.out, calibrated)
+        elif args.format == "urdf":
+            _write_text(args.out, urdf_text(model))
+        elif args.format == "mdh-csv":
+            _write_text(args.out, mdh_table(model).to_csv())
+        elif args.format == "ur-yaml":
+            _write_text(args.out, ur_yaml_text(model))
+        else:
+            _write_text(args.out, parameter_table(document).to_csv())
+    except ExportError as error:
+        raise CommandError(str(error)) from None
+    print(f"wrote {args.out} ({args.format}) for {model.name}")
+    return 0
+
+
+def command_filter_program(args: argparse.Namespace) -> int:
+    nominal = RobotModel.load(args.nominal)
+    calibrated = RobotModel.load(args.calibrated)
+    if nominal.dof != calibrated.dof:
+        raise CommandError(f"the nominal model has {nominal.dof} joints, the calibrated one "
+                           f"{calibrated.dof}")
+    try:
+        text = Path(args.input).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise CommandError(f"--in {args.input}: file not found") from None
+    source = args.input
+    header = text.splitlines()[0].lower() if text.strip() else ""
+    try:
+        report: FilterReport
+        if source.lower().endswith((".script", ".urscript")):
+            report = filter_urscript(nominal, calibrated, text)
+        elif "x_mm" in header:
+            report = filter_pose_csv(calibrated, text, source)
+        else:
+            report = filter_joint_csv(nominal, calibrated, text, source)
+    except ProgramError as error:
+        raise CommandError(str(error)) from None
+    _write_text(args.out, report.text)
+    for line in report.malformed:
+        print(f"malformed, kept as it was: {line}", file=sys.stderr)
+    for line in report.flagged:
+        print(f"flagged: {line}", file=sys.stderr)
+    print(f"wrote {args.out}: {report.corrected} target(s) corrected, {len(report.flagged)} "
+          f"flagged, {len(report.malformed)} malformed line(s) kept")
+    if args.json:
+        write_json(args.json, {"format": "armcal.filter/1", "corrected": report.corrected,
+                               "flagged": report.flagged, "malformed": report.malformed})
+    return 0
+
+
+def command_report(args: argparse.Namespace) -> int:
+    from armcal.report import build_report
+
+    document = load_result(args.result)
+    nominal = RobotModel.load(args.robot or DEFAULT_ROBOT)
+    study = None
+    if args.study:
+        study = json.loads(Path(args.study).read_text(encoding="utf-8"))
+    report = build_report(document, nominal, session=args.session, study=study)
+    _write_text(args.html, report.html)
+    print(f"wrote {args.html}")
+    if args.pdf:
+        try:
+            report.write_pdf(args.pdf)
+        except OSError as error:
+            raise CommandError(f"cannot write {args.pdf}: {error.strerror or error}") from None
+        print(f"wrote {args.pdf}")
+    return 0
+
+
+def register(commands: Any) -> None:
+    export = commands.add_parser("export", help="calibrated robot file, URDF, tables, UR YAML")
+    export.add_argument("result", help="result file (armcal.result/1)")
+    export.add_argument("--robot", help="nominal robot model file (default: the RM-101)")
+    export.add_argument("--format", required=True, choices=FORMATS, help="what to write")
+    export.add_argument("--out", required=True, help="file to write")
+    export.set_defaults(handler=command_export)
+
+    program = commands.add_parser("filter-program",
+                                  help="correct an off-line program for the calibrated robot")
+    program.add_argument("--nominal", required=True, help="nominal robot model file")
+    program.add_argument("--calibrated", required=True, help="calibrated robot model file")
+    program.add_argument("--in", dest="input", required=True,
+                         help="joint-target CSV (j1..jn deg), pose CSV (x_mm, y_mm, z_mm, "
+                              "roll_deg, pitch_deg, yaw_deg) or UR script (.script)")
+    program.add_argument("--out", required=True, help="corrected file")
+    program.add_argument("--json", metavar="OUT", help="write the summary as JSON")
+    program.set_defaults(handler=command_filter_program)
+
+    report = commands.add_parser("report", help="the calibration report (HTML, PDF)")
+    report.add_argument("result", help="result file (armcal.result/1)")
+    report.add_argument("--robot", help="nominal robot model file (default: the RM-101)")
+    report.add_argument("--session", help="session folder: rig, plan and sample pictures")
+    report.add_argument("--study", help="a shim study JSON to include")
+    report.add_argument("--html", required=True, help="HTML file to write")
+    report.add_argument("--pdf", help="PDF file to write")
+    report.set_defaults(handler=command_report)
