@@ -84,6 +84,13 @@ class ArmScene:
         """Every drawn point (N, 3): what "fit" must keep in view."""
         return np.vstack([self.links, self.axis_segments, self.frustum])
 
+    @property
+    def reach_mm(self) -> float:
+        """The length of the chain of links from the base to the tool point: the same at any
+        joint readings (each piece is rigid), and no point of the arm is farther from the
+        base."""
+        return float(np.sum(np.linalg.norm(np.diff(self.links, axis=0), axis=1)))
+
 
 @dataclass(frozen=True)
 class RigScene:
@@ -102,6 +109,7 @@ class RigScene:
 
     @property
     def points(self) -> FloatArray:
+        """Every drawn point (N, 3)."""
         return np.vstack([self.line_segments, self.lights])
 
 
@@ -250,9 +258,14 @@ class FloorGrid:
     spacing_mm: float
 
 
-def floor_grid(points: ArrayLike, spacing_mm: float = FLOOR_SPACING_MM) -> FloorGrid:
-    """A grid reaching at least one spacing beyond every point's (x, y)."""
-    xy = np.asarray(points, dtype=float).reshape(-1, 3)[:, :2]
+def floor_grid(rig: RigScene, arm: ArmScene, spacing_mm: float = FLOOR_SPACING_MM
+               ) -> FloorGrid:
+    """A grid under every reference and light and everywhere the arm can reach (a square
+    about its base, the reach being the length of the chain of links, whatever the joints),
+    one spacing beyond."""
+    base, reach = arm.links[0], arm.reach_mm
+    corners = base + np.array([[-reach, -reach, 0.0], [reach, reach, 0.0]])
+    xy = np.vstack([rig.points, corners])[:, :2]
     low = np.floor(xy.min(axis=0) / spacing_mm) * spacing_mm - spacing_mm
     high = np.ceil(xy.max(axis=0) / spacing_mm) * spacing_mm + spacing_mm
     centre, size = 0.5 * (low + high), high - low

@@ -198,12 +198,23 @@ def test_fit_distance_puts_the_sphere_inside_the_narrower_field() -> None:
     assert fit_distance_mm(100.0, 90.0, 400, 400) == pytest.approx(1.1 * 100.0 * math.sqrt(2))
 
 
-def test_floor_grid_reaches_past_every_point_in_whole_spacings() -> None:
-    grid = floor_grid([[0, 0, 0], [3000, 10, 500], [-20, 3000, 0]], spacing_mm=250.0)
+def test_reach_is_the_chain_length_at_any_joints(rm101: RobotModel) -> None:
+    rig = Rig.load(DEFAULT_RIG)
+    stretched = arm_scene(rm101, np.zeros(5), rig.camera, rig.mount)
+    assert stretched.reach_mm == pytest.approx(250 + 200 + 150 + 100)
+    folded = arm_scene(rm101, [1.0, 0.8, -1.9, 1.2, 0.4], rig.camera, rig.mount)
+    assert folded.reach_mm == pytest.approx(stretched.reach_mm)
+
+
+def test_floor_grid_covers_the_references_and_the_reach_in_whole_spacings(
+        rm101: RobotModel) -> None:
+    rig = Rig.load(DEFAULT_RIG)  # lines at (3000, 0) and (0, 3000)
+    arm = arm_scene(rm101, np.zeros(5), rig.camera, rig.mount)  # reach 700 mm about (0, 0)
+    grid = floor_grid(rig_scene(rig), arm, spacing_mm=250.0)
     assert grid.spacing_mm == 250.0
     low = np.subtract(grid.centre_mm, np.divide(grid.size_mm, 2))
     high = np.add(grid.centre_mm, np.divide(grid.size_mm, 2))
-    np.testing.assert_allclose(low, [-500, -250])
+    np.testing.assert_allclose(low, [-1000, -1000])  # -700 rounded out, then one spacing
     np.testing.assert_allclose(high, [3250, 3250])
     assert all(size % 250.0 == 0 for size in grid.size_mm)
 

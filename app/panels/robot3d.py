@@ -1,0 +1,178 @@
+"""The robot 3-D panel: the arm at its joint readings (links, joint axes, flange, the camera and
+its field of view), the references with their lights and ids, the floor; on request the
+calibrated model over the nominal one with its misalignments exaggerated. Orbit (left drag),
+pan (middle drag, or Ctrl and left drag), zoom (wheel), preset views and fit. Where OpenGL is
+not available the panel says why and the rest of the window works without it."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Final
+
+from PySide6.QtGui import QShowEvent
+from PySide6.QtWidgets import (
+    QCheckBox,
+    QHBoxLayout,
+    QLabel,
+    QPushButton,
+    QSpinBox,
+    QVBoxLayout,
+    QWidget,
+)
+
+from app.gl import opengl_status
+from app.state import AppState
+from armcal.robot import RobotModel
+from armcal.scene import (
+    VIEW_PRESETS,
+    ArmScene,
+    ResultDocumentError,
+    arm_scene,
+    calibrated_model,
+    exaggerated,
+    floor_grid,
+    rig_scene,
+    scene_bounds,
+)
+
+if TYPE_CHECKING:
+    from app.panels.arm_view import ArmView
+
+DEFAULT_EXAGGERATION: Final = 100
+MAXIMUM_EXAGGERATION: Final = 1000
+INITIAL_VIEW: Final = "iso"
+
+
+class RobotPanel(QWidget):
+    def __init__(self, state: AppState, parent: QWidget | None = None) -> None:
+        super().__init__(parent)
+        self.state = state
+        self.view: ArmView | None = None
+        self.calibrated: RobotModel | None = None  # of the current result
+        self.overlay_model: RobotModel | None = None  # the calibrated one, exaggerated
+        self.overlay_note = ""  # why there is no calibrated model to draw
+        self._fitted_on_show = False
+        layout = QVBoxLayout(self)
+        self.status = QLabel()
+        self.status.setWordWrap(True)
+        available, reason = opengl_status()
+        if not available:
+            self.status.setText(f"No 3-D view: {reason}. Everything else works without it.")
+            layout.addWidget(self.status)
+            layout.addStretch(1)
+            return
+        # Imported only now: pyqtgraph.opengl loads PyOpenGL, which may be what is missing.
+        from app.panels.arm_view import ArmView
+
+        self.view = ArmView()
+        self.view.setToolTip("left drag: orbit; middle drag (or Ctrl and left drag): pan; "
+                             "wheel: zoom")
+        self.preset_buttons: dict[str, QPushButton] = {}
+        controls = QHBoxLayout()
+        for name in VIEW_PRESETS:
+            button = QPushButton(name.capitalize())
+            button.setToolTip(f"look from the {name}, the arm and the references in view")
+            button.clicked.connect(lambda _=False, preset=name: self.show_preset(preset))
+            controls.addWidget(button)
+            self.preset_buttons[name] = button
+        self.fit_button = QPushButton("Fit")
+        self.fit_button.setToolTip("bring the arm and the references into view")
+        self.fit_button.clicked.connect(self.fit)
+        controls.addWidget(self.fit_button)
+        controls.addStretch(1)
+        self.overlay_box = QCheckBox("Calibrated model")
+        self.overlay_box.setToolTip("draw the calibrated model (orange) over the nominal one")
+        self.overlay_box.setChecked(True)
+        self.overlay_box.toggled.connect(self.show_overlay)
+        controls.addWidget(self.overlay_box)
+        self.exaggeration = QSpinBox()
+        self.exaggeration.setRange(1, MAXIMUM_EXAGGERATION)
+        self.exaggeration.setValue(DEFAULT_EXAGGERATION)
+        self.exaggeration.setPrefix("misalignments x")
+        self.exaggeration.setToolTip("draw the calibrated model's angle errors this many times "
+                                     "larger, so that a tenth of a degree can be seen")
+        self.exaggeration.valueChanged.connect(self.show_overlay)
+        controls.addWidget(self.exaggeration)
+        layout.addLayout(controls)
+        layout.addWidget(self.view, 1)
+        layout.addWidget(self.status)
+        self.rig = rig_scene(state.setup.rig)
+        self.arm = self._arm_scene(state.setup.nominal)
+        state.setup_changed.connect(self.show_setup)
+        state.joints_changed.connect(self.show_joints)
+        state.result_changed.connect(self.show_result)
+        self.view.look_from(VIEW_PRESETS[INITIAL_VIEW])
+        self.show_setup()
+
+    # --- following the state ----------------------------------------------------------
+    def show_setup(self) -> None:
+        """A new robot or rig: redraw everything and bring it into view."""
+        assert self.view is not None
+        self.rig = rig_scene(self.state.setup.rig)
+        self.arm = self._arm_scene(self.state.setup.nominal)
+        self.view.show_rig(self.rig, floor_grid(self.rig, self.arm))
+        self.view.show_arm(self.arm)
+        self.show_result()
+        self.fit()
+
+    def show_joints(self) -> None:
+        """The arm moved: new points for the same items."""
+        assert self.view is not None
+        self.arm = self._arm_scene(self.state.setup.nominal)
+        self.view.show_arm(self.arm)
+        self._draw_overlay()
+
+    def show_result(self) -> None:
+        """Take the calibrated model from the current result, or note why there is none."""
+        outcome = self.state.result
+        self.calibrated, self.overlay_note = None, ""
+        if outcome is None:
+            self.overlay_note = "no result yet"
+        elif not outcome.ok:
+            self.overlay_note = f"the solve failed ({outcome.reason})"
+        else:
+            try:
+                self.calibrated = calibrated_model(self.state.setup.nominal, outcome.document)
+            except ResultDocumentError as error:
+                self.overlay_note = f"the result cannot be drawn: {error}"
+        self.show_overlay()
+
+    def show_overlay(self) -> None:
+        """The exaggerated calibrated model for the current factor, drawn or hidden."""
+        nominal = self.state.setup.nominal
+        self.overlay_model = None if self.calibrated is None else exaggerated(
+            nominal, self.calibrated, float(self.exaggeration.value()))
+        self._draw_overlay()
+        legend = "blue: the nominal model at the joint readings"
+        if self.overlay_model is not None and self.overlay_box.isChecked():
+            legend += (f"; orange: the calibrated model, misalignments x"
+                       f"{self.exaggeration.value()}")
+        elif self.overlay_note and self.overlay_box.isChecked():
+            legend += f"; calibrated model: {self.overlay_note}"
+        self.status.setText(legend)
+
+    # --- the viewer's camera ----------------------------------------------------------
+    def show_preset(self, name: str) -> None:
+        assert self.view is not None
+        self.view.look_from(VIEW_PRESETS[name])
+        self.fit()
+
+    def fit(self) -> None:
+        assert self.view is not None
+        self.view.fit(scene_bounds(self.rig.points, self.arm.points))
+
+    def showEvent(self, event: QShowEvent) -> None:
+        super().showEvent(event)
+        # The first fit ran before the panel had its size in the window.
+        if self.view is not None and not self._fitted_on_show:
+            self._fitted_on_show = True
+            self.fit()
+
+    # --- drawing ----------------------------------------------------------------------
+    def _arm_scene(self, model: RobotModel) -> ArmScene:
+        rig = self.state.setup.rig
+        return arm_scene(model, self.state.joints_rad, rig.camera, rig.mount)
+
+    def _draw_overlay(self) -> None:
+        assert self.view is not None
+        model = self.overlay_model if self.overlay_box.isChecked() else None
+        self.view.show_overlay(None if model is None else self._arm_scene(model))
