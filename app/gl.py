@@ -4,8 +4,8 @@ loaded here just to see that it loads."""
 
 from __future__ import annotations
 
-import importlib
 import os
+from importlib import import_module
 from typing import Final
 
 from PySide6.QtCore import QCoreApplication, Qt
@@ -42,7 +42,7 @@ def opengl_status() -> tuple[bool, str]:
         return False, ("OpenGL contexts are not shared (call app.gl.share_opengl_contexts() "
                        "before the QApplication is made)")
     try:
-        importlib.import_module("OpenGL.GL")
+        import_module("OpenGL.GL")
     except (ImportError, OSError) as error:
         return False, f"PyOpenGL cannot be loaded ({error}); install PyOpenGL and an OpenGL driver"
     return _context_status()

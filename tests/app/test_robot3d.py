@@ -104,6 +104,27 @@ def test_status_refuses_the_headless_platforms(qtbot: QtBot,
         assert f"'{platform}'" in reason and "xvfb-run" in reason
 
 
+def test_status_needs_shared_contexts(qtbot: QtBot, monkeypatch: pytest.MonkeyPatch) -> None:
+    import app.gl
+
+    monkeypatch.setattr(app.gl.QCoreApplication, "testAttribute", lambda attribute: False)
+    available, reason = opengl_status()
+    assert not available
+    assert "share_opengl_contexts()" in reason
+
+
+def test_status_names_a_missing_pyopengl(qtbot: QtBot, monkeypatch: pytest.MonkeyPatch) -> None:
+    import app.gl
+
+    def missing(name: str) -> None:
+        raise ImportError(f"No module named {name!r}")
+
+    monkeypatch.setattr(app.gl, "import_module", missing)
+    available, reason = opengl_status()
+    assert not available
+    assert "PyOpenGL cannot be loaded (No module named 'OpenGL.GL')" in reason
+
+
 def test_panel_without_opengl_says_why_and_follows_the_state(
         qtbot: QtBot, state: AppState, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv(NO_OPENGL_VARIABLE, "1")
