@@ -34,8 +34,10 @@ def run_gui(args: argparse.Namespace) -> int:
     from PySide6.QtWidgets import QApplication
 
     from app.controller import Controller
+    from app.gl import share_opengl_contexts
     from app.main_window import MainWindow
 
+    share_opengl_contexts()  # before the application: every GL view shares pyqtgraph's shaders
     application = QApplication.instance() or QApplication(sys.argv[:1])
     application.setApplicationName("ArmCal")
     state = Controller.initial_state(args.robot, args.rig, args.camera, args.truth)

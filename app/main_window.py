@@ -22,6 +22,7 @@ from PySide6.QtWidgets import (
 from app.controller import Controller
 from app.panels.camera import CameraPanel
 from app.panels.results import ResultsPanel
+from app.panels.robot3d import RobotPanel
 from app.state import AppState
 
 ORGANISATION = "ArmCal"
@@ -46,6 +47,8 @@ class MainWindow(QMainWindow):
         self.results_panel = ResultsPanel(state)
         self._dock("results", "Results", self.results_panel,
                    Qt.DockWidgetArea.BottomDockWidgetArea)
+        self.robot_panel = RobotPanel(state)
+        self._dock("robot", "Robot 3-D", self.robot_panel, Qt.DockWidgetArea.RightDockWidgetArea)
         self.log_view = QPlainTextEdit()
         self.log_view.setReadOnly(True)
         self._dock("log", "Log", self.log_view, Qt.DockWidgetArea.BottomDockWidgetArea)

@@ -11,6 +11,7 @@ URDF's `rising` is a reference switch position, not an angle offset)."""
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, Final
 from xml.sax.saxutils import quoteattr
@@ -19,6 +20,9 @@ from armcal.result_tables import Table
 from armcal.robot import RobotModel, is_angular
 from armcal.transforms import FloatArray, transform_to_rpy
 
+RESULT_FORMAT: Final = "armcal.result/1"
+# Result parameters that are not the robot's (the lsq solver identifies these as well).
+NON_ROBOT_PREFIXES: Final = ("camera", "target")
 UR_SEGMENTS: Final = ("shoulder", "upper_arm", "forearm", "wrist_1", "wrist_2", "wrist_3")
 URDF_EFFORT_NM: Final = 100.0  # URDF requires effort and velocity limits; ArmCal has neither
 URDF_VELOCITY_RAD_S: Final = 1.0
@@ -28,24 +32,43 @@ class ExportError(ValueError):
     """A result or model that cannot be exported as asked, with the reason."""
 
 
-def calibrated_model(nominal: RobotModel, document: dict[str, Any]) -> RobotModel:
-    """The nominal model with every robot parameter of a result document (armcal.result/1;
-    deg and mm) set to its identified value. Camera and target parameters are not the robot's
-    and are left out."""
-    robot_names = set(nominal.parameter_names())
-    changes = {}
-    for entry in document.get("parameters", []):
-        name = entry.get("name")
-        if name not in robot_names or entry.get("value") is None:
+class ResultDocumentError(ExportError):
+    """A result document that cannot be turned into a robot model of this robot."""
+
+
+def calibrated_model(nominal: RobotModel, document: Mapping[str, Any]) -> RobotModel:
+    """The robot model of an `armcal.result/1` document: `nominal` with every robot parameter
+    set to the document's identified `value` (degrees or mm, per its `unit`). Camera and
+    target parameters are not the robot's and are left out."""
+    if document.get("format") != RESULT_FORMAT:
+        raise ResultDocumentError(f"expected a {RESULT_FORMAT!r} document, got format "
+                                  f"{document.get('format')!r}")
+    known = set(nominal.parameter_names())
+    values: dict[str, float] = {}
+    for index, entry in enumerate(document.get("parameters", [])):
+        name = entry.get("name") if isinstance(entry, Mapping) else None
+        if not isinstance(name, str):
+            raise ResultDocumentError(f"parameters[{index}] has no name")
+        if name.partition(".")[0] in NON_ROBOT_PREFIXES:
             continue
-        value = float(entry["value"])
-        if not math.isfinite(value):
-            raise ExportError(f"parameter {name} has no finite value ({value})")
-        changes[name] = math.radians(value) if is_angular(name) else value
-    if not changes:
-        raise ExportError("the result has no robot parameters to apply; is it an "
-                          "armcal.result/1 file of this robot?")
-    return nominal.with_parameters(changes)
+        if name not in known:
+            raise ResultDocumentError(
+                f"parameter {name!r} is not one of robot '{nominal.name}'; the result is for "
+                "another robot: open the robot file it was solved with")
+        value, unit = entry.get("value"), entry.get("unit")
+        if isinstance(value, bool) or not isinstance(value, int | float) \
+                or not math.isfinite(value):
+            raise ResultDocumentError(f"parameter {name!r} has value {value!r}; expected a "
+                                      "finite number")
+        expected_unit = "deg" if is_angular(name) else "mm"
+        if unit != expected_unit:
+            raise ResultDocumentError(f"parameter {name!r} is in {unit!r}; expected "
+                                      f"{expected_unit!r}")
+        values[name] = math.radians(value) if expected_unit == "deg" else float(value)
+    if not values:
+        raise ResultDocumentError("the result has no robot parameters to apply; is it an "
+                                  "armcal.result/1 file of this robot?")
+    return nominal.with_parameters(values)
 
 
 def joint_origins(model: RobotModel) -> list[FloatArray]:

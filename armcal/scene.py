@@ -9,13 +9,12 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, Final
+from typing import Final
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from armcal.camera import CameraModel, CameraMount
-from armcal.errors import InputError
 from armcal.kinematics import forward_frames, frame_positions
 from armcal.rig import Rig
 from armcal.robot import RobotModel, is_angular
@@ -26,9 +25,6 @@ FRUSTUM_DEPTH_MM: Final = 400.0  # how far the drawn field of view reaches
 TRIAD_LENGTH_MM: Final = 60.0  # drawn length of each axis of the flange frame
 FIT_MARGIN: Final = 1.1  # "fit" leaves this much room around the scene's bounding sphere
 FLOOR_SPACING_MM: Final = 250.0
-RESULT_FORMAT: Final = "armcal.result/1"
-# Result parameters that are not the robot's (the lsq solver identifies these as well).
-NON_ROBOT_PREFIXES: Final = ("camera", "target")
 
 
 @dataclass(frozen=True)
@@ -180,42 +176,6 @@ def exaggerated(nominal: RobotModel, calibrated: RobotModel, factor: float) -> R
         before, after = nominal.parameter(name), calibrated.parameter(name)
         changes[name] = before + factor * (after - before) if is_angular(name) else after
     return nominal.with_parameters(changes)
-
-
-class ResultDocumentError(InputError):
-    """A result document the view cannot turn into a robot model."""
-
-
-def calibrated_model(nominal: RobotModel, document: Mapping[str, Any]) -> RobotModel:
-    """The robot model of an `armcal.result/1` document: `nominal` with every robot parameter
-    set to the document's identified `value` (degrees or mm, per its `unit`). Camera and
-    target parameters are not the robot's and are left out."""
-    if document.get("format") != RESULT_FORMAT:
-        raise ResultDocumentError(f"expected a {RESULT_FORMAT!r} document, got format "
-                                  f"{document.get('format')!r}")
-    known = set(nominal.parameter_names())
-    values: dict[str, float] = {}
-    for index, entry in enumerate(document.get("parameters", [])):
-        name = entry.get("name") if isinstance(entry, Mapping) else None
-        if not isinstance(name, str):
-            raise ResultDocumentError(f"parameters[{index}] has no name")
-        if name.partition(".")[0] in NON_ROBOT_PREFIXES:
-            continue
-        if name not in known:
-            raise ResultDocumentError(
-                f"parameter {name!r} is not one of robot '{nominal.name}'; the result is for "
-                "another robot: open the robot file it was solved with")
-        value, unit = entry.get("value"), entry.get("unit")
-        if isinstance(value, bool) or not isinstance(value, int | float) \
-                or not math.isfinite(value):
-            raise ResultDocumentError(f"parameter {name!r} has value {value!r}; expected a "
-                                      "finite number")
-        expected_unit = "deg" if is_angular(name) else "mm"
-        if unit != expected_unit:
-            raise ResultDocumentError(f"parameter {name!r} is in {unit!r}; expected "
-                                      f"{expected_unit!r}")
-        values[name] = math.radians(value) if expected_unit == "deg" else float(value)
-    return nominal.with_parameters(values)
 
 
 @dataclass(frozen=True)

@@ -143,7 +143,8 @@ def test_calibrated_model_applies_the_robot_parameters_only() -> None:
     for name in nominal.parameter_names():
         assert model.parameter(name) == pytest.approx(truth.parameter(name), abs=1e-12)
     with pytest.raises(ExportError, match="no robot parameters"):
-        calibrated_model(nominal, {"parameters": [{"name": "camera.x", "value": 1.0}]})
+        calibrated_model(nominal, {"format": "armcal.result/1",
+                                   "parameters": [{"name": "camera.x", "value": 1.0}]})
 
 
 @pytest.mark.parametrize("kind", ["robot", "urdf", "mdh-csv", "deltas-csv", "ur-yaml"])

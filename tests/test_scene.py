@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from armcal.camera import CameraMount, thesis_camera
+from armcal.export import ResultDocumentError, calibrated_model
 from armcal.kinematics import forward
 from armcal.rig import Rig
 from armcal.robot import RobotModel, is_angular
@@ -15,9 +16,7 @@ from armcal.scene import (
     FRUSTUM_DEPTH_MM,
     TRIAD_LENGTH_MM,
     VIEW_PRESETS,
-    ResultDocumentError,
     arm_scene,
-    calibrated_model,
     exaggerated,
     fit_distance_mm,
     floor_grid,

@@ -21,13 +21,12 @@ from PySide6.QtWidgets import (
 
 from app.gl import opengl_status
 from app.state import AppState
+from armcal.export import ResultDocumentError, calibrated_model
 from armcal.robot import RobotModel
 from armcal.scene import (
     VIEW_PRESETS,
     ArmScene,
-    ResultDocumentError,
     arm_scene,
-    calibrated_model,
     exaggerated,
     floor_grid,
     rig_scene,

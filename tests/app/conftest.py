@@ -10,7 +10,10 @@ import pytest
 from pytestqt.qtbot import QtBot
 
 from app.controller import Controller
+from app.gl import share_opengl_contexts
 from app.state import AppState
+
+share_opengl_contexts()  # as app.main does before the application exists
 
 
 @pytest.fixture(autouse=True)

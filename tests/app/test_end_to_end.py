@@ -129,3 +129,17 @@ def test_an_unknown_driver_fails_the_run_with_its_name(qtbot: QtBot, state: AppS
     assert controller.start_run()
     qtbot.waitUntil(lambda: state.run_state == "failed", timeout=30000)
     assert errors and "warp-drive" in errors[0]
+
+
+def test_the_window_works_without_opengl(qtbot: QtBot, state: AppState, controller: Controller,
+                                         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("ARMCAL_NO_OPENGL", "1")
+    window = MainWindow(state, controller, settings=_settings(tmp_path), quiet=True)
+    qtbot.addWidget(window)
+    window.show()
+    assert window.robot_panel.view is None
+    assert "No 3-D view" in window.robot_panel.status.text()
+    assert controller.start_run()
+    qtbot.waitUntil(lambda: state.run_state in ("finished", "failed"), timeout=120000)
+    assert state.run_state == "finished"
+    assert window.results_panel.views["misalignments"].rowCount() >= 3
