@@ -382,7 +382,7 @@ class Runner:
                    for target_id, spot in matched.items() if target_id in step.targets}
         settings = self.camera.settings()
         self._emit("picture", step.id, f"{len(targets)} of {len(step.targets)} light(s) seen",
-                   detections=averaged, matched=matched)
+                   detections=averaged, matched=matched, images=tuple(images))
         observation = Observation(
             step_id=step.id,
             joints_rad=tuple(float(v) for v in reading.joints_rad),

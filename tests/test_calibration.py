@@ -14,7 +14,7 @@ from armcal.commands.calibration import CENTROID_SIGMA_PX, RIGS, make_world
 from armcal.plan import PlanOptions, make_plan
 from armcal.rig import Rig
 from armcal.robot import RobotModel
-from armcal.runner import Runner
+from armcal.runner import RunEvent, Runner
 from armcal.session import Session
 from armcal.simulation import SimWorld, acquire_synthetic, perturbed_rig
 from armcal.studies import random_truth
@@ -152,6 +152,28 @@ def test_killed_run_resumes_to_the_same_result(tmp_path: Path) -> None:
     assert not finished_twice, f"retook {finished_twice}"
     assert done_before <= started_again  # started once, before the crash
     assert _solve(resumed_session) == _solve(whole)
+
+
+def test_picture_events_name_the_saved_pictures(tmp_path: Path) -> None:
+    nominal = RobotModel.load(ROBOT_FILES["rm101"])
+    rig = Rig.load(RIGS["thesis"])
+    session = _session(tmp_path / "s", nominal, rig, nominal)
+    runner = _runner(session, make_world(nominal, rig, 5, {}))
+    pictures: list[RunEvent] = []
+
+    def on_event(event: RunEvent) -> None:
+        if event.kind == "picture":
+            pictures.append(event)
+        if event.kind == "step_finished":
+            runner.control.abort()  # one step is enough
+
+    runner.on_event = on_event
+    assert runner.run().aborted
+    kept = pictures[-1]  # a re-aimed step keeps its last picture
+    observation = Session.open(session.folder).observations()[kept.step_id]
+    assert kept.data["images"] == observation.images
+    assert len(kept.data["images"]) == session.plan.step(kept.step_id).frames
+    assert all((session.folder / path).is_file() for p in pictures for path in p.data["images"])
 
 
 class SpyRobot(SimRobot):
