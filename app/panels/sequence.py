@@ -1,0 +1,388 @@
+"""The sequence panel: the plan drawn as a flowchart (the thesis's Fig. 5-4), one node per step
+coloured by its state, the running step highlighted and kept in view; a click shows the step's
+explanation, the equation it feeds, what its picture should show, the measured lights, the
+last report and a thumbnail of its picture. Run, Step, Pause, Resume and Abort drive the run.
+The layout and every text come from armcal.flowchart; this panel only draws them."""
+
+from __future__ import annotations
+
+from typing import Final
+
+import numpy as np
+from PySide6.QtCore import QPointF, QRectF, Qt, Signal
+from PySide6.QtGui import (
+    QBrush,
+    QColor,
+    QFont,
+    QImage,
+    QMouseEvent,
+    QPainter,
+    QPainterPath,
+    QPen,
+    QPixmap,
+    QPolygonF,
+    QResizeEvent,
+)
+from PySide6.QtWidgets import (
+    QCheckBox,
+    QGraphicsPathItem,
+    QGraphicsRectItem,
+    QGraphicsScene,
+    QGraphicsSimpleTextItem,
+    QGraphicsView,
+    QHBoxLayout,
+    QLabel,
+    QPushButton,
+    QScrollArea,
+    QSplitter,
+    QVBoxLayout,
+    QWidget,
+)
+
+from app.controller import Controller
+from app.state import STEP_STATES, AppState
+from armcal.errors import InputError
+from armcal.flowchart import RUN_CONTROLS, FlowNode, flowchart, run_controls, step_details
+from armcal.session import Session
+
+STATE_COLOURS: Final = {"pending": "#e6e6e6", "running": "#ffdc00", "done": "#8fd694",
+                        "failed": "#ff6f61"}
+RUNNING_PEN: Final = QPen(QColor("#ff851b"), 4.0)
+NODE_PEN: Final = QPen(QColor("#555555"), 1.2)
+SELECTION_PEN: Final = QPen(QColor("#0074d9"), 3.0, Qt.PenStyle.DashLine)
+SELECTION_MARGIN_PX: Final = 5.0
+ROUNDING_PX: Final = 10.0  # corner radius of the computation steps
+SCROLL_MARGIN_PX: Final = 40
+THUMBNAIL_WIDTH_PX: Final = 240
+BUTTON_TIPS: Final = {
+    "run": "start a calibration run of the whole plan",
+    "step": "take the next picture, then hold",
+    "pause": "hold the arm before the next picture",
+    "resume": "go on from where the run holds",
+    "abort": "stop the run; the robot stops and the session can be resumed",
+}
+
+
+class StepNodeItem(QGraphicsPathItem):
+    """One step: a box (acquisition) or a rounded box (computation) with its title and
+    detail; filled with its state's colour."""
+
+    def __init__(self, node: FlowNode) -> None:
+        super().__init__()
+        self.node = node
+        self.step_id = node.step_id
+        rect = QRectF(node.x, node.y, node.width, node.height)
+        path = QPainterPath()
+        if node.shape == "rounded":
+            path.addRoundedRect(rect, ROUNDING_PX, ROUNDING_PX)
+        else:
+            path.addRect(rect)
+        self.setPath(path)
+        self.setPen(NODE_PEN)
+        self.setZValue(2)
+        bold = QFont()
+        bold.setBold(True)
+        title = QGraphicsSimpleTextItem(node.title, self)
+        title.setFont(bold)
+        detail = QGraphicsSimpleTextItem(node.detail, self)
+        lines = [title, detail] if node.detail else [title]
+        height = sum(line.boundingRect().height() for line in lines)
+        top = node.y + (node.height - height) / 2
+        for line in lines:
+            box = line.boundingRect()
+            line.setPos(node.x + (node.width - box.width()) / 2, top)
+            top += box.height()
+        self.state = ""
+        self.set_state("pending")
+
+    def set_state(self, state: str) -> None:
+        self.state = state
+        self.setBrush(QBrush(QColor(STATE_COLOURS.get(state, STATE_COLOURS["pending"]))))
+
+    def set_running(self, running: bool) -> None:
+        self.setPen(RUNNING_PEN if running else NODE_PEN)
+
+
+class FlowchartView(QGraphicsView):
+    """The scene's view; a click on a node reports its step."""
+
+    node_clicked = Signal(str)
+
+    def __init__(self, scene: QGraphicsScene, parent: QWidget | None = None) -> None:
+        super().__init__(scene, parent)
+        self.setRenderHint(QPainter.RenderHint.Antialiasing)
+        self.setAlignment(Qt.AlignmentFlag.AlignLeft | Qt.AlignmentFlag.AlignTop)
+        self.fit_whole_plan = False
+
+    def mousePressEvent(self, event: QMouseEvent) -> None:
+        item = self.itemAt(event.position().toPoint())
+        while item is not None and not isinstance(item, StepNodeItem):
+            item = item.parentItem()
+        if isinstance(item, StepNodeItem):
+            self.node_clicked.emit(item.step_id)
+        super().mousePressEvent(event)
+
+    def resizeEvent(self, event: QResizeEvent) -> None:
+        super().resizeEvent(event)
+        self.apply_fit()
+
+    def apply_fit(self) -> None:
+        if self.fit_whole_plan:
+            self.fitInView(self.sceneRect(), Qt.AspectRatioMode.KeepAspectRatio)
+        else:
+            self.resetTransform()
+
+
+class SequencePanel(QWidget):
+    def __init__(self, state: AppState, controller: Controller,
+                 parent: QWidget | None = None) -> None:
+        super().__init__(parent)
+        self.state = state
+        self.controller = controller
+        self.scene = QGraphicsScene(self)
+        self.view = FlowchartView(self.scene)
+        self.view.node_clicked.connect(state.select_step)
+        self.nodes: dict[str, StepNodeItem] = {}
+        self.running_step = ""
+        self.selection_frame: QGraphicsRectItem | None = None
+
+        self.buttons: dict[str, QPushButton] = {}
+        actions = {"run": lambda: controller.start_run(), "step": controller.step,
+                   "pause": controller.pause, "resume": controller.resume,
+                   "abort": controller.abort}
+        controls = QHBoxLayout()
+        for name in RUN_CONTROLS:
+            button = QPushButton(name.capitalize())
+            button.setToolTip(BUTTON_TIPS[name])
+            button.clicked.connect(actions[name])
+            controls.addWidget(button)
+            self.buttons[name] = button
+        self.run_state_label = QLabel("")
+        controls.addWidget(self.run_state_label)
+        controls.addStretch(1)
+        for step_state in STEP_STATES:
+            swatch = QLabel(step_state)
+            swatch.setStyleSheet(f"background: {STATE_COLOURS[step_state]}; color: black; "
+                                 "padding: 1px 6px; border: 1px solid #555555;")
+            controls.addWidget(swatch)
+        self.fit_box = QCheckBox("Whole plan")
+        self.fit_box.setToolTip("scale the flowchart to show every step at once")
+        self.fit_box.toggled.connect(self.set_fit_whole_plan)
+        controls.addWidget(self.fit_box)
+
+        self.title_label = self._text_label(bold=True)
+        self.state_label = self._text_label()
+        self.explanation_label = self._text_label()
+        self.equation_label = self._text_label()
+        self.picture_label = self._text_label()
+        self.measured_label = self._text_label()
+        self.message_label = self._text_label()
+        self.pictures_label = self._text_label()
+        self.thumbnail = QLabel()
+        self.thumbnail.setAlignment(Qt.AlignmentFlag.AlignLeft)
+        self._thumbnail_source = ("", "")
+        details = QWidget()
+        self.details_layout = QVBoxLayout(details)
+        self.sections: dict[str, tuple[QLabel, QLabel]] = {}
+        self.details_layout.addWidget(self.title_label)
+        self.details_layout.addWidget(self.state_label)
+        for key, heading, label in (
+                ("explanation", "Why", self.explanation_label),
+                ("equation", "The equation it feeds", self.equation_label),
+                ("picture", "The picture should show", self.picture_label),
+                ("measured", "Measured", self.measured_label),
+                ("message", "Last report", self.message_label),
+                ("pictures", "Pictures", self.pictures_label)):
+            header = self._text_label(bold=True)
+            header.setText(heading)
+            self.details_layout.addWidget(header)
+            self.details_layout.addWidget(label)
+            self.sections[key] = (header, label)
+        self.details_layout.addWidget(self.thumbnail)
+        self.details_layout.addStretch(1)
+        scroll = QScrollArea()
+        scroll.setWidgetResizable(True)
+        scroll.setWidget(details)
+        # The text wraps to the pane's width rather than scrolling sideways.
+        scroll.setHorizontalScrollBarPolicy(Qt.ScrollBarPolicy.ScrollBarAlwaysOff)
+        scroll.setMinimumWidth(THUMBNAIL_WIDTH_PX + 40)
+
+        splitter = QSplitter(Qt.Orientation.Horizontal)
+        splitter.addWidget(self.view)
+        splitter.addWidget(scroll)
+        splitter.setStretchFactor(0, 3)
+        splitter.setStretchFactor(1, 1)
+        layout = QVBoxLayout(self)
+        layout.addLayout(controls)
+        layout.addWidget(splitter, 1)
+
+        state.plan_changed.connect(self.draw_plan)
+        state.step_changed.connect(self.show_step_state)
+        state.selected_step_changed.connect(self.show_selection)
+        state.run_state_changed.connect(self.show_run_state)
+        self.draw_plan()
+        self.show_run_state(state.run_state)
+
+    @staticmethod
+    def _text_label(bold: bool = False) -> QLabel:
+        label = QLabel()
+        label.setWordWrap(True)
+        label.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
+        if bold:
+            font = label.font()
+            font.setBold(True)
+            label.setFont(font)
+        return label
+
+    # --- the flowchart ------------------------------------------------------------------
+    def draw_plan(self) -> None:
+        self.scene.clear()
+        self.nodes = {}
+        self.running_step = ""
+        chart = flowchart(self.state.plan)
+        lane_pen = QPen(QColor("#b0b0b0"), 1.0)
+        bold = QFont()
+        bold.setBold(True)
+        bold.setPointSizeF(bold.pointSizeF() * 1.2)
+        for lane in chart.lanes:
+            box = self.scene.addRect(QRectF(lane.x, lane.y, lane.width, lane.height), lane_pen,
+                                     QBrush(QColor("#f7f7f7")))
+            box.setZValue(0)
+            title = self.scene.addSimpleText(lane.title, bold)
+            title.setPos(lane.x + 10, lane.y + 6)
+        for edge in chart.edges:
+            pen = QPen(QColor("#444444" if edge.kind == "depends" else "#1f77b4"), 1.2)
+            if edge.kind == "sequence":
+                pen.setStyle(Qt.PenStyle.DashLine)
+            path = QPainterPath(QPointF(*edge.points[0]))
+            for point in edge.points[1:]:
+                path.lineTo(QPointF(*point))
+            line = self.scene.addPath(path, pen)
+            line.setZValue(1)
+            head = self.scene.addPolygon(QPolygonF([QPointF(*p) for p in edge.arrow]),
+                                         QPen(pen.color(), 1.0), QBrush(pen.color()))
+            head.setZValue(1)
+        for node in chart.nodes:
+            item = StepNodeItem(node)
+            item.setToolTip(f"{node.step_id}\n{self.state.plan.step(node.step_id).explanation}")
+            self.scene.addItem(item)
+            self.nodes[node.step_id] = item
+            record = self.state.steps.get(node.step_id)
+            if record is not None:
+                item.set_state(record.state)
+                if record.state == "running":
+                    self._set_running(node.step_id)
+        self.selection_frame = self.scene.addRect(QRectF(), SELECTION_PEN)
+        self.selection_frame.setZValue(3)
+        self.selection_frame.setVisible(False)
+        self.scene.setSceneRect(0.0, 0.0, chart.width, chart.height)
+        self.view.apply_fit()
+        self.show_selection(self.state.selected_step)
+
+    def show_step_state(self, step_id: str) -> None:
+        item = self.nodes.get(step_id)
+        record = self.state.steps.get(step_id)
+        if item is None or record is None:
+            return
+        item.set_state(record.state)
+        if record.state == "running":
+            self._set_running(step_id)
+        elif step_id == self.running_step:
+            item.set_running(False)
+            self.running_step = ""
+        if step_id == self.state.selected_step:
+            self.show_details(step_id)
+
+    def _set_running(self, step_id: str) -> None:
+        previous = self.nodes.get(self.running_step)
+        if previous is not None:
+            previous.set_running(False)
+        item = self.nodes[step_id]
+        item.set_running(True)
+        self.running_step = step_id
+        self.view.ensureVisible(item, SCROLL_MARGIN_PX, SCROLL_MARGIN_PX)
+
+    def set_fit_whole_plan(self, fit: bool) -> None:
+        self.view.fit_whole_plan = fit
+        self.view.apply_fit()
+
+    # --- the clicked step ---------------------------------------------------------------
+    def show_selection(self, step_id: str) -> None:
+        item = self.nodes.get(step_id)
+        frame = self.selection_frame
+        if frame is not None:
+            frame.setVisible(item is not None)
+            if item is not None:
+                margin = SELECTION_MARGIN_PX
+                frame.setRect(item.path().boundingRect().adjusted(-margin, -margin, margin,
+                                                                  margin))
+        self.show_details(step_id if item is not None else "")
+
+    def show_details(self, step_id: str) -> None:
+        if not step_id:
+            self.title_label.setText("Click a step to see what it does and what it measured.")
+            self.state_label.setText("")
+            for header, label in self.sections.values():
+                header.setVisible(False)
+                label.setVisible(False)
+                label.setText("")
+            self._show_thumbnail("", "")
+            return
+        record = self.state.steps.get(step_id)
+        details = step_details(self.state.plan, step_id,
+                               record.state if record else "pending",
+                               record.message if record else "",
+                               record.measured if record else None,
+                               record.images if record else ())
+        self.title_label.setText(details.title)
+        self.state_label.setText(f"State: {details.state}")
+        texts = {"explanation": details.explanation, "equation": details.equation,
+                 "picture": details.picture, "measured": "\n".join(details.measured),
+                 "message": details.message, "pictures": details.pictures}
+        for key, (header, label) in self.sections.items():
+            label.setText(texts[key])
+            header.setVisible(bool(texts[key]))
+            label.setVisible(bool(texts[key]))
+        images = record.images if record else []
+        self._show_thumbnail(self.state.session_folder, images[0] if images else "")
+
+    def _show_thumbnail(self, folder: str, relative_path: str) -> None:
+        if (folder, relative_path) == self._thumbnail_source:
+            return
+        self._thumbnail_source = (folder, relative_path)
+        self.thumbnail.clear()
+        self.thumbnail.setVisible(bool(folder and relative_path))
+        if not (folder and relative_path):
+            return
+        try:
+            image = Session.open(folder).load_image(relative_path)
+        except (InputError, OSError) as error:
+            self.thumbnail.setText(f"the picture cannot be shown: {error}")
+            return
+        picture = _qimage(image)
+        if picture is None:
+            self.thumbnail.setText(f"{relative_path}: a {image.dtype} picture of shape "
+                                   f"{image.shape} cannot be shown")
+            return
+        self.thumbnail.setPixmap(QPixmap.fromImage(picture).scaledToWidth(
+            THUMBNAIL_WIDTH_PX, Qt.TransformationMode.SmoothTransformation))
+        self.thumbnail.setToolTip(relative_path)
+
+    # --- the run ------------------------------------------------------------------------
+    def show_run_state(self, run_state: str) -> None:
+        enabled = run_controls(run_state)
+        for name, button in self.buttons.items():
+            button.setEnabled(name in enabled)
+        self.run_state_label.setText(f"run: {run_state}")
+
+
+def _qimage(image: np.ndarray) -> QImage | None:
+    """A copy of a session's grey picture (8 or 16 bit) as a QImage; None for other kinds."""
+    formats = {np.dtype(np.uint8): QImage.Format.Format_Grayscale8,
+               np.dtype(np.uint16): QImage.Format.Format_Grayscale16}
+    if image.ndim != 2 or image.dtype not in formats:
+        return None
+    picture = np.ascontiguousarray(image)
+    height, width = picture.shape
+    wrapped = QImage(picture.data, width, height, picture.strides[0], formats[picture.dtype])
+    return wrapped.copy()  # the QImage must not outlive the array it wraps

@@ -1,0 +1,214 @@
+"""The sequence panel draws the plan's flowchart: a node per step coloured by its state, the
+running step highlighted and kept in view, a click shows the step's details and picture, and
+the run buttons drive a real run on the simulated rig."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PySide6.QtCore import QPoint, QPointF, Qt
+from PySide6.QtGui import QColor
+from pytestqt.qtbot import QtBot
+
+from app.controller import Controller
+from app.panels.sequence import (
+    NODE_PEN,
+    RUNNING_PEN,
+    STATE_COLOURS,
+    THUMBNAIL_WIDTH_PX,
+    SequencePanel,
+    StepNodeItem,
+)
+from app.state import RUN_STATES, STEP_STATES, AppState
+from armcal.flowchart import run_controls
+from armcal.plan import PlanOptions, make_plan
+from armcal.session import Session
+from armcal.teaching import lesson
+
+
+def _panel(qtbot: QtBot, state: AppState, controller: Controller,
+           size: tuple[int, int] = (1400, 800)) -> SequencePanel:
+    panel = SequencePanel(state, controller)
+    qtbot.addWidget(panel)
+    panel.resize(*size)
+    panel.show()
+    qtbot.waitExposed(panel)
+    return panel
+
+
+def _on_screen(panel: SequencePanel, step_id: str) -> QPoint:
+    """Where the middle of the step's node is in the view's viewport, scrolled into view."""
+    item = panel.nodes[step_id]
+    panel.view.ensureVisible(item)
+    return panel.view.mapFromScene(item.path().boundingRect().center())
+
+
+def _captures_done(state: AppState) -> list[str]:
+    return [s.id for s in state.plan.captures() if state.steps[s.id].state == "done"]
+
+
+def test_the_scene_has_one_node_per_plan_step(qtbot: QtBot, state: AppState,
+                                               controller: Controller) -> None:
+    panel = _panel(qtbot, state, controller)
+    drawn = [item for item in panel.scene.items() if isinstance(item, StepNodeItem)]
+    assert sorted(item.step_id for item in drawn) == sorted(s.id for s in state.plan.steps)
+    assert list(panel.nodes) == [s.id for s in state.plan.steps]
+
+
+def test_a_new_plan_is_drawn_anew(qtbot: QtBot, state: AppState,
+                                  controller: Controller) -> None:
+    panel = _panel(qtbot, state, controller)
+    setup, before = state.setup, len(state.plan.steps)
+    wrist = make_plan(setup.nominal, setup.rig, PlanOptions(include_wrist=True))
+    state.set_setup(setup, wrist)
+    drawn = [item for item in panel.scene.items() if isinstance(item, StepNodeItem)]
+    assert len(drawn) == len(wrist.steps) > before
+    assert "wrist.solve" in panel.nodes
+    lane_titles = {item.text() for item in panel.scene.items()
+                   if hasattr(item, "text") and not isinstance(item.parentItem(), StepNodeItem)}
+    assert "4. wrist" in lane_titles
+
+
+def test_node_colour_follows_the_step_state(qtbot: QtBot, state: AppState,
+                                            controller: Controller) -> None:
+    panel = _panel(qtbot, state, controller)
+    step_id = "shoulder.twist.first"
+    item = panel.nodes[step_id]
+    for step_state in (*STEP_STATES, "pending"):
+        state.set_step_state(step_id, step_state)
+        assert item.brush().color() == QColor(STATE_COLOURS[step_state])
+    state.set_step_state(step_id, "failed", "no light in the picture")
+    # The drawn pixels too: a corner of the node, away from its text.
+    corner = item.path().boundingRect().topLeft() + QPointF(6.0, 6.0)
+    panel.view.ensureVisible(item)
+    qtbot.wait(50)
+    pixel = panel.view.viewport().grab().toImage().pixelColor(panel.view.mapFromScene(corner))
+    assert pixel == QColor(STATE_COLOURS["failed"])
+
+
+def test_the_running_step_is_highlighted_and_scrolled_into_view(
+        qtbot: QtBot, state: AppState, controller: Controller) -> None:
+    panel = _panel(qtbot, state, controller, size=(700, 400))
+    last = state.plan.captures()[-1].id  # bottom right, out of the small view at first
+    item = panel.nodes[last]
+    visible = panel.view.mapToScene(panel.view.viewport().rect()).boundingRect()
+    assert not visible.contains(item.path().boundingRect())
+    state.set_step_state(last, "running", "taking the picture")
+    visible = panel.view.mapToScene(panel.view.viewport().rect()).boundingRect()
+    assert visible.contains(item.path().boundingRect())
+    assert item.pen().widthF() == RUNNING_PEN.widthF() and panel.running_step == last
+    state.set_step_state(last, "done")
+    assert item.pen().widthF() == NODE_PEN.widthF() and panel.running_step == ""
+
+
+def test_clicking_a_node_selects_it_and_shows_its_explanation(
+        qtbot: QtBot, state: AppState, controller: Controller) -> None:
+    panel = _panel(qtbot, state, controller)
+    assert not panel.explanation_label.isVisible()
+    step_id = "elbow.skew.first"
+    qtbot.mouseClick(panel.view.viewport(), Qt.MouseButton.LeftButton,
+                     pos=_on_screen(panel, step_id))
+    assert state.selected_step == step_id
+    step = state.plan.step(step_id)
+    assert panel.explanation_label.text() == step.explanation
+    assert panel.explanation_label.isVisible()
+    assert panel.equation_label.text() == lesson(state.plan, step_id).equation
+    assert panel.picture_label.text() == lesson(state.plan, step_id).picture
+    assert step_id in panel.title_label.text()
+    frame = panel.selection_frame
+    assert frame is not None and frame.isVisible()
+    assert frame.rect().contains(panel.nodes[step_id].path().boundingRect())
+    # A click beside every node keeps the selection.
+    qtbot.mouseClick(panel.view.viewport(), Qt.MouseButton.LeftButton, pos=QPoint(3, 3))
+    assert state.selected_step == step_id
+
+
+@pytest.mark.parametrize("picture", [np.full((90, 160), 200, dtype=np.uint8),
+                                     np.full((90, 160), 40000, dtype=np.uint16)],
+                         ids=["8-bit", "16-bit"])
+def test_details_show_measured_values_the_report_and_a_thumbnail(
+        qtbot: QtBot, state: AppState, controller: Controller, tmp_path: Path,
+        picture: np.ndarray) -> None:
+    panel = _panel(qtbot, state, controller)
+    session = Session.create(tmp_path / "session", robot=state.setup.nominal,
+                             rig=state.setup.rig, plan=state.plan)
+    step_id = "body.twist.vertical"
+    saved = session.save_image(step_id, 0, picture)
+    state.session_folder = str(session.folder)
+    state.select_step(step_id)
+    assert not panel.measured_label.isVisible() and panel.thumbnail.pixmap().isNull()
+    state.record_picture(step_id, [saved], {"A2": (640.5, 380.25), "A1": (641.0, 100.0)})
+    state.set_step_state(step_id, "done", "4 light(s) measured")
+    assert panel.measured_label.text() == ("A1: x 641.00 px, y 100.00 px\n"
+                                           "A2: x 640.50 px, y 380.25 px")
+    assert panel.message_label.text() == "4 light(s) measured"
+    assert panel.state_label.text() == "State: done"
+    assert panel.pictures_label.text() == "1 picture recorded"
+    thumbnail = panel.thumbnail.pixmap()
+    assert not thumbnail.isNull() and thumbnail.width() == THUMBNAIL_WIDTH_PX
+    middle = thumbnail.toImage().pixelColor(THUMBNAIL_WIDTH_PX // 2, thumbnail.height() // 2)
+    grey = round(255 * int(picture.flat[0]) / np.iinfo(picture.dtype).max)
+    assert abs(middle.red() - grey) <= 1 and middle.red() == middle.blue()
+
+
+def test_a_missing_picture_is_reported_not_shown(qtbot: QtBot, state: AppState,
+                                                 controller: Controller, tmp_path: Path) -> None:
+    panel = _panel(qtbot, state, controller)
+    session = Session.create(tmp_path / "session", robot=state.setup.nominal,
+                             rig=state.setup.rig, plan=state.plan)
+    state.session_folder = str(session.folder)
+    state.record_picture("body.twist.first", ["images/gone.png"], {})
+    state.select_step("body.twist.first")
+    assert panel.thumbnail.pixmap().isNull()
+    assert "the picture cannot be shown" in panel.thumbnail.text()
+    assert "gone.png" in panel.thumbnail.text()
+
+
+def test_the_buttons_follow_the_run_state(qtbot: QtBot, state: AppState,
+                                          controller: Controller) -> None:
+    panel = _panel(qtbot, state, controller)
+    for run_state in RUN_STATES:
+        state.set_run_state(run_state)
+        enabled = {name for name, button in panel.buttons.items() if button.isEnabled()}
+        assert enabled == run_controls(run_state), run_state
+        assert run_state in panel.run_state_label.text()
+
+
+def test_step_takes_one_picture_then_holds_and_abort_ends_the_run(
+        qtbot: QtBot, state: AppState, controller: Controller) -> None:
+    panel = _panel(qtbot, state, controller)
+    first = state.plan.captures()[0].id
+    qtbot.mouseClick(panel.buttons["step"], Qt.MouseButton.LeftButton)
+    qtbot.waitUntil(lambda: state.run_state == "paused", timeout=60000)
+    assert _captures_done(state) == [first]
+    assert panel.nodes[first].brush().color() == QColor(STATE_COLOURS["done"])
+    assert state.steps[first].measured  # the lights it measured
+    assert panel.buttons["resume"].isEnabled() and not panel.buttons["pause"].isEnabled()
+    qtbot.mouseClick(panel.buttons["step"], Qt.MouseButton.LeftButton)
+    qtbot.waitUntil(lambda: len(_captures_done(state)) == 2 and state.run_state == "paused",
+                    timeout=60000)
+    qtbot.mouseClick(panel.buttons["abort"], Qt.MouseButton.LeftButton)
+    qtbot.waitUntil(lambda: state.run_state == "aborted", timeout=60000)
+    assert len(_captures_done(state)) == 2
+    assert panel.buttons["run"].isEnabled() and not panel.buttons["abort"].isEnabled()
+    assert Path(state.session_folder).parent == controller.session_root
+
+
+def test_run_pause_resume_and_abort(qtbot: QtBot, state: AppState,
+                                    controller: Controller) -> None:
+    panel = _panel(qtbot, state, controller)
+    qtbot.mouseClick(panel.buttons["run"], Qt.MouseButton.LeftButton)
+    qtbot.waitUntil(lambda: panel.running_step != "", timeout=60000)
+    assert state.run_state == "running" and panel.buttons["pause"].isEnabled()
+    qtbot.mouseClick(panel.buttons["pause"], Qt.MouseButton.LeftButton)
+    qtbot.waitUntil(lambda: state.run_state == "paused", timeout=60000)
+    held = _captures_done(state)
+    qtbot.wait(300)
+    assert _captures_done(state) == held  # the arm stands still while paused
+    qtbot.mouseClick(panel.buttons["resume"], Qt.MouseButton.LeftButton)
+    qtbot.waitUntil(lambda: len(_captures_done(state)) > len(held), timeout=60000)
+    qtbot.mouseClick(panel.buttons["abort"], Qt.MouseButton.LeftButton)
+    qtbot.waitUntil(lambda: state.run_state == "aborted", timeout=60000)
+    assert panel.buttons["run"].isEnabled()
