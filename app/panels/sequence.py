@@ -160,15 +160,17 @@ class SequencePanel(QWidget):
         self.run_state_label = QLabel("")
         controls.addWidget(self.run_state_label)
         controls.addStretch(1)
+        legend = QHBoxLayout()
         for step_state in STEP_STATES:
             swatch = QLabel(step_state)
             swatch.setStyleSheet(f"background: {STATE_COLOURS[step_state]}; color: black; "
                                  "padding: 1px 6px; border: 1px solid #555555;")
-            controls.addWidget(swatch)
+            legend.addWidget(swatch)
         self.fit_box = QCheckBox("Whole plan")
         self.fit_box.setToolTip("scale the flowchart to show every step at once")
         self.fit_box.toggled.connect(self.set_fit_whole_plan)
-        controls.addWidget(self.fit_box)
+        legend.addStretch(1)
+        legend.addWidget(self.fit_box)
 
         self.title_label = self._text_label(bold=True)
         self.state_label = self._text_label()
@@ -214,6 +216,7 @@ class SequencePanel(QWidget):
         splitter.setStretchFactor(1, 1)
         layout = QVBoxLayout(self)
         layout.addLayout(controls)
+        layout.addLayout(legend)
         layout.addWidget(splitter, 1)
 
         state.plan_changed.connect(self.draw_plan)

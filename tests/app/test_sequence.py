@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from PySide6.QtCore import QPoint, QPointF, Qt
+from PySide6.QtCore import QPoint, QPointF, QRectF, Qt
 from PySide6.QtGui import QColor
 from pytestqt.qtbot import QtBot
 
@@ -212,3 +212,17 @@ def test_run_pause_resume_and_abort(qtbot: QtBot, state: AppState,
     qtbot.mouseClick(panel.buttons["abort"], Qt.MouseButton.LeftButton)
     qtbot.waitUntil(lambda: state.run_state == "aborted", timeout=60000)
     assert panel.buttons["run"].isEnabled()
+
+
+def test_whole_plan_scales_the_flowchart_into_the_view(qtbot: QtBot, state: AppState,
+                                                        controller: Controller) -> None:
+    panel = _panel(qtbot, state, controller, size=(700, 400))
+
+    def shown() -> QRectF:
+        return panel.view.mapToScene(panel.view.viewport().rect()).boundingRect()
+
+    assert not shown().contains(panel.scene.sceneRect())
+    panel.fit_box.setChecked(True)
+    assert shown().adjusted(-1, -1, 1, 1).contains(panel.scene.sceneRect())
+    panel.fit_box.setChecked(False)
+    assert panel.view.transform().isIdentity()
