@@ -22,7 +22,7 @@ import numpy as np
 
 from armcal.error_model import parameter_jacobian_batch
 from armcal.kinematics import forward_batch
-from armcal.robot import RobotModel, is_angular
+from armcal.robot import RobotModel, axis_parameters, is_angular
 from armcal.transforms import FloatArray
 
 LENGTH_ERROR_MM: Final = 0.1
@@ -216,3 +216,129 @@ def _smallest_angles_among_best(values: FloatArray, angle_size: FloatArray) -> i
     best = values >= values.max() * (1.0 - 1e-9)
     candidates = np.flatnonzero(best)
     return int(candidates[np.argmin(angle_size[candidates])])
+
+
+# --- the chapter-3 curves, as the GUI draws them ------------------------------------------
+
+CURVE_AXES: Final = ("shoulder", "elbow")
+CURVE_SAMPLES: Final = 181
+
+
+@dataclass(frozen=True)
+class CurveMarker:
+    """A point of q_extrema's on (or, when the next joint is not at zero, beside) a curve."""
+
+    label: str  # "largest |q|" or "fastest change"
+    angle_deg: float  # the turned joint
+    outboard_deg: float  # the next joint; 0 on the curve
+    q_mm_per_rad: float
+    within_limits: bool  # whether the turned joint can reach the angle
+
+
+@dataclass(frozen=True)
+class Curve:
+    """q of one axis's twist or skew as the joint about that axis turns over its limits, the
+    joints after it stretched out (at zero) and the ones before at zero."""
+
+    axis: str  # the misaligned joint axis ("shoulder", "elbow")
+    kind: MisalignmentKind
+    turned_joint: str
+    outboard_joint: str
+    angles_deg: FloatArray
+    q_mm_per_rad: FloatArray
+    extremum: QExtremum
+    markers: tuple[CurveMarker, ...]
+
+    @property
+    def angle_label(self) -> str:
+        return f"{self.turned_joint} angle (deg), {self.outboard_joint} and the others at 0"
+
+
+def sensitivity_curves(model: RobotModel, samples: int = CURVE_SAMPLES,
+                       axes: tuple[str, ...] = CURVE_AXES, step_deg: float = 2.0) -> list[Curve]:
+    """The chapter-3 curves q(theta) of the twist and the skew of each of `axes`, `samples`
+    angles over the turned joint's limits, with q_extrema's points (searched in `step_deg`
+    steps) marked, and their mirror images where |q| or its slope is as large (the thesis's
+    +-90 deg). Axes the model lacks, or without two joints after their link, are left out."""
+    links = [link.name for link in model.links]
+    curves = []
+    for axis, (twist_name, _) in axis_parameters(model).items():
+        link_name = twist_name.split(".")[0]
+        if axis not in axes or link_name not in links:
+            continue
+        axis_link = links.index(link_name)
+        turned, outboard = axis_link + 1, axis_link + 2
+        if outboard >= model.dof:
+            continue
+        low, high = model.limits_rad[turned]
+        angles = np.linspace(low, high, samples)
+        joints = np.zeros((samples, model.dof))
+        joints[:, turned] = angles
+        kinds: tuple[MisalignmentKind, ...] = ("twist", "skew")
+        for kind in kinds:
+            extremum = q_extrema(model, axis_link, kind, step_deg)
+            curves.append(Curve(
+                axis=axis, kind=kind,
+                turned_joint=model.joint_names[turned],
+                outboard_joint=model.joint_names[outboard],
+                angles_deg=np.degrees(angles),
+                q_mm_per_rad=axis_q(model, axis_link, kind, joints),
+                extremum=extremum,
+                markers=_curve_markers(model, axis_link, extremum)))
+    return curves
+
+
+def _q_at(model: RobotModel, axis_link: int, kind: MisalignmentKind,
+          turned_rad: FloatArray, outboard_rad: FloatArray) -> FloatArray:
+    joints = np.zeros((len(turned_rad), model.dof))
+    joints[:, axis_link + 1] = turned_rad
+    joints[:, axis_link + 2] = outboard_rad
+    return axis_q(model, axis_link, kind, joints)
+
+
+def _curve_markers(model: RobotModel, axis_link: int,
+                   extremum: QExtremum) -> tuple[CurveMarker, ...]:
+    kind = extremum.kind
+    low, high = np.degrees(model.limits_rad[axis_link + 1])
+    step = 1e-5  # rad, the central difference q_extrema uses for the slope
+
+    def size(points_deg: FloatArray, slope: bool) -> FloatArray:
+        turned, outboard = np.radians(points_deg).T
+        if not slope:
+            return np.abs(_q_at(model, axis_link, kind, turned, outboard))
+        ahead = _q_at(model, axis_link, kind, turned + step, outboard)
+        behind = _q_at(model, axis_link, kind, turned - step, outboard)
+        return np.abs(ahead - behind) / (2 * step)
+
+    markers = []
+    for label, point, slope in (("largest |q|", extremum.at_max_deg, False),
+                                ("fastest change", extremum.fastest_change_at_deg, True)):
+        points = np.array([point, (-point[0], -point[1])]) if point != (0.0, 0.0) \
+            else np.array([point])
+        sizes = size(points, slope)
+        for (angle, outboard), value in zip(points, sizes, strict=True):
+            if value < sizes[0] * (1.0 - 1e-6):
+                continue  # the mirror image is no extremum on this robot
+            q = _q_at(model, axis_link, kind, np.radians([angle]), np.radians([outboard]))[0]
+            markers.append(CurveMarker(label, float(angle) + 0.0, float(outboard) + 0.0,
+                                       float(q), bool(low <= angle <= high)))
+    return tuple(markers)
+
+
+def curve_caption(curve: Curve) -> str:
+    """One line on where the curve's q is largest and where it changes fastest."""
+    extremum = curve.extremum
+
+    def where(label: str) -> str:
+        points = [m for m in curve.markers if m.label == label]
+        angles = "/".join(f"{m.angle_deg:+.0f}" for m in points)
+        outboard = {m.outboard_deg for m in points}
+        beside = "" if outboard == {0.0} else \
+            f" with {curve.outboard_joint} at " + "/".join(f"{v:+.0f}" for v in outboard) + " deg"
+        reach = "" if all(m.within_limits for m in points) else " (beyond the joint's limits)"
+        return f"{curve.turned_joint} {angles} deg{beside}{reach}"
+
+    return (f"{curve.axis} {curve.kind}: |q| up to {extremum.max_abs_q_mm_per_rad:.0f} mm/rad "
+            f"at {where('largest |q|')}; changes fastest "
+            f"({extremum.max_abs_dq_dtheta_mm_per_rad2:.0f} mm/rad per rad) at "
+            f"{where('fastest change')}")

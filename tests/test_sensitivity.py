@@ -8,7 +8,15 @@ import pytest
 
 from armcal.kinematics import forward
 from armcal.robot import RobotModel
-from armcal.sensitivity import axis_q, parameter_sensitivity, planar_q, q_extrema
+from armcal.sensitivity import (
+    axis_q,
+    curve_caption,
+    parameter_sensitivity,
+    planar_q,
+    q_extrema,
+    sensitivity_curves,
+)
+from tests.conftest import random_robot
 
 
 def test_rm101_angular_parameters_dominate(rm101: RobotModel) -> None:
@@ -77,3 +85,60 @@ def test_thesis_maxima(rm101: RobotModel) -> None:
     skew = q_extrema(rm101, 0, "skew")
     assert skew.at_max_deg == (0.0, 0.0)
     assert abs(skew.fastest_change_at_deg[0]) == 90
+
+
+def test_sensitivity_curves_of_rm101(rm101: RobotModel) -> None:
+    curves = sensitivity_curves(rm101, samples=47, step_deg=10.0)
+    assert [(c.axis, c.kind) for c in curves] == [
+        ("shoulder", "twist"), ("shoulder", "skew"), ("elbow", "twist"), ("elbow", "skew")]
+    for curve in curves:
+        turned = rm101.joint_names.index(curve.turned_joint)
+        low, high = np.degrees(rm101.limits_rad[turned])
+        assert len(curve.angles_deg) == len(curve.q_mm_per_rad) == 47
+        assert curve.angles_deg[0] == pytest.approx(low)
+        assert curve.angles_deg[-1] == pytest.approx(high)
+    # Closed form with the links outboard stretched: shoulder l2 = 200, l3 = 150 + 100 (the
+    # tool); elbow l2 = 150, l3 = 100 (the tool beyond the wrist pitch at its zero).
+    for curve, (l2, l3) in zip(curves, [(200.0, 250.0)] * 2 + [(150.0, 100.0)] * 2,
+                               strict=True):
+        expected = planar_q(curve.kind, l2, l3, np.radians(curve.angles_deg), 0.0)
+        np.testing.assert_allclose(curve.q_mm_per_rad, expected, atol=1e-9)
+    shoulder_twist, _, elbow_twist, _ = curves
+    assert shoulder_twist.turned_joint == "shoulder"
+    assert shoulder_twist.outboard_joint == "elbow"
+    assert elbow_twist.outboard_joint == "wrist_pitch"
+
+
+def test_curve_markers_are_the_thesis_extrema(rm101: RobotModel) -> None:
+    shoulder_twist, shoulder_skew, elbow_twist, _ = sensitivity_curves(rm101, samples=11,
+                                                                       step_deg=10.0)
+    largest = [(m.angle_deg, m.q_mm_per_rad) for m in shoulder_twist.markers
+               if m.label == "largest |q|"]
+    assert sorted(largest) == [(-90.0, pytest.approx(-450.0)), (90.0, pytest.approx(450.0))]
+    fastest = [m.angle_deg for m in shoulder_twist.markers if m.label == "fastest change"]
+    assert fastest == [0.0]
+    assert [m.angle_deg for m in shoulder_skew.markers if m.label == "largest |q|"] == [0.0]
+    assert sorted(m.angle_deg for m in shoulder_skew.markers
+                  if m.label == "fastest change") == [-90.0, 90.0]
+    assert all(m.within_limits and m.outboard_deg == 0.0 for m in shoulder_twist.markers)
+    assert max(abs(m.q_mm_per_rad) for m in elbow_twist.markers) == pytest.approx(250.0)
+    assert curve_caption(shoulder_twist) == (
+        "shoulder twist: |q| up to 450 mm/rad at shoulder -90/+90 deg; changes fastest "
+        "(450 mm/rad per rad) at shoulder +0 deg")
+
+
+def test_markers_beyond_the_limits_say_so(rm101: RobotModel) -> None:
+    links = list(rm101.links)
+    links[1] = replace(links[1], limits=(math.radians(-60), math.radians(60)))
+    curve = sensitivity_curves(replace(rm101, links=tuple(links)), samples=5, axes=("shoulder",),
+                               step_deg=10.0)[0]
+    assert {m.angle_deg: m.within_limits for m in curve.markers} == {
+        -90.0: False, 90.0: False, 0.0: True}
+    assert "beyond the joint's limits" in curve_caption(curve)
+
+
+def test_axes_without_two_joints_after_them_have_no_curve() -> None:
+    three = random_robot(np.random.default_rng(5), dof=3)
+    curves = sensitivity_curves(three, samples=9, step_deg=20.0)
+    assert {c.axis for c in curves} == {"shoulder"}
+    assert sensitivity_curves(three, samples=9, axes=("elbow",), step_deg=20.0) == []
