@@ -21,8 +21,10 @@ from PySide6.QtWidgets import (
 
 from app.controller import Controller
 from app.panels.camera import CameraPanel
+from app.panels.plots import PlotsPanel
 from app.panels.results import ResultsPanel
 from app.panels.robot3d import RobotPanel
+from app.panels.sequence import SequencePanel
 from app.state import AppState
 
 ORGANISATION = "ArmCal"
@@ -49,6 +51,11 @@ class MainWindow(QMainWindow):
                    Qt.DockWidgetArea.BottomDockWidgetArea)
         self.robot_panel = RobotPanel(state)
         self._dock("robot", "Robot 3-D", self.robot_panel, Qt.DockWidgetArea.RightDockWidgetArea)
+        self.sequence_panel = SequencePanel(state, controller)
+        self._dock("sequence", "Sequence", self.sequence_panel,
+                   Qt.DockWidgetArea.LeftDockWidgetArea)
+        self.plots_panel = PlotsPanel(state)
+        self._dock("plots", "Plots", self.plots_panel, Qt.DockWidgetArea.BottomDockWidgetArea)
         self.log_view = QPlainTextEdit()
         self.log_view.setReadOnly(True)
         self._dock("log", "Log", self.log_view, Qt.DockWidgetArea.BottomDockWidgetArea)
@@ -170,5 +177,6 @@ class MainWindow(QMainWindow):
 
     def closeEvent(self, event: QCloseEvent) -> None:
         self.settings.setValue("window/geometry", self.saveGeometry())
+        self.plots_panel.shutdown()
         self.controller.shutdown()
         super().closeEvent(event)

@@ -197,8 +197,9 @@ class RunWorker(QObject):
                                       self._expected, size)
             self.frame.emit(LiveFrame(image, overlay, event.step_id, time.monotonic()))
             matched = event.data.get("matched") or {}
-            self.step_pictures.emit(event.step_id, [], {k: (float(s.x), float(s.y))
-                                                        for k, s in matched.items()})
+            self.step_pictures.emit(event.step_id, list(event.data.get("images", ())),
+                                    {k: (float(s.x), float(s.y))
+                                     for k, s in matched.items()})
         if event.kind == "step_finished" and self.pause_after_step:
             self.pause_after_step = False
             self.control.pause()

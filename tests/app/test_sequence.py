@@ -185,6 +185,7 @@ def test_step_takes_one_picture_then_holds_and_abort_ends_the_run(
     assert _captures_done(state) == [first]
     assert panel.nodes[first].brush().color() == QColor(STATE_COLOURS["done"])
     assert state.steps[first].measured  # the lights it measured
+    assert state.steps[first].images  # and the pictures it saved
     assert panel.buttons["resume"].isEnabled() and not panel.buttons["pause"].isEnabled()
     qtbot.mouseClick(panel.buttons["step"], Qt.MouseButton.LeftButton)
     qtbot.waitUntil(lambda: len(_captures_done(state)) == 2 and state.run_state == "paused",
