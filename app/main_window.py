@@ -59,6 +59,11 @@ class MainWindow(QMainWindow):
         self.log_view = QPlainTextEdit()
         self.log_view.setReadOnly(True)
         self._dock("log", "Log", self.log_view, Qt.DockWidgetArea.BottomDockWidgetArea)
+        # The wide panels share the bottom as tabs; the results come up when a solve ends.
+        self.tabifyDockWidget(self.docks["results"], self.docks["plots"])
+        self.tabifyDockWidget(self.docks["plots"], self.docks["log"])
+        self.docks["results"].raise_()
+        state.result_changed.connect(self.docks["results"].raise_)
         self.progress = QProgressBar()
         self.progress.setMaximumWidth(240)
         self.progress_text = QLabel("idle")
@@ -78,7 +83,7 @@ class MainWindow(QMainWindow):
         if geometry is not None:
             self.restoreGeometry(geometry)
         else:
-            self.resize(1500, 950)
+            self.resize(1600, 1000)
 
     def _dock(self, name: str, title: str, widget: QWidget, area: Qt.DockWidgetArea) -> None:
         dock = QDockWidget(title, self)

@@ -8,26 +8,24 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Final
+from typing import Any
 
 import numpy as np
 from PySide6.QtCore import QObject, QThread, Signal
 
 from app.state import LiveFrame
-from armcal.detection import associate, average_detections, detect_spots
+from armcal.detection import average_detections, detect_spots
 from armcal.device_interfaces import Camera, CameraSettings, Frame, MoveStatus, Robot
 from armcal.overlay import expected_pixels, picture_overlay
 from armcal.plan import Plan
 from armcal.registry import create
 from armcal.rig import Rig
 from armcal.robot import RobotModel
-from armcal.runner import RunControl, RunEvent, Runner, RunResult
+from armcal.runner import RunControl, RunEvent, Runner, RunResult, label_by_shift
 from armcal.session import Session
 from armcal.simulation import SimWorld
 from armcal.transforms import FloatArray
 from armcal.workflow import Setup, solve_observations
-
-FEED_GATE_FRACTION: Final = 0.05  # of the picture's size: a spot this near a light is it
 
 
 class ReportingRobot:
@@ -250,10 +248,7 @@ class CameraFeed(QThread):
                     averaged = average_detections(recent)
                     size = (grabbed.image.shape[1], grabbed.image.shape[0])
                     expected = expected_pixels(self.nominal, self.rig, self.world.readings())
-                    labels = associate(list(averaged.targets),
-                                       {k: (float(v[0]), float(v[1]))
-                                        for k, v in expected.items()},
-                                       gate_px=FEED_GATE_FRACTION * max(size)).by_id()
+                    labels, _ = label_by_shift(list(averaged.targets), expected, size)
                     overlay = picture_overlay(detection, labels, expected, size)
                     self.frame.emit(LiveFrame(grabbed.image, overlay, "", began))
                 self._stop.wait(max(0.0, 1.0 / self.rate_hz - (time.monotonic() - began)))

@@ -136,35 +136,7 @@ class LightLabeller:
             if len(tracked) == len(spots):
                 return tracked, []
         # No reference, or the arm moved too far for tracking (e.g. into Fig. 4-4's pose).
-        return self._by_shift(spots, now)
-
-    def _by_shift(self, spots: list[AveragedSpot], expected: Mapping[str, FloatArray]
-                  ) -> tuple[dict[str, AveragedSpot], list[dict[str, AveragedSpot]]]:
-        width, height = self.size
-        margin_x, margin_y = DEEP_INSIDE_FRACTION * width, DEEP_INSIDE_FRACTION * height
-        candidates: list[tuple[tuple[int, int], float, dict[str, AveragedSpot]]] = []
-        for spot in spots:
-            for centre in expected.values():
-                shift = np.array([spot.x, spot.y]) - centre
-                moved = {key: (float(v[0] + shift[0]), float(v[1] + shift[1]))
-                         for key, v in expected.items()}
-                matched = associate(spots, moved, gate_px=ASSOCIATION_GATE_PX).by_id()
-                # A light predicted well inside the picture but not seen contradicts a shift.
-                unseen_inside = sum(
-                    1 for key, (x, y) in moved.items() if key not in matched
-                    and margin_x <= x < width - margin_x and margin_y <= y < height - margin_y)
-                candidates.append(((len(matched), -unseen_inside), float(np.hypot(*shift)),
-                                   matched))
-        if not candidates:
-            return {}, []
-        best_key = max(key for key, _, _ in candidates)
-        best = sorted((c for c in candidates if c[0] == best_key), key=lambda c: c[1])
-        distinct: dict[tuple[tuple[str, int], ...], dict[str, AveragedSpot]] = {}
-        for _, _, matched in best:
-            distinct.setdefault(tuple(sorted((k, id(v)) for k, v in matched.items())), matched)
-        if len(distinct) > 1 and len(spots) < len(expected):
-            return {}, list(distinct.values())
-        return best[0][2], []
+        return label_by_shift(spots, now, self.size)
 
     def remember(self, step: Step, joints: FloatArray, labels: Mapping[str, AveragedSpot]) -> None:
         self.remember_pixels(step, joints, {i: np.array([s.x, s.y]) for i, s in labels.items()})
@@ -176,6 +148,41 @@ class LightLabeller:
         entry = (joints.copy(), dict(pixels))
         self.references[group_of(step)] = entry
         self.by_line[step.reference] = entry
+
+
+def label_by_shift(spots: list[AveragedSpot], expected: Mapping[str, FloatArray],
+                   size: tuple[int, int]
+                   ) -> tuple[dict[str, AveragedSpot], list[dict[str, AveragedSpot]]]:
+    """Which spot is which light when the model may be off by more than a light spacing:
+    every shift of the expected pattern onto a spot is tried; the shift explaining the most
+    spots (and contradicted by the fewest lights expected deep inside the picture, `size`
+    width and height px) wins, the smallest of equals. (labels, the equally good labellings
+    when they disagree and some lights are unseen, else [])."""
+    width, height = size
+    margin_x, margin_y = DEEP_INSIDE_FRACTION * width, DEEP_INSIDE_FRACTION * height
+    candidates: list[tuple[tuple[int, int], float, dict[str, AveragedSpot]]] = []
+    for spot in spots:
+        for centre in expected.values():
+            shift = np.array([spot.x, spot.y]) - centre
+            moved = {key: (float(v[0] + shift[0]), float(v[1] + shift[1]))
+                     for key, v in expected.items()}
+            matched = associate(spots, moved, gate_px=ASSOCIATION_GATE_PX).by_id()
+            # A light predicted well inside the picture but not seen contradicts a shift.
+            unseen_inside = sum(
+                1 for key, (x, y) in moved.items() if key not in matched
+                and margin_x <= x < width - margin_x and margin_y <= y < height - margin_y)
+            candidates.append(((len(matched), -unseen_inside), float(np.hypot(*shift)),
+                               matched))
+    if not candidates:
+        return {}, []
+    best_key = max(key for key, _, _ in candidates)
+    best = sorted((c for c in candidates if c[0] == best_key), key=lambda c: c[1])
+    distinct: dict[tuple[tuple[str, int], ...], dict[str, AveragedSpot]] = {}
+    for _, _, matched in best:
+        distinct.setdefault(tuple(sorted((k, id(v)) for k, v in matched.items())), matched)
+    if len(distinct) > 1 and len(spots) < len(expected):
+        return {}, list(distinct.values())
+    return best[0][2], []
 
 
 class Runner:
