@@ -52,7 +52,8 @@ class Lesson:
     step_id: str
     title: str
     explanation: str
-    equation: str  # the governing equation(s) the step feeds, in words; "" when it feeds none
+    equation: str  # the governing equation(s) the step feeds, in words, one a line; "" when
+    # it feeds none
     picture: str  # what the picture taken at (or after moving to) this pose should show;
     # "" for a step that computes
 
@@ -118,7 +119,7 @@ def _equations(plan: Plan, step: Step) -> str:
     if not names:
         names = [s.equation for s in plan.steps
                  if s.kind == "solve_axis" and s.axis == capture.axis and s.equation][:1]
-    return " ".join(EQUATIONS[name] for name in dict.fromkeys(names) if name in EQUATIONS)
+    return "\n".join(EQUATIONS[name] for name in dict.fromkeys(names) if name in EQUATIONS)
 
 
 def lesson(plan: Plan, step_id: str) -> Lesson:
