@@ -45,20 +45,26 @@ class Setup:
     nominal: RobotModel
     rig: Rig
     camera: str
+    # The files it was read from, so a later change can keep the rest; "" for one built
+    # otherwise (a session's copy, an edited rig).
+    robot_file: str = ""
+    rig_file: str = ""
 
 
 def load_setup(robot: str | Path | None, rig: str | Path | None, camera: str | None) -> Setup:
     """The nominal model and the rig; `camera` picks the preset (and its default rig)."""
-    nominal = RobotModel.load(robot or DEFAULT_ROBOT)
+    robot_file = Path(robot or DEFAULT_ROBOT)
+    nominal = RobotModel.load(robot_file)
     if rig is None:
         name = camera or "thesis"
         if name not in RIGS:
             raise SetupError(f"unknown camera {name!r}; choose thesis or hd")
-        return Setup(nominal, Rig.load(RIGS[name]), name)
+        return Setup(nominal, Rig.load(RIGS[name]), name, str(robot_file), str(RIGS[name]))
     loaded = Rig.load(rig)
     if camera is not None:
         loaded = loaded.with_camera(camera_preset(camera), camera)
-    return Setup(nominal, loaded, loaded.camera_preset or loaded.camera.name)
+    return Setup(nominal, loaded, loaded.camera_preset or loaded.camera.name, str(robot_file),
+                 str(rig))
 
 
 def plan_for(setup: Setup) -> Plan:

@@ -1,6 +1,8 @@
-"""The shared calibration steps: set-up errors, and a solve's residuals per light."""
+"""The shared calibration steps: set-up errors and files, and a solve's residuals per light."""
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -8,6 +10,8 @@ import pytest
 from armcal.robot import RobotModel
 from armcal.simulation import SimWorld, acquire_synthetic
 from armcal.workflow import (
+    DEFAULT_ROBOT,
+    RIGS,
     TRUTH_EXAMPLE,
     SetupError,
     load_setup,
@@ -40,3 +44,12 @@ def test_lsq_residuals_are_predicted_minus_measured_per_light() -> None:
     assert first.step_id in observations and first.target_id in observations[first.step_id].targets
     thesis = solve_observations(setup.nominal, setup.rig, plan, observations, "thesis")
     assert thesis.ok and thesis.residuals == ()
+
+
+def test_a_set_up_records_the_files_it_was_read_from(tmp_path: Path) -> None:
+    preset = load_setup(None, None, "hd")
+    assert preset.robot_file == str(DEFAULT_ROBOT) and preset.rig_file == str(RIGS["hd"])
+    rig_file = tmp_path / "rig.json"
+    preset.rig.save(rig_file)
+    loaded = load_setup(DEFAULT_ROBOT, rig_file, None)
+    assert loaded.rig_file == str(rig_file) and loaded.camera == "hd"
