@@ -1,0 +1,260 @@
+"""The set-up panel: drivers from the registry with their status, the camera preset and the
+solver, the robot, rig and truth files, and the rig editor (apply, refuse with the reason,
+save). `EditingController` adds the two requests the panel makes that app/controller.py
+does not have yet (change_rig, set_drivers), implemented as proposed for it."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PySide6.QtCore import Qt
+from pytestqt.qtbot import QtBot
+
+from app.controller import Controller
+from app.panels.setup import SetupPanel
+from app.state import AppState
+from armcal import registry
+from armcal.errors import InputError
+from armcal.registry import DriverInfo, DriverKind
+from armcal.rig import Rig
+from armcal.rig_edit import rig_rows
+from armcal.workflow import DEFAULT_ROBOT, RIGS, Setup, plan_for
+
+EDITABLE = Qt.ItemFlag.ItemIsEditable
+
+
+class EditingController(Controller):
+    def __init__(self, state: AppState, **options: object) -> None:
+        super().__init__(state, **options)  # type: ignore[arg-type]
+        self.robot_driver = "sim"
+        self.camera_driver = "sim"
+
+    def change_rig(self, rig: Rig) -> bool:
+        if self.running:
+            self.error_raised.emit("stop the run before changing the set-up")
+            return False
+        old = self.state.setup
+        setup = Setup(old.nominal, rig, rig.camera_preset or rig.camera.name, old.robot_file)
+        try:
+            plan = plan_for(setup)
+        except InputError as error:
+            self.error_raised.emit(f"the edited rig cannot be used: {error}")
+            return False
+        self.stop_feed()
+        self.state.set_setup(setup, plan)
+        self._world = self._new_world()
+        self.start_feed()
+        return True
+
+    def set_drivers(self, robot: str, camera: str) -> bool:
+        if self.running:
+            self.error_raised.emit("stop the run before changing the drivers")
+            return False
+        chosen: tuple[tuple[DriverKind, str], ...] = (("robot", robot), ("camera", camera))
+        for kind, name in chosen:
+            drivers = {info.name: info for info in registry.available(kind)}
+            info = drivers.get(name)
+            if info is None or not info.loaded:
+                why = f"failed to load: {info.reason}" if info is not None else \
+                    f"is not installed (installed: {', '.join(sorted(drivers)) or 'none'})"
+                self.error_raised.emit(f"the {kind} driver {name!r} {why}")
+                return False
+        restart = self.feed_running and camera != self.camera_driver
+        if restart:
+            self.stop_feed()
+        self.robot_driver, self.camera_driver = robot, camera
+        if restart:
+            self.start_feed()
+        return True
+
+
+def _fake_drivers(kind: DriverKind) -> list[DriverInfo]:
+    if kind == "camera":
+        return [DriverInfo("sim", "camera", "devices.sim.camera:SimCamera", True)]
+    return [DriverInfo("bench", "robot", "bench.robot:BenchRobot", True),
+            DriverInfo("serial", "robot", "devices.serial.robot:SerialRobot", False,
+                       "ModuleNotFoundError: No module named 'serial'"),
+            DriverInfo("sim", "robot", "devices.sim.robot:SimRobot", True)]
+
+
+@pytest.fixture
+def editing(state: AppState, tmp_path: Path, qtbot: QtBot) -> Iterator[EditingController]:
+    made = EditingController(state, live_feed=False)
+    made.session_root = tmp_path
+    yield made
+    made.shutdown()
+
+
+@pytest.fixture
+def panel(qtbot: QtBot, state: AppState, editing: EditingController) -> SetupPanel:
+    made = SetupPanel(state, editing)
+    qtbot.addWidget(made)
+    return made
+
+
+def _set(table: object, row: int, column: int, text: str) -> None:
+    table.item(row, column).setText(text)  # type: ignore[attr-defined]
+
+
+def test_drivers_are_listed_with_why_one_failed(qtbot: QtBot, state: AppState,
+                                                editing: EditingController,
+                                                monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr("app.panels.setup.available", _fake_drivers)
+    panel = SetupPanel(state, editing)
+    qtbot.addWidget(panel)
+    robots = [panel.robot_driver.itemText(i) for i in range(panel.robot_driver.count())]
+    assert robots == ["bench", "sim"]  # only drivers that load can be chosen
+    assert panel.robot_driver.currentText() == "sim" == panel.camera_driver.currentText()
+    table = panel.driver_table
+    rows = [[table.item(r, c).text() for c in range(4)] for r in range(table.rowCount())]
+    assert ["robot", "serial", "devices.serial.robot:SerialRobot",
+            "failed to load: ModuleNotFoundError: No module named 'serial'"] in rows
+    assert ["camera", "sim", "devices.sim.camera:SimCamera", "loaded"] in rows
+
+
+def test_a_chosen_driver_goes_to_the_controller_or_is_refused(
+        qtbot: QtBot, state: AppState, editing: EditingController,
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    def registry_holds(drivers: Callable[[DriverKind], list[DriverInfo]]) -> None:
+        monkeypatch.setattr(registry, "available", drivers)
+        # where app/controller.py will look once set_drivers is added there
+        monkeypatch.setattr("app.controller.available", drivers, raising=False)
+
+    monkeypatch.setattr("app.panels.setup.available", _fake_drivers)
+    registry_holds(_fake_drivers)
+    panel = SetupPanel(state, editing)
+    qtbot.addWidget(panel)
+    panel.robot_driver.setCurrentText("bench")
+    panel.robot_driver.activated.emit(0)
+    assert editing.robot_driver == "bench"
+    registry_holds(lambda kind: [])  # the plugin went away
+    panel.robot_driver.setCurrentText("sim")
+    panel.robot_driver.activated.emit(1)
+    assert editing.robot_driver == "bench"
+    assert panel.robot_driver.currentText() == "bench"
+    assert panel.message.text() == "the robot driver 'sim' is not installed (installed: none)"
+
+
+def test_the_solver_and_the_camera_preset(panel: SetupPanel, state: AppState) -> None:
+    assert panel.method.currentText() == state.method == "thesis"
+    panel.method.setCurrentText("lsq")
+    panel.method.activated.emit(1)
+    assert state.method == "lsq"
+    robot_file = state.setup.robot_file
+    panel.preset.setCurrentText("hd")
+    panel.preset.activated.emit(1)
+    assert state.setup.camera == "hd" and state.setup.rig_file == str(RIGS["hd"])
+    assert state.setup.robot_file == robot_file
+    assert panel.rig_file.text() == RIGS["hd"].name
+    assert panel.rig_file.toolTip() == str(RIGS["hd"])
+    assert rig_rows(state.setup.rig)[1][0].z_mm == panel.lights.item(0, 2).text() == "150"
+
+
+def test_a_bad_file_is_reported_and_the_set_up_kept(panel: SetupPanel, state: AppState,
+                                                     tmp_path: Path) -> None:
+    broken = tmp_path / "broken.json"
+    broken.write_text("{", encoding="utf-8")
+    setup = state.setup
+    assert not panel.open_robot(broken)
+    assert state.setup is setup
+    assert panel.message.text().startswith(f"{broken}: ")
+    assert not panel.open_rig(tmp_path / "missing.json")
+    assert "file not found" in panel.message.text()
+
+
+def test_opening_a_rig_and_a_truth_file(panel: SetupPanel, state: AppState) -> None:
+    assert panel.open_rig(RIGS["hd"])
+    assert state.setup.rig_file == str(RIGS["hd"]) and state.setup.camera == "hd"
+    assert panel.open_truth(DEFAULT_ROBOT)  # a truth file is a robot file
+    assert state.truth.to_dict() == state.setup.nominal.to_dict()
+    assert state.setup.rig_file == str(RIGS["hd"])
+    assert panel.truth_file.text() == f"{state.truth.name} (the simulated arm)"
+
+
+def test_the_editor_shows_the_rig_and_what_can_be_edited(panel: SetupPanel,
+                                                         state: AppState) -> None:
+    references, lights = rig_rows(state.setup.rig)
+    assert panel.rows() == (references, lights)
+    editable = {column: bool(panel.references.item(0, column).flags() & EDITABLE)
+                for column in range(6)}
+    assert editable == {0: False, 1: False, 2: True, 3: True, 4: True, 5: True}
+    light_editable = [bool(panel.lights.item(0, column).flags() & EDITABLE)
+                      for column in range(4)]
+    assert light_editable == [False, False, True, False]
+
+
+def test_apply_uses_the_edited_rig(panel: SetupPanel, state: AppState) -> None:
+    before = state.plan
+    _set(panel.references, 0, 2, "2950")
+    _set(panel.lights, 3, 2, "600")
+    assert panel.apply_rig()
+    line = state.setup.rig.reference("A")
+    assert line.targets[0].position_mm == (2950.0, 0.0, 100.0)
+    assert line.targets[3].position_mm[2] == 600.0
+    assert state.setup.rig_file == ""
+    assert panel.rig_file.text() == "edited here or from a session, not a file"
+    assert not np.allclose(state.plan.step("body.twist.first.move").joints_deg,
+                           before.step("body.twist.first.move").joints_deg)
+    assert panel.message.text().startswith("Applied")
+    assert panel.references.item(0, 2).text() == "2950"
+
+
+def test_bad_values_are_named_and_nothing_changes(panel: SetupPanel, state: AppState) -> None:
+    rig = state.setup.rig
+    _set(panel.lights, 2, 2, "abc")
+    _set(panel.lights, 5, 2, "50")
+    assert not panel.apply_rig()
+    assert state.setup.rig is rig
+    assert panel.message.text() == (
+        "The rig was not applied:\n"
+        "light A3, height: 'abc' is not a number; type it in mm, e.g. 250\n"
+        "light B2: height 50 mm is not above B1 (100 mm); the lights are numbered from the "
+        "bottom, so each must hang higher than the one before")
+    assert panel.lights.item(2, 2).text() == "abc"  # left for the user to fix
+
+
+def test_a_rig_the_plan_cannot_use_is_refused_with_the_reason(panel: SetupPanel,
+                                                               state: AppState) -> None:
+    rig = state.setup.rig
+    _set(panel.references, 0, 2, "100")
+    assert not panel.apply_rig()
+    assert state.setup.rig is rig
+    assert panel.message.text().startswith("the edited rig cannot be used: no angle of joint 1")
+    assert panel.references.item(0, 2).text() == "100"
+    panel.revert_button.click()
+    assert panel.references.item(0, 2).text() == "3000"
+
+
+def test_opening_a_robot_keeps_the_edited_rig(panel: SetupPanel, state: AppState,
+                                              tmp_path: Path) -> None:
+    _set(panel.references, 1, 3, "2900")
+    assert panel.apply_rig()
+    robot_file = tmp_path / "robot.json"
+    state.setup.nominal.save(robot_file)
+    assert panel.open_robot(robot_file)
+    assert state.setup.robot_file == str(robot_file)
+    assert state.setup.rig.reference("B").targets[0].position_mm[1] == 2900.0
+
+
+def test_save_rig_writes_the_tables(panel: SetupPanel, state: AppState,
+                                    tmp_path: Path) -> None:
+    rig = state.setup.rig
+    _set(panel.lights, 7, 2, "700")
+    assert panel.save_rig(tmp_path / "rig.json")
+    assert Rig.load(tmp_path / "rig.json").reference("B").targets[3].position_mm[2] == 700.0
+    assert state.setup.rig is rig  # saving does not apply
+    assert not panel.save_rig(tmp_path)  # a folder, not a file
+    assert panel.message.text().startswith(f"cannot write {tmp_path}")
+
+
+def test_the_set_up_is_locked_during_a_run(panel: SetupPanel, state: AppState) -> None:
+    state.set_run_state("running")
+    assert not panel.apply_button.isEnabled() and not panel.preset.isEnabled()
+    assert not panel.open_truth_button.isEnabled() and not panel.references.isEnabled()
+    assert panel.save_rig_button.isEnabled()  # writing a file does not touch the run
+    state.set_run_state("finished")
+    assert panel.apply_button.isEnabled() and panel.open_robot_button.isEnabled()
+
