@@ -14,6 +14,8 @@ from PySide6.QtCore import QObject, QThread, Signal
 from app.state import AppState, LiveFrame
 from app.worker import CameraFeed, RunRequest, RunWorker
 from armcal.errors import InputError
+from armcal.registry import DriverKind, available
+from armcal.rig import Rig
 from armcal.robot import RobotModel
 from armcal.runner import RunControl, RunEvent, RunResult
 from armcal.session import Session
@@ -85,16 +87,59 @@ class Controller(QObject):
     def set_method(self, method: str) -> None:
         self.state.set_method(method)
 
-    def set_drivers(self, robot: str, camera: str) -> None:
-        """The drivers of the next run, as DRIVER[:ADDRESS]."""
+    def change_rig(self, rig: Rig) -> bool:
+        """Use a rig given as an object (the set-up panel's editor) with the robot and truth
+        in use; False (and the reason reported) when no plan can be made for it. Not while a
+        run holds the devices."""
+        if self.running:
+            self.error_raised.emit("stop the run before changing the set-up")
+            return False
+        old = self.state.setup
+        setup = Setup(old.nominal, rig, rig.camera_preset or rig.camera.name, old.robot_file)
+        try:
+            plan = plan_for(setup)
+        except InputError as error:
+            self.error_raised.emit(f"the edited rig cannot be used: {error}")
+            return False
+        self.stop_feed()
+        self.state.set_setup(setup, plan)
+        self._world = self._new_world()
+        self.start_feed()
+        return True
+
+    def set_drivers(self, robot: str, camera: str) -> bool:
+        """The drivers of the next run and the live picture, as DRIVER[:ADDRESS]; False (and
+        the reason reported) for one that is not installed or failed to load. Not during a
+        run."""
+        if self.running:
+            self.error_raised.emit("stop the run before changing the drivers")
+            return False
+        chosen: tuple[tuple[DriverKind, str], ...] = (("robot", robot), ("camera", camera))
+        for kind, spec in chosen:
+            name = spec.partition(":")[0]
+            drivers = {info.name: info for info in available(kind)}
+            info = drivers.get(name)
+            if info is None or not info.loaded:
+                why = f"failed to load: {info.reason}" if info is not None else \
+                    f"is not installed (installed: {', '.join(sorted(drivers)) or 'none'})"
+                self.error_raised.emit(f"the {kind} driver {name!r} {why}")
+                return False
+        restart = self.feed_running and camera != self.camera_driver
+        if restart:
+            self.stop_feed()
         self.robot_driver, self.camera_driver = robot, camera
+        if restart:
+            self.start_feed()
+        return True
 
     # --- the live picture -------------------------------------------------------------
     def start_feed(self) -> None:
         if not self.live_feed or self._feed is not None or self.running:
             return
-        self._feed = CameraFeed(self._world, self.state.setup.nominal, self.state.setup.rig)
+        self._feed = CameraFeed(self._world, self.state.setup.nominal, self.state.setup.rig,
+                                camera_driver=self.camera_driver)
         self._feed.frame.connect(self.state.set_frame)
+        self._feed.failed.connect(self.error_raised)
         self._feed.start()
 
     @property

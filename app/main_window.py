@@ -25,6 +25,8 @@ from app.panels.plots import PlotsPanel
 from app.panels.results import ResultsPanel
 from app.panels.robot3d import RobotPanel
 from app.panels.sequence import SequencePanel
+from app.panels.setup import SetupPanel
+from app.panels.teaching import TeachingPanel
 from app.state import AppState
 
 ORGANISATION = "ArmCal"
@@ -56,6 +58,15 @@ class MainWindow(QMainWindow):
                    Qt.DockWidgetArea.LeftDockWidgetArea)
         self.plots_panel = PlotsPanel(state)
         self._dock("plots", "Plots", self.plots_panel, Qt.DockWidgetArea.BottomDockWidgetArea)
+        self.teaching_panel = TeachingPanel(state, controller)
+        self._dock("teaching", "Teaching", self.teaching_panel,
+                   Qt.DockWidgetArea.RightDockWidgetArea)
+        self.setup_panel = SetupPanel(state, controller)
+        self._dock("setup", "Set-up", self.setup_panel, Qt.DockWidgetArea.LeftDockWidgetArea)
+        self.tabifyDockWidget(self.docks["robot"], self.docks["teaching"])
+        self.tabifyDockWidget(self.docks["sequence"], self.docks["setup"])
+        self.docks["robot"].raise_()
+        self.docks["sequence"].raise_()
         self.log_view = QPlainTextEdit()
         self.log_view.setReadOnly(True)
         self._dock("log", "Log", self.log_view, Qt.DockWidgetArea.BottomDockWidgetArea)
@@ -110,8 +121,18 @@ class MainWindow(QMainWindow):
         self._action(run, "Resume", self.controller.resume)
         self._action(run, "Abort", self.controller.abort)
         view = self.menuBar().addMenu("&View")
+        teaching = self._action(view, "Teaching mode", lambda: self.state.set_teaching(
+            not self.state.teaching), "F2")
+        teaching.setCheckable(True)
+        self.state.teaching_changed.connect(teaching.setChecked)
+        self.state.teaching_changed.connect(self._show_teaching)
+        view.addSeparator()
         for dock in self.docks.values():
             view.addAction(dock.toggleViewAction())
+
+    def _show_teaching(self, on: bool) -> None:
+        if on:
+            self.docks["teaching"].raise_()
 
     def _action(self, menu: object, text: str, slot: Callable[[], object],
                 shortcut: QKeySequence.StandardKey | str | None = None) -> QAction:
@@ -133,30 +154,23 @@ class MainWindow(QMainWindow):
     def open_robot(self) -> None:
         path = self._ask_open("Open the nominal robot file", "robot")
         if path:
-            self.controller.change_setup(robot=path, rig=self.settings.value("files/rig")
-                                         or None)
+            self.setup_panel.open_robot(path)
 
     def open_rig(self) -> None:
         path = self._ask_open("Open a rig file", "rig")
         if path:
-            self.controller.change_setup(robot=self.settings.value("files/robot") or None,
-                                         rig=path)
+            self.setup_panel.open_rig(path)
 
     def open_truth(self) -> None:
         path = self._ask_open("Open the simulated arm's truth file", "truth")
         if path:
-            self.controller.change_setup(robot=self.settings.value("files/robot") or None,
-                                         rig=self.settings.value("files/rig") or None,
-                                         truth=path)
+            self.setup_panel.open_truth(path)
 
     def save_rig(self) -> None:
         path, _ = QFileDialog.getSaveFileName(self, "Save the rig", "rig.json",
                                               "JSON files (*.json)")
         if path:
-            try:
-                self.state.setup.rig.save(path)
-            except OSError as error:
-                self.show_error(f"cannot write {path}: {error.strerror or error}")
+            self.setup_panel.save_rig(path)
 
     def resume_session(self) -> None:
         folder = QFileDialog.getExistingDirectory(self, "Resume a session")

@@ -209,11 +209,13 @@ class CameraFeed(QThread):
     last `frames` detections, at most `rate_hz` times a second."""
 
     frame = Signal(object)  # LiveFrame
+    failed = Signal(str)  # why there is no live picture
 
     def __init__(self, world: SimWorld, nominal: RobotModel, rig: Rig,
-                 rate_hz: float = 15.0) -> None:
+                 rate_hz: float = 15.0, camera_driver: str = "sim") -> None:
         super().__init__()
         self.world = world
+        self.camera_driver = camera_driver
         self.nominal = nominal
         self.rig = rig
         self.rate_hz = rate_hz
@@ -231,8 +233,15 @@ class CameraFeed(QThread):
         self.wait(5000)
 
     def run(self) -> None:
-        camera = create("camera", "sim", world=self.world)
-        camera.connect()
+        try:
+            camera = make_device("camera", self.camera_driver, self.world)
+        except Exception as error:  # an unusable driver: said, and no live picture
+            self.failed.emit(f"no live picture from {self.camera_driver}: {error}")
+            return
+        connected = camera.connect()
+        if not connected.ok:
+            self.failed.emit(f"no live picture from {self.camera_driver}: {connected.reason}")
+            return
         recent: list[Any] = []
         try:
             while not self._stop.is_set():
