@@ -20,6 +20,7 @@ from PySide6.QtWidgets import (
 )
 
 from app.controller import Controller
+from app.export_menu import ExportMenu
 from app.panels.camera import CameraPanel
 from app.panels.plots import PlotsPanel
 from app.panels.results import ResultsPanel
@@ -114,6 +115,8 @@ class MainWindow(QMainWindow):
         self._action(files, "Resume session...", self.resume_session)
         files.addSeparator()
         self._action(files, "Quit", self.close, QKeySequence.StandardKey.Quit)
+        self.export_menu = ExportMenu(self.state, self.menuBar().addMenu("&Export"), self)
+        self.export_menu.finished.connect(self.state.log_message)
         run = self.menuBar().addMenu("&Run")
         self._action(run, "Run", lambda: self.controller.start_run(), "F5")
         self._action(run, "Step", self.controller.step, "F10")
@@ -197,5 +200,6 @@ class MainWindow(QMainWindow):
     def closeEvent(self, event: QCloseEvent) -> None:
         self.settings.setValue("window/geometry", self.saveGeometry())
         self.plots_panel.shutdown()
+        self.export_menu.shutdown()
         self.controller.shutdown()
         super().closeEvent(event)

@@ -10,13 +10,14 @@ URDF's `rising` is a reference switch position, not an angle offset)."""
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, Final
 from xml.sax.saxutils import quoteattr
 
-from armcal.result_tables import Table
+from armcal.result_tables import Table, parameter_table
 from armcal.robot import RobotModel, is_angular
 from armcal.transforms import FloatArray, transform_to_rpy
 
@@ -179,3 +180,28 @@ def ur_yaml_text(model: RobotModel) -> str:
                  f"rpy {_numbers(flange.rpy_rad)} rad")
     return "\n".join(lines) + "\n"
 
+
+
+FORMATS: Final = ("robot", "urdf", "mdh-csv", "ur-yaml", "deltas-csv")
+SUFFIXES: Final = {"robot": ".json", "urdf": ".urdf", "mdh-csv": ".csv", "ur-yaml": ".yaml",
+                   "deltas-csv": ".csv"}
+
+
+def export_text(kind: str, nominal: RobotModel, document: dict[str, Any],
+                source: str = "the result") -> str:
+    """The text of one export format for a result document of `nominal`."""
+    if kind not in FORMATS:
+        raise ExportError(f"unknown export format {kind!r}; choose one of {', '.join(FORMATS)}")
+    model = calibrated_model(nominal, document)
+    if kind == "robot":
+        calibrated = model.to_dict()
+        calibrated["description"] = (f"{model.description} Calibrated by ArmCal "
+                                     f"({document.get('method')}) from {source}.").strip()
+        return json.dumps(calibrated, indent=2) + "\n"
+    if kind == "urdf":
+        return urdf_text(model)
+    if kind == "mdh-csv":
+        return mdh_table(model).to_csv()
+    if kind == "ur-yaml":
+        return ur_yaml_text(model)
+    return parameter_table(document).to_csv()

@@ -250,3 +250,18 @@ def filter_urscript(nominal: RobotModel, calibrated: RobotModel, text: str) -> F
         start, end = match.span(2)
         lines[number - 1] = line[:start] + joint_text + line[end:]
     return FilterReport("".join(lines), corrected, flagged, malformed)
+
+
+def filter_program_text(nominal: RobotModel, calibrated: RobotModel, text: str,
+                        source: str) -> FilterReport:
+    """Filter by kind of file: a UR script (.script), a pose CSV (an x_mm column) or a
+    joint-target CSV."""
+    if nominal.dof != calibrated.dof:
+        raise ProgramError(f"the nominal model has {nominal.dof} joints, the calibrated one "
+                           f"{calibrated.dof}")
+    if source.lower().endswith((".script", ".urscript")):
+        return filter_urscript(nominal, calibrated, text)
+    header = text.splitlines()[0].lower() if text.strip() else ""
+    if "x_mm" in header:
+        return filter_pose_csv(calibrated, text, source)
+    return filter_joint_csv(nominal, calibrated, text, source)

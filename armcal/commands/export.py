@@ -10,26 +10,11 @@ from pathlib import Path
 from typing import Any
 
 from armcal.cli import CommandError, write_json
-from armcal.export import (
-    ExportError,
-    calibrated_model,
-    mdh_table,
-    ur_yaml_text,
-    urdf_text,
-)
+from armcal.export import FORMATS, ExportError, export_text
 from armcal.files import write_atomic
-from armcal.program_filter import (
-    FilterReport,
-    ProgramError,
-    filter_joint_csv,
-    filter_pose_csv,
-    filter_urscript,
-)
-from armcal.result_tables import parameter_table
+from armcal.program_filter import ProgramError, filter_program_text
 from armcal.robot import RobotModel
 from armcal.workflow import DEFAULT_ROBOT
-
-FORMATS = ("robot", "urdf", "mdh-csv", "ur-yaml", "deltas-csv")
 
 
 def load_result(path: str) -> dict[str, Any]:
@@ -58,47 +43,23 @@ def command_export(args: argparse.Namespace) -> int:
     document = load_result(args.result)
     nominal = RobotModel.load(args.robot or DEFAULT_ROBOT)
     try:
-        model = calibrated_model(nominal, document)
-        if args.format == "robot":
-            calibrated = model.to_dict()
-            calibrated["name"] = model.name
-            calibrated["description"] = (f"{model.description} Calibrated by ArmCal "
-                                         f"({document.get('method')}) from {args.result}.")
-            write_json(args.out, calibrated)
-        elif args.format == "urdf":
-            _write_text(args.out, urdf_text(model))
-        elif args.format == "mdh-csv":
-            _write_text(args.out, mdh_table(model).to_csv())
-        elif args.format == "ur-yaml":
-            _write_text(args.out, ur_yaml_text(model))
-        else:
-            _write_text(args.out, parameter_table(document).to_csv())
+        text = export_text(args.format, nominal, document, args.result)
     except ExportError as error:
         raise CommandError(str(error)) from None
-    print(f"wrote {args.out} ({args.format}) for {model.name}")
+    _write_text(args.out, text)
+    print(f"wrote {args.out} ({args.format}) for {nominal.name}")
     return 0
 
 
 def command_filter_program(args: argparse.Namespace) -> int:
     nominal = RobotModel.load(args.nominal)
     calibrated = RobotModel.load(args.calibrated)
-    if nominal.dof != calibrated.dof:
-        raise CommandError(f"the nominal model has {nominal.dof} joints, the calibrated one "
-                           f"{calibrated.dof}")
     try:
         text = Path(args.input).read_text(encoding="utf-8")
     except FileNotFoundError:
         raise CommandError(f"--in {args.input}: file not found") from None
-    source = args.input
-    header = text.splitlines()[0].lower() if text.strip() else ""
     try:
-        report: FilterReport
-        if source.lower().endswith((".script", ".urscript")):
-            report = filter_urscript(nominal, calibrated, text)
-        elif "x_mm" in header:
-            report = filter_pose_csv(calibrated, text, source)
-        else:
-            report = filter_joint_csv(nominal, calibrated, text, source)
+        report = filter_program_text(nominal, calibrated, text, args.input)
     except ProgramError as error:
         raise CommandError(str(error)) from None
     _write_text(args.out, report.text)

@@ -1,0 +1,77 @@
+"""The Export menu writes through the core on a job thread: every format, the report, a
+filtered program; disabled until a result exists."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PySide6.QtWidgets import QMainWindow
+from pytestqt.qtbot import QtBot
+
+from app.export_menu import ExportMenu
+from app.state import AppState
+from armcal.export import FORMATS
+from armcal.simulation import SimWorld, acquire_synthetic
+from armcal.workflow import solve_observations
+
+
+def _menu(qtbot: QtBot, state: AppState) -> ExportMenu:
+    window = QMainWindow()
+    qtbot.addWidget(window)
+    return ExportMenu(state, window.menuBar().addMenu("Export"), window)
+
+
+def _solve(state: AppState) -> None:
+    world = SimWorld(state.truth, state.setup.rig, seed=3)
+    observations = acquire_synthetic(world, state.plan, state.setup.nominal, state.setup.rig,
+                                     (0.2, 0.3))
+    state.set_result(solve_observations(state.setup.nominal, state.setup.rig, state.plan,
+                                        observations, "thesis"))
+
+
+def _wait(qtbot: QtBot, menu: ExportMenu, job: object) -> list[str]:
+    said: list[str] = []
+    menu.finished.connect(said.append)
+    qtbot.waitUntil(lambda: bool(said), timeout=120000)
+    return said
+
+
+def test_disabled_until_a_result(qtbot: QtBot, state: AppState) -> None:
+    menu = _menu(qtbot, state)
+    assert not any(a.isEnabled() for a in menu.actions.values())
+    _solve(state)
+    assert all(a.isEnabled() for a in menu.actions.values())
+
+
+@pytest.mark.parametrize("kind", [k for k in FORMATS if k != "ur-yaml"])
+def test_each_format_is_written(qtbot: QtBot, state: AppState, tmp_path: Path,
+                                kind: str) -> None:
+    menu = _menu(qtbot, state)
+    _solve(state)
+    target = tmp_path / f"out-{kind}"
+    said = _wait(qtbot, menu, menu.export(kind, target))
+    assert said[0].startswith(f"wrote {target}") and target.read_text(encoding="utf-8")
+
+
+def test_ur_yaml_of_another_arm_says_why(qtbot: QtBot, state: AppState, tmp_path: Path) -> None:
+    menu = _menu(qtbot, state)
+    _solve(state)
+    said = _wait(qtbot, menu, menu.export("ur-yaml", tmp_path / "x.yaml"))
+    assert "six-axis layout" in said[0] and not (tmp_path / "x.yaml").exists()
+
+
+def test_report_and_filter(qtbot: QtBot, state: AppState, tmp_path: Path) -> None:
+    menu = _menu(qtbot, state)
+    _solve(state)
+    said = _wait(qtbot, menu, menu.report(tmp_path / "r.html", tmp_path / "r.pdf"))
+    assert "wrote the report" in said[0]
+    assert (tmp_path / "r.pdf").read_bytes().startswith(b"%PDF")
+    program = tmp_path / "targets.csv"
+    rows = np.degrees(state.setup.nominal.limits_rad.mean(axis=1) + 0.1)
+    program.write_text("j1,j2,j3,j4,j5\n" + ",".join(f"{v:.3f}" for v in rows) + "\n",
+                       encoding="utf-8")
+    said = _wait(qtbot, menu, menu.filter(program, tmp_path / "out.csv"))
+    assert said[0].startswith(f"wrote {tmp_path / 'out.csv'}")
+    menu.shutdown()
