@@ -31,6 +31,7 @@ from app.panels.teaching import TeachingPanel
 from app.state import AppState
 
 ORGANISATION = "ArmCal"
+WIDE_SCREEN = (1900, 1150)  # px: room for every panel side by side
 APPLICATION = "ArmCal"
 
 
@@ -64,17 +65,11 @@ class MainWindow(QMainWindow):
                    Qt.DockWidgetArea.RightDockWidgetArea)
         self.setup_panel = SetupPanel(state, controller)
         self._dock("setup", "Set-up", self.setup_panel, Qt.DockWidgetArea.LeftDockWidgetArea)
-        self.tabifyDockWidget(self.docks["robot"], self.docks["teaching"])
-        self.tabifyDockWidget(self.docks["sequence"], self.docks["setup"])
-        self.docks["robot"].raise_()
-        self.docks["sequence"].raise_()
         self.log_view = QPlainTextEdit()
         self.log_view.setReadOnly(True)
         self._dock("log", "Log", self.log_view, Qt.DockWidgetArea.BottomDockWidgetArea)
-        # The wide panels share the bottom as tabs; the results come up when a solve ends.
-        self.tabifyDockWidget(self.docks["results"], self.docks["plots"])
-        self.tabifyDockWidget(self.docks["plots"], self.docks["log"])
-        self.docks["results"].raise_()
+        screen = self.screen().availableGeometry()
+        self._arrange(wide=screen.width() >= WIDE_SCREEN[0] and screen.height() >= WIDE_SCREEN[1])
         state.result_changed.connect(self.docks["results"].raise_)
         self.progress = QProgressBar()
         self.progress.setMaximumWidth(240)
@@ -95,7 +90,29 @@ class MainWindow(QMainWindow):
         if geometry is not None:
             self.restoreGeometry(geometry)
         else:
-            self.resize(1600, 1000)
+            screen = self.screen().availableGeometry()
+            self.resize(min(screen.width(), WIDE_SCREEN[0]), min(screen.height(),
+                                                                 WIDE_SCREEN[1]))
+
+    def _arrange(self, wide: bool) -> None:
+        """Every panel side by side on a large screen; on a smaller one the panels share
+        places as tabs (the results come up when a solve ends)."""
+        docks = self.docks
+        if wide:
+            self.splitDockWidget(docks["robot"], docks["teaching"], Qt.Orientation.Vertical)
+            self.tabifyDockWidget(docks["teaching"], docks["setup"])
+            docks["teaching"].raise_()
+            self.splitDockWidget(docks["results"], docks["plots"], Qt.Orientation.Horizontal)
+            self.splitDockWidget(docks["plots"], docks["log"], Qt.Orientation.Horizontal)
+            self.resizeDocks([docks["results"], docks["plots"], docks["log"]], [760, 760, 380],
+                             Qt.Orientation.Horizontal)
+            return
+        self.tabifyDockWidget(docks["robot"], docks["teaching"])
+        self.tabifyDockWidget(docks["sequence"], docks["setup"])
+        self.tabifyDockWidget(docks["results"], docks["plots"])
+        self.tabifyDockWidget(docks["plots"], docks["log"])
+        for name in ("robot", "sequence", "results"):
+            docks[name].raise_()
 
     def _dock(self, name: str, title: str, widget: QWidget, area: Qt.DockWidgetArea) -> None:
         dock = QDockWidget(title, self)
