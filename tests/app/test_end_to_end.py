@@ -121,14 +121,17 @@ def test_a_run_through_the_scp1_driver(qtbot: QtBot, state: AppState,
     assert len(session.observations()) == len(state.plan.captures())
 
 
-def test_an_unknown_driver_fails_the_run_with_its_name(qtbot: QtBot, state: AppState,
-                                                       controller: Controller) -> None:
+def test_an_unknown_driver_is_refused_and_an_unreachable_one_fails_the_run(
+        qtbot: QtBot, state: AppState, controller: Controller) -> None:
     errors: list[str] = []
     controller.error_raised.connect(errors.append)
-    controller.set_drivers("warp-drive", "sim")
+    assert not controller.set_drivers("warp-drive", "sim")
+    assert errors and "warp-drive" in errors[0] and "is not installed" in errors[0]
+    assert controller.robot_driver == "sim"
+    assert controller.set_drivers("scp1:simscp://nobody-there", "sim")
     assert controller.start_run()
     qtbot.waitUntil(lambda: state.run_state == "failed", timeout=30000)
-    assert errors and "warp-drive" in errors[0]
+    assert "nobody-there" in errors[-1]
 
 
 def test_the_window_works_without_opengl(qtbot: QtBot, state: AppState, controller: Controller,
