@@ -116,7 +116,7 @@ def test_clicking_a_node_selects_it_and_shows_its_explanation(
     assert panel.explanation_label.isVisible()
     assert panel.equation_label.text() == lesson(state.plan, step_id).equation
     assert panel.picture_label.text() == lesson(state.plan, step_id).picture
-    assert step_id in panel.title_label.text()
+    assert lesson(state.plan, step_id).title in panel.title_label.text()
     frame = panel.selection_frame
     assert frame is not None and frame.isVisible()
     assert frame.rect().contains(panel.nodes[step_id].path().boundingRect())
