@@ -44,3 +44,14 @@ bench: setup
 
 clean:
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache
+
+# The one-folder application dist/armcal/ (PyInstaller, packaging/armcal.spec), then the smoke
+# test of the built app (version, commands, headless simulated calibration, the window).
+.PHONY: package
+package: setup
+	$(BIN)/python -m pip install --quiet 'pyinstaller>=6,<7'
+	@start=$$(date +%s) && $(BIN)/pyinstaller --noconfirm --clean --log-level WARN \
+		--distpath dist --workpath build/pyinstaller packaging/armcal.spec && \
+		echo "package: dist/armcal/ built in $$(($$(date +%s) - start)) s," \
+		"$$(du -sh dist/armcal | cut -f1)"
+	$(BIN)/python packaging/smoke_test.py dist/armcal/armcal
