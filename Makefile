@@ -44,7 +44,7 @@ bench: setup
 	@for script in benchmarks/*.py; do echo "== $$script"; $(BIN)/python $$script || exit 1; done
 
 clean:
-	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache build dist
 
 # The one-folder application dist/armcal/ (PyInstaller, packaging/armcal.spec), then the smoke
 # test of the built app (version, commands, headless simulated calibration, the window).

@@ -31,15 +31,20 @@ def run_gui(args: argparse.Namespace) -> int:
         raise NoDisplayError("no display: set DISPLAY (or run under xvfb-run), or use "
                              "`armcal demo` for the headless simulated calibration")
     from PySide6.QtCore import QTimer
+    from PySide6.QtGui import QIcon
     from PySide6.QtWidgets import QApplication
 
     from app.controller import Controller
     from app.gl import share_opengl_contexts
     from app.main_window import MainWindow
+    from armcal.workflow import RESOURCES
 
     share_opengl_contexts()  # before the application: every GL view shares pyqtgraph's shaders
-    application = QApplication.instance() or QApplication(sys.argv[:1])
+    existing = QApplication.instance()
+    application = existing if isinstance(existing, QApplication) else QApplication(sys.argv[:1])
     application.setApplicationName("ArmCal")
+    application.setWindowIcon(QIcon(str(RESOURCES / "icons" / "armcal.png")))
+    application.setDesktopFileName("armcal")  # matches packaging/armcal.desktop
     state = Controller.initial_state(args.robot, args.rig, args.camera, args.truth)
     state.set_method(args.method)
     controller = Controller(state, seed=args.seed, realtime_factor=0.0 if args.exit_when_done

@@ -97,16 +97,21 @@ class CameraPanel(QWidget):
         overlay = frame.overlay
         if overlay is None:
             return
-        for label in self._labels:
-            self.plot.removeItem(label)
-        self._labels = []
         self.detected.setData([x for _, x, _ in overlay.labelled],
                               [y for _, _, y in overlay.labelled])
-        for light_id, x, y in overlay.labelled:
-            label = pg.TextItem(light_id, color="#2ecc40", anchor=(-0.3, 1.2))
-            label.setPos(x, y)
+        # The id labels are kept between frames: making and dropping 8 TextItems a frame
+        # cost 9 of the panel's 21 ms per 1280 x 720 frame (benchmarks/gui.py).
+        while len(self._labels) < len(overlay.labelled):
+            label = pg.TextItem("", color="#2ecc40", anchor=(-0.3, 1.2))
             self.plot.addItem(label)
             self._labels.append(label)
+        for label, (light_id, x, y) in zip(self._labels, overlay.labelled, strict=False):
+            if label.toPlainText() != light_id:
+                label.setText(light_id)
+            label.setPos(x, y)
+            label.setVisible(True)
+        for label in self._labels[len(overlay.labelled):]:
+            label.setVisible(False)
         self.unlabelled.setData([x for x, _ in overlay.unlabelled],
                                 [y for _, y in overlay.unlabelled])
         self.rejected.setData([x for x, _, _ in overlay.rejected],

@@ -25,6 +25,7 @@ import numpy as np
 import serial
 
 from armcal.transforms import FloatArray
+from devices.checks import joint_target_problems
 from devices.protocols import DeviceResult, JointReading, MoveState, MoveStatus
 from devices.serial_link import LinkError, SerialLink
 
@@ -154,16 +155,9 @@ class Ar4Robot:
         target = np.asarray(joints_rad, dtype=float)
         now = time.monotonic()
         degrees = np.degrees(target)
-        if degrees.shape != (6,) or not np.all(np.isfinite(degrees)):
-            return MoveStatus.finished(target, now, MoveState.FAILED,
-                                       f"the AR4 takes 6 finite joint angles, got "
-                                       f"{degrees.tolist()}")
-        outside = [f"joint {i + 1} at {value:.3f} deg is outside [{low:.0f}, {high:.0f}] deg"
-                   for i, (value, (low, high)) in enumerate(zip(degrees, self.limits_deg,
-                                                                strict=True))
-                   if not low <= value <= high]
-        if outside:
-            return MoveStatus.finished(target, now, MoveState.FAILED, "; ".join(outside))
+        problems = joint_target_problems(degrees, self.limits_deg, "AR4")
+        if problems:
+            return MoveStatus.finished(target, now, MoveState.FAILED, "; ".join(problems))
         try:
             self._check_estop(self._request(self._move_line(degrees), "ES"))
         except LinkError as error:

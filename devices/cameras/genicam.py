@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from devices.checks import exposure_problem
 from devices.protocols import CameraSettings, DeviceResult, Frame
 
 
@@ -56,9 +57,9 @@ class GenicamCamera:
         return self._settings
 
     def apply_settings(self, settings: CameraSettings) -> DeviceResult:
-        if not (math.isfinite(settings.exposure_ms) and settings.exposure_ms > 0):
-            return DeviceResult.failure(
-                f"exposure must be a positive number of ms, got {settings.exposure_ms}")
+        problem = exposure_problem(settings)
+        if problem:
+            return DeviceResult.failure(problem)
         self._settings = settings
         if self._acquirer is None:
             return DeviceResult.success()

@@ -18,6 +18,7 @@ from typing import Any, Final
 import cv2
 import numpy as np
 
+from devices.checks import exposure_problem
 from devices.protocols import CameraSettings, DeviceResult, Frame
 
 STALE_FRAMES: Final = 3
@@ -107,9 +108,9 @@ class OpenCvCamera:
         return self._settings
 
     def apply_settings(self, settings: CameraSettings) -> DeviceResult:
-        if not (math.isfinite(settings.exposure_ms) and settings.exposure_ms > 0):
-            return DeviceResult.failure(
-                f"exposure must be a positive number of ms, got {settings.exposure_ms}")
+        problem = exposure_problem(settings)
+        if problem:
+            return DeviceResult.failure(problem)
         self._settings = settings
         if self._capture is None:
             return DeviceResult.success()

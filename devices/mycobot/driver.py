@@ -21,6 +21,7 @@ import numpy as np
 import serial
 
 from armcal.transforms import FloatArray
+from devices.checks import joint_target_problems
 from devices.protocols import DeviceResult, JointReading, MoveState, MoveStatus
 from devices.serial_link import LinkError, SerialLink
 
@@ -115,16 +116,9 @@ class MyCobot280:
         target = np.asarray(joints_rad, dtype=float)
         now = time.monotonic()
         degrees = np.degrees(target)
-        if degrees.shape != (6,) or not np.all(np.isfinite(degrees)):
-            return MoveStatus.finished(target, now, MoveState.FAILED,
-                                       f"the myCobot takes 6 finite joint angles, got "
-                                       f"{degrees.tolist()}")
-        outside = [f"joint {i + 1} at {value:.2f} deg is outside [{low:.0f}, {high:.0f}] deg"
-                   for i, (value, (low, high)) in enumerate(zip(degrees, self.limits_deg,
-                                                                strict=True))
-                   if not low <= value <= high]
-        if outside:
-            return MoveStatus.finished(target, now, MoveState.FAILED, "; ".join(outside))
+        problems = joint_target_problems(degrees, self.limits_deg, "myCobot")
+        if problems:
+            return MoveStatus.finished(target, now, MoveState.FAILED, "; ".join(problems))
         try:
             with self.link.lock:
                 self._send(SEND_ANGLES, angles_data(degrees) + bytes([self.speed_percent]))

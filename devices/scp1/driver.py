@@ -26,6 +26,7 @@ import numpy as np
 import serial
 
 from armcal.transforms import FloatArray
+from devices.checks import joint_target_problems
 from devices.protocols import DeviceResult, JointReading, MoveState, MoveStatus
 
 serial.protocol_handler_packages.append("devices.scp1")
@@ -252,19 +253,10 @@ class Scp1Robot:
         return JointReading(None, now, False, f"no position in the status reply "
                                               f"{list(status.lines)}")
 
-    def _limit_problems(self, joints_rad: FloatArray) -> list[str]:
-        degrees = np.degrees(joints_rad)
-        if degrees.shape != (len(self.limits_deg),) or not np.all(np.isfinite(degrees)):
-            return [f"bad joint target {degrees.tolist()} for {len(self.limits_deg)} joints"]
-        return [f"joint {i + 1} at {value:.3f} deg is outside [{low:.1f}, {high:.1f}] deg"
-                for i, (value, (low, high)) in enumerate(zip(degrees, self.limits_deg,
-                                                             strict=True))
-                if not low <= value <= high]
-
     def move_to(self, joints_rad: FloatArray) -> MoveStatus:
         target = np.asarray(joints_rad, dtype=float)
         now = time.monotonic()
-        problems = self._limit_problems(target)
+        problems = joint_target_problems(np.degrees(target), self.limits_deg, self.name)
         if problems:
             return MoveStatus.finished(target, now, MoveState.FAILED, "; ".join(problems))
         steps = np.round(np.degrees(target) * self.steps_per_deg).astype(int)

@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-import math
-
 from armcal.simulation import SimWorld, simulated_picture
+from devices.checks import exposure_problem
 from devices.protocols import CameraSettings, DeviceResult, Frame
 
 
@@ -25,9 +24,9 @@ class SimCamera:
         return self._settings
 
     def apply_settings(self, settings: CameraSettings) -> DeviceResult:
-        if not (math.isfinite(settings.exposure_ms) and settings.exposure_ms > 0):
-            return DeviceResult.failure(
-                f"exposure must be a positive number of ms, got {settings.exposure_ms}")
+        problem = exposure_problem(settings)
+        if problem:
+            return DeviceResult.failure(problem)
         self._settings = settings
         return DeviceResult.success()
 

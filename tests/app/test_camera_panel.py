@@ -32,7 +32,8 @@ def test_overlay_items_follow_the_frame(qtbot: QtBot, state: AppState,
     qtbot.addWidget(panel)
     state.set_frame(_frame())
     assert len(panel.detected.data) == 4
-    assert sorted(label.toPlainText() for label in panel._labels) == ["A1", "A2", "A3", "A4"]
+    assert sorted(label.toPlainText() for label in panel._labels
+                  if label.isVisible()) == ["A1", "A2", "A3", "A4"]
     assert len(panel.unlabelled.data) == 1
     assert panel.rejected_reasons == ["saturated: the light is overexposed"]
     assert len(panel.expected.data) == 4
@@ -95,3 +96,18 @@ def test_live_feed_shows_the_simulated_camera(qtbot: QtBot, state: AppState) -> 
     assert state.frame is not None and state.frame.overlay is not None
     assert state.frame.image.shape == (state.setup.rig.camera.intrinsics.height_px,
                                        state.setup.rig.camera.intrinsics.width_px)
+
+
+def test_labels_are_reused_and_extra_ones_hidden(qtbot: QtBot, state: AppState,
+                                                 controller: Controller) -> None:
+    panel = CameraPanel(state, controller)
+    qtbot.addWidget(panel)
+    state.set_frame(_frame())
+    made = list(panel._labels)
+    spot = Spot(x=10.0, y=10.0, flux=1.0, area=9, peak=5.0)
+    fewer = picture_overlay(DetectionResult((spot,), (), True, ""), {"B2": spot}, None,
+                            (1280, 720))
+    state.set_frame(LiveFrame(np.zeros((720, 1280), dtype=np.uint8), fewer))
+    assert panel._labels[:len(made)] == made  # the same items, moved and relabelled
+    shown = [label.toPlainText() for label in panel._labels if label.isVisible()]
+    assert shown == ["B2"]

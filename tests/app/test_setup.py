@@ -1,6 +1,6 @@
 """The set-up panel: drivers from the registry with their status, the camera preset and the
 solver, the robot, rig and truth files, and the rig editor (apply, refuse with the reason,
-save). `EditingController` adds the two requests the panel makes that app/controller.py
+save). `Controller` adds the two requests the panel makes that app/controller.py
 does not have yet (change_rig, set_drivers), implemented as proposed for it."""
 
 from __future__ import annotations
@@ -17,58 +17,12 @@ from app.controller import Controller
 from app.panels.setup import SetupPanel
 from app.state import AppState
 from armcal import registry
-from armcal.errors import InputError
 from armcal.registry import DriverInfo, DriverKind
 from armcal.rig import Rig
 from armcal.rig_edit import rig_rows
-from armcal.workflow import DEFAULT_ROBOT, RIGS, Setup, plan_for
+from armcal.workflow import DEFAULT_ROBOT, RIGS
 
 EDITABLE = Qt.ItemFlag.ItemIsEditable
-
-
-class EditingController(Controller):
-    def __init__(self, state: AppState, **options: object) -> None:
-        super().__init__(state, **options)  # type: ignore[arg-type]
-        self.robot_driver = "sim"
-        self.camera_driver = "sim"
-
-    def change_rig(self, rig: Rig) -> bool:
-        if self.running:
-            self.error_raised.emit("stop the run before changing the set-up")
-            return False
-        old = self.state.setup
-        setup = Setup(old.nominal, rig, rig.camera_preset or rig.camera.name, old.robot_file)
-        try:
-            plan = plan_for(setup)
-        except InputError as error:
-            self.error_raised.emit(f"the edited rig cannot be used: {error}")
-            return False
-        self.stop_feed()
-        self.state.set_setup(setup, plan)
-        self._world = self._new_world()
-        self.start_feed()
-        return True
-
-    def set_drivers(self, robot: str, camera: str) -> bool:
-        if self.running:
-            self.error_raised.emit("stop the run before changing the drivers")
-            return False
-        chosen: tuple[tuple[DriverKind, str], ...] = (("robot", robot), ("camera", camera))
-        for kind, name in chosen:
-            drivers = {info.name: info for info in registry.available(kind)}
-            info = drivers.get(name)
-            if info is None or not info.loaded:
-                why = f"failed to load: {info.reason}" if info is not None else \
-                    f"is not installed (installed: {', '.join(sorted(drivers)) or 'none'})"
-                self.error_raised.emit(f"the {kind} driver {name!r} {why}")
-                return False
-        restart = self.feed_running and camera != self.camera_driver
-        if restart:
-            self.stop_feed()
-        self.robot_driver, self.camera_driver = robot, camera
-        if restart:
-            self.start_feed()
-        return True
 
 
 def _fake_drivers(kind: DriverKind) -> list[DriverInfo]:
@@ -81,15 +35,15 @@ def _fake_drivers(kind: DriverKind) -> list[DriverInfo]:
 
 
 @pytest.fixture
-def editing(state: AppState, tmp_path: Path, qtbot: QtBot) -> Iterator[EditingController]:
-    made = EditingController(state, live_feed=False)
+def editing(state: AppState, tmp_path: Path, qtbot: QtBot) -> Iterator[Controller]:
+    made = Controller(state, live_feed=False)
     made.session_root = tmp_path
     yield made
     made.shutdown()
 
 
 @pytest.fixture
-def panel(qtbot: QtBot, state: AppState, editing: EditingController) -> SetupPanel:
+def panel(qtbot: QtBot, state: AppState, editing: Controller) -> SetupPanel:
     made = SetupPanel(state, editing)
     qtbot.addWidget(made)
     return made
@@ -100,7 +54,7 @@ def _set(table: object, row: int, column: int, text: str) -> None:
 
 
 def test_drivers_are_listed_with_why_one_failed(qtbot: QtBot, state: AppState,
-                                                editing: EditingController,
+                                                editing: Controller,
                                                 monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr("app.panels.setup.available", _fake_drivers)
     panel = SetupPanel(state, editing)
@@ -116,7 +70,7 @@ def test_drivers_are_listed_with_why_one_failed(qtbot: QtBot, state: AppState,
 
 
 def test_a_chosen_driver_goes_to_the_controller_or_is_refused(
-        qtbot: QtBot, state: AppState, editing: EditingController,
+        qtbot: QtBot, state: AppState, editing: Controller,
         monkeypatch: pytest.MonkeyPatch) -> None:
     def registry_holds(drivers: Callable[[DriverKind], list[DriverInfo]]) -> None:
         monkeypatch.setattr(registry, "available", drivers)

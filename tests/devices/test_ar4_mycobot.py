@@ -160,5 +160,5 @@ def test_mycobot_refuses_beyond_the_sdk_limits_without_sending() -> None:
     robot = MyCobot280(port=port)
     assert robot.connect().ok
     status = robot.move_to(np.radians([0, 0, 0, 0, 0, 180]))
-    assert status.state is MoveState.FAILED and "joint 6 at 180.00 deg" in status.reason
+    assert status.state is MoveState.FAILED and "joint 6 at 180.000 deg" in status.reason
     port.check()

@@ -1,0 +1,29 @@
+"""Checks every driver makes before it sends anything: the joint target against the robot's
+limits, the camera settings. Each problem comes back as a sentence the user can act on."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from armcal.transforms import FloatArray
+from devices.protocols import CameraSettings
+
+
+def joint_target_problems(degrees: FloatArray, limits_deg: FloatArray, robot: str) -> list[str]:
+    """What is wrong with a joint target (deg) for a robot with these limits (n x 2 deg)."""
+    count = len(limits_deg)
+    if np.shape(degrees) != (count,) or not np.all(np.isfinite(degrees)):
+        return [f"the {robot} takes {count} finite joint angles, got "
+                f"{np.asarray(degrees).tolist()}"]
+    return [f"joint {i + 1} at {value:.3f} deg is outside [{low:.1f}, {high:.1f}] deg"
+            for i, (value, (low, high)) in enumerate(zip(degrees, limits_deg, strict=True))
+            if not low <= value <= high]
+
+
+def exposure_problem(settings: CameraSettings) -> str:
+    """Why the exposure cannot be used, or "" when it can."""
+    if math.isfinite(settings.exposure_ms) and settings.exposure_ms > 0:
+        return ""
+    return f"exposure must be a positive number of ms, got {settings.exposure_ms}"
