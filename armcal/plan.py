@@ -29,7 +29,7 @@ from scipy.optimize import brentq
 from armcal.camera import world_to_camera
 from armcal.errors import InputError
 from armcal.files import write_json_atomic
-from armcal.kinematics import forward
+from armcal.kinematics import forward, forward_batch
 from armcal.rig import Rig
 from armcal.robot import RobotModel
 
@@ -149,6 +149,15 @@ def _pixel(model: RobotModel, rig: Rig, joints_rad: np.ndarray,
     return rig.camera.project(world_to_camera(pose, [point]))[0]
 
 
+def _grid_pixels(model: RobotModel, rig: Rig, joints: np.ndarray,
+                 point: np.ndarray) -> np.ndarray:
+    """Nominal pixels (N, 2) of one point (mm) for N joint vectors; NaN behind the camera."""
+    poses = forward_batch(model, joints) @ rig.mount.transform()
+    in_camera = np.einsum("nji,nj->ni", poses[:, :3, :3], point[None, :] - poses[:, :3, 3])
+    pixels = rig.camera.project(in_camera)
+    return np.where(in_camera[:, 2:3] > 0, pixels, np.nan)
+
+
 def _solve_joint(
     model: RobotModel, rig: Rig, base_joints: np.ndarray, joint: int,
     target_id: str | tuple[float, float, float], axis: int, goal_px: float, around_rad: float,
@@ -164,7 +173,11 @@ def _solve_joint(
         return float(value - goal_px) if np.isfinite(value) else float("nan")
 
     grid = np.linspace(around_rad - span_rad, around_rad + span_rad, 241)
-    values = np.array([offset(a) for a in grid])
+    trials = np.repeat(base_joints[None, :], len(grid), axis=0)
+    trials[:, joint] = grid
+    point = np.array(next(t for t in rig.targets if t.id == target_id).position_mm
+                     if isinstance(target_id, str) else target_id, dtype=float)
+    values = _grid_pixels(model, rig, trials, point)[:, axis] - goal_px
     for index in np.argsort(np.abs(grid - around_rad)):
         if index + 1 < len(grid) and np.isfinite(values[index]) and np.isfinite(values[index + 1]) \
                 and values[index] * values[index + 1] <= 0:
