@@ -10,7 +10,11 @@ is generated from the nominal robot model and the rig by the chapter-3 rules:
   body 90 deg);
 - a horizontal axis is rotated so a lower, then an upper light of one line is centred;
 - before each horizontal-axis step one picture of a light at a known configuration gives the
-  camera's pitch and yaw (PY).
+  camera's pitch and yaw (PY);
+- each equation must be sensitive to its own unknown and not to the other: the elbow's twist
+  and skew poses tilt the upper arm by the small angle (about 2 deg on the RM-101 rig) at which
+  the model's own sensitivities (`horizontal_sensitivity`) show the twist equation blind to
+  the skew and the skew equation blind to the twist (`_PlanBuilder.decoupled` says why).
 
 Poses are solved numerically on the nominal model, so the rules work for any arm of the
 body-shoulder-elbow topology (vertical first axis, then parallel horizontal axes).
@@ -24,20 +28,22 @@ from pathlib import Path
 from typing import Any, Final, Literal
 
 import numpy as np
-from scipy.optimize import brentq
+from scipy.optimize import brentq, root_scalar
 
-from armcal.camera import world_to_camera
+from armcal.camera import CameraMount, world_to_camera
 from armcal.errors import InputError
 from armcal.files import write_json_atomic
 from armcal.kinematics import forward, forward_batch
 from armcal.rig import Rig
-from armcal.robot import RobotModel
+from armcal.robot import RobotModel, axis_parameters
 
 PLAN_FORMAT: Final = "armcal.plan/1"
 StepKind = Literal["move", "capture", "fit_vertical", "solve_pitch_yaw", "solve_axis",
                    "update_model"]
 AXES: Final = ("body", "shoulder", "elbow")
 _SIDE_FRACTION: Final = 0.08  # lights this far from the image edge on the body pictures
+_MAX_TILT_RAD: Final = math.radians(15.0)  # largest inboard tilt that decouples an equation
+_LEAK_TOLERANCE: Final = 1e-5  # share of the other unknown an equation may keep
 
 
 class PlanError(InputError):
@@ -193,6 +199,49 @@ def _solve_joint(
 
 
 WRIST_PITCH: Final = 3
+
+
+def horizontal_sensitivity(model: RobotModel, rig: Rig,
+                           pictures: tuple[tuple[np.ndarray, str], ...], parameter: str,
+                           step: float = 1e-6) -> float:
+    """First-order change (mm per unit of `parameter`, radians or mm) of a horizontal axis's
+    equation when the true arm differs from `model` in `parameter`: the lower light's position
+    across the view minus the upper one's, each reconstructed from its picture at its taped
+    depth, after PY has put the PY light where it was seen.
+
+    `pictures` are (joints, light) of the PY, first (lower light) and second (upper light)
+    pictures. Linearised, as the thesis's equations are solved near nominal: the measured
+    pixels move by d pixel / d parameter, PY moves the mount's pitch and yaw to absorb the PY
+    light's move, and what is left of each light's move, scaled by its depth over the focal
+    length, is its error across the view. Checked against the solver's own equation in
+    tests/test_plan_decoupling.py."""
+    intrinsics = rig.camera.intrinsics
+    truth = model.with_parameter_deltas({parameter: step})
+    mount = rig.mount
+    turned = [CameraMount(mount.offset_mm, mount.roll, mount.pitch + step, mount.yaw),
+              CameraMount(mount.offset_mm, mount.roll, mount.pitch, mount.yaw + step)]
+    moved, mount_rates, poses = [], [], []
+    for joints, target_id in pictures:
+        point = [next(t for t in rig.targets if t.id == target_id).position_mm]
+        pose = forward(model, joints) @ mount.transform()
+        here = rig.camera.project(world_to_camera(pose, point))[0]
+        seen = rig.camera.project(world_to_camera(forward(truth, joints) @ mount.transform(),
+                                                  point))[0]
+        moved.append((seen - here) / step)
+        mount_rates.append(np.column_stack([
+            (rig.camera.project(world_to_camera(forward(model, joints) @ m.transform(),
+                                                point))[0] - here) / step for m in turned]))
+        poses.append((pose, world_to_camera(pose, point)[0][2]))
+    py_change = np.linalg.solve(mount_rates[0], moved[0])
+    view = poses[0][0][:3, 2]
+    across = np.array([-view[1], view[0], 0.0]) / math.hypot(view[0], view[1])
+    lateral = []
+    for index in (1, 2):
+        left = moved[index] - mount_rates[index] @ py_change  # measured minus PY's prediction
+        pose, depth = poses[index]
+        in_camera = np.array([left[0] / intrinsics.fx, left[1] / intrinsics.fy, 0.0]) * depth
+        lateral.append(float(across @ (pose[:3, :3] @ in_camera)))
+    return lateral[0] - lateral[1]
 
 
 def image_axes(model: RobotModel, rig: Rig, joints: np.ndarray) -> tuple[int, int]:
@@ -371,6 +420,80 @@ class _PlanBuilder:
         assert best is not None  # a line has at least two lights (checked by the rig reader)
         return best[1], best[2]
 
+    def centred(self, base: np.ndarray, joint: int,
+                ids: tuple[str, ...]) -> list[np.ndarray]:
+        """`base` with only `joint` turned to centre each light vertically in the view."""
+        _, up = image_axes(self.model, self.rig, base)
+        size = (self.rig.camera.intrinsics.width_px, self.rig.camera.intrinsics.height_px)[up]
+        return [_solve_joint(self.model, self.rig, base, joint, target_id, up, (size - 1) / 2,
+                             base[joint]) for target_id in ids]
+
+    def decoupled(self, axis: str, kind: str, joint: int, base: np.ndarray, reference: str,
+                  ids: tuple[str, str, str]) -> tuple[np.ndarray, float, float]:
+        """The pose for one of an axis's two equations with the joint inboard of the axis
+        turned by the small angle at which that equation no longer sees the other unknown.
+
+        Why it sees it at all: the other unknown turns the outboard links about the vertical
+        (at the twist pose the skew axis is vertical, at the skew pose the twist axis), which
+        shifts both lights of the line alike across the view; PY takes that for a turn of the
+        camera, and a turn of the camera shifts each light in proportion to its depth. A light
+        centred by turning only `joint` has a depth set by its distance from that joint's axis,
+        so the two lights' depths differ when they are not symmetric about the axis's height:
+        the equation then reads (mean light height - axis height) / depth of the other unknown
+        (about 5 %). Tilting the inboard link by a small angle tilts the other unknown's axis
+        off the vertical, adding a roll of the opposite sign; at the tilt found here (from the
+        model's own sensitivities, `horizontal_sensitivity`) the two cancel and the equation
+        is sensitive only to its own unknown. Returns (base, tilt rad, leak left: the other
+        unknown's share in the equation)."""
+        twist_name, skew_name = axis_parameters(self.model)[axis]
+        own, other = (twist_name, skew_name) if kind == "twist" else (skew_name, twist_name)
+        inboard = joint - 1
+
+        def pose(tilt: float) -> np.ndarray:
+            trial = base.copy()
+            trial[inboard] += tilt
+            return _facing(self.model, self.rig, reference, trial)
+
+        def leak(tilt: float) -> float:
+            poses = self.centred(pose(tilt), joint, ids)
+            pictures = tuple(zip(poses, ids, strict=True))
+            value = (horizontal_sensitivity(self.model, self.rig, pictures, other)
+                     / horizontal_sensitivity(self.model, self.rig, pictures, own))
+            if not math.isfinite(value):
+                raise ArithmeticError(f"no sensitivity of the {axis} {kind} equation")
+            return value
+
+        untilted = leak(0.0)
+        if abs(untilted) < _LEAK_TOLERANCE:  # the lights are symmetric about the axis already
+            return base, 0.0, untilted
+        try:
+            # The leak changes by about the tangent of the tilt: a secant from 0 and 1 deg.
+            result = root_scalar(leak, x0=0.0, x1=math.radians(1.0), method="secant",
+                                 xtol=1e-7, maxiter=20)
+            tilt = float(result.root)
+            ok = (result.converged and math.isfinite(tilt) and abs(tilt) <= _MAX_TILT_RAD)
+            chosen = pose(tilt) if ok else base
+            left = leak(tilt) if ok else untilted
+            ok = ok and not self.model.limit_violations(chosen) and abs(left) < _LEAK_TOLERANCE
+        except (PlanError, ArithmeticError, np.linalg.LinAlgError):
+            ok = False
+        if not ok:  # keep the thesis's pose; the leak is reported in the explanation
+            return base, 0.0, untilted
+        return chosen, tilt, left
+
+    def _tilt_text(self, axis: str, kind: str, joint: int, tilt: float, leak: float) -> str:
+        other = "skew" if kind == "twist" else "twist"
+        inboard = self.model.joint_names[joint - 1]
+        if tilt == 0.0 and abs(leak) < _LEAK_TOLERANCE:
+            return (f"; the lights are symmetric about the {axis} axis, so the equation does not "
+                    f"see the {axis} {other}")
+        if tilt == 0.0:
+            return (f"; the {axis} {kind} equation reads {100 * leak:+.1f} % of the {axis} "
+                    f"{other} here (the {inboard} could not be tilted to cancel it)")
+        return (f"; the {inboard} turned {math.degrees(tilt):+.2f} deg more so that the "
+                f"equation does not see the {axis} {other} (chapter 3: each equation "
+                f"sensitive to its own unknown only; {100 * leak:+.3f} % left)")
+
     def horizontal(self, axis: str, joint: int, solve_skew: bool) -> None:
         rig, model = self.rig, self.model
         reference = self.options.body_reference
@@ -392,12 +515,11 @@ class _PlanBuilder:
             prefix = f"{axis}.{kind}"
             lower, upper = self.light_pair(base, reference)
             middle = vertical[len(vertical) // 2].id
-            _, up = image_axes(model, rig, base)
-            centre = ((rig.camera.intrinsics.width_px, rig.camera.intrinsics.height_px)[up]
-                      - 1) / 2
-            py_pose = _solve_joint(model, rig, base, joint, middle, up, centre, base[joint])
-            low = _solve_joint(model, rig, base, joint, lower, up, centre, base[joint])
-            high = _solve_joint(model, rig, base, joint, upper, up, centre, base[joint])
+            if solve_skew:
+                base, tilt, leak = self.decoupled(axis, kind, joint, base, reference,
+                                                  (middle, lower, upper))
+                why += self._tilt_text(axis, kind, joint, tilt, leak)
+            py_pose, low, high = self.centred(base, joint, (middle, lower, upper))
             py = self.picture(
                 f"{prefix}.py", py_pose, (middle,), axis=axis, role="py", reference=reference,
                 why_move=f"Set the {axis} {why}; other joints as before.",

@@ -11,8 +11,13 @@ side" turns the base about that axis, a known base twist (the body twist of the 
 results; B = Trans(u) Rot(x, twist) ...). The same tilt shows as a twist of the shoulder and of
 the elbow axis (their x axes lie along base x in their procedures' poses) and, at the elbow
 skew pose (upper arm vertical, the elbow's y axis along base -x), as an elbow skew of minus
-the tilt. A base tilt is not exactly a misalignment of a later joint, so the shoulder and elbow
-readings carry a small error even from perfect pictures (it grows with the tilt).
+the tilt. No one (twist, skew) of the elbow is the same tilt in both poses (its frame turns
+with the upper arm), so the elbow reads each from its own pose only because the plan makes
+each of its two equations blind to the other unknown (armcal.plan); with the upper arm exactly
+level and upright they read 4.5 % and 3.5 % too much of the tilt. What is left from perfect
+pictures is small and grows with the tilt: a tilted base also shifts the arm sideways by the
+tilt times the axis height, which PY takes for a turn of the camera, and the two lights'
+depths differ (0.4 % of the tilt on the RM-101 rig, -0.012 deg at 3 deg).
 
 A pair of shims is one shim under each of the two feet on the raised side: n pairs raise that
 side by n x 1.27 mm. The foot spacing across the tilt is not in the text (Fig. 5-1 with the

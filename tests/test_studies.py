@@ -11,7 +11,14 @@ import pytest
 
 from armcal.cli import main
 from armcal.commands.calibration import load_setup, plan_for
-from armcal.studies import PROCEDURES, ErrorSources, StudyOptions, measure_tilt, tilt_deg
+from armcal.studies import (
+    CENTROID_REPEATABILITY_PX,
+    PROCEDURES,
+    ErrorSources,
+    StudyOptions,
+    measure_tilt,
+    tilt_deg,
+)
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 PERFECT = ErrorSources(backlash_deg=0.0, steps_per_deg=0.0, step_repeatability_deg=0.0,
@@ -79,9 +86,28 @@ def test_each_procedure_measures_the_base_tilt_when_the_earlier_correction_is_re
                             StudyOptions(fast=fast, sources=PERFECT))
     assert readings["body.twist"] == pytest.approx(2.0, abs=0.06)
     assert readings["shoulder.twist"] == pytest.approx(2.0, abs=0.06)
-    # A base tilt is not exactly an elbow misalignment: a few percent of it is left over.
-    assert readings["elbow.twist"] == pytest.approx(2.0, abs=0.15)
-    assert readings["elbow.skew"] == pytest.approx(-2.0, abs=0.15)
+    assert readings["elbow.twist"] == pytest.approx(2.0, abs=0.06)
+    assert readings["elbow.skew"] == pytest.approx(-2.0, abs=0.06)
+
+
+@pytest.mark.parametrize("camera", ["thesis", "hd"])
+def test_perfect_pictures_read_the_largest_tilt_inside_the_thesis_band(
+        camera: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Noise-free pictures of a perfect arm and rig tilted 3 deg: what is left is the method's
+    own error. The elbow's two equations are decoupled by the plan (the upper arm tilted a
+    little), so neither reads a share of the other's tilt (they read 4.5 % and 3.5 % too much
+    with the upper arm level and upright); a tilted base also shifts the arm sideways by the
+    tilt times the axis height, which the equations see through the lights' depth difference
+    (0.4 % on the thesis rig)."""
+    monkeypatch.setitem(CENTROID_REPEATABILITY_PX, camera, (0.0, 0.0))
+    setup = load_setup(None, None, camera)
+    for tilt in (-3.0, 3.0):
+        readings = measure_tilt(setup.nominal, setup.rig, plan_for(setup), math.radians(tilt),
+                                np.random.default_rng(0),
+                                StudyOptions(camera=camera, fast=True, sources=PERFECT))
+        for name, (_, _, sign) in PROCEDURES.items():
+            error = readings[name] - sign * tilt
+            assert abs(error) < 0.02, f"{name} at {tilt:+.0f} deg: {error:+.4f} deg"
 
 
 @pytest.mark.parametrize("arguments, message", [

@@ -1,0 +1,97 @@
+"""The elbow's two equations are decoupled by the plan's poses (chapter 3: each procedure's
+equation sensitive to its own unknown and not to the other), checked with the solver's own
+equations on perfect pictures."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from armcal.commands.calibration import CENTROID_SIGMA_PX, RIGS
+from armcal.kinematics import forward, forward_frames
+from armcal.plan import Plan, PlanOptions, _facing, _PlanBuilder, horizontal_sensitivity, make_plan
+from armcal.rig import Rig
+from armcal.robot import RobotModel
+from armcal.simulation import SimWorld, acquire_synthetic
+from armcal.thesis_solver import ThesisSolver
+from tests.conftest import ROBOT_FILES
+
+STEP = 1e-6
+PARAMETERS = ("link2.alpha", "link2.gamma", "base.twist", "link1.gamma", "link1.alpha")
+
+
+def _setup(camera: str) -> tuple[RobotModel, Rig, Plan, ThesisSolver]:
+    nominal = RobotModel.load(ROBOT_FILES["rm101"])
+    rig = Rig.load(RIGS[camera])
+    plan = make_plan(nominal, rig, PlanOptions(centroid_sigma_px=CENTROID_SIGMA_PX[camera]))
+    observations = acquire_synthetic(SimWorld(nominal, rig, seed=1), plan, nominal, rig,
+                                     (0.0, 0.0))
+    return nominal, rig, plan, ThesisSolver(nominal, rig, plan, observations)
+
+
+def _solver_slope(solver: ThesisSolver, nominal: RobotModel, kind: str, name: str) -> float:
+    """d(the solver's elbow equation) / d(model parameter), pictures held."""
+    equation = solver._horizontal_equation("elbow", kind)
+    return (equation(nominal.with_parameter_deltas({name: STEP}))
+            - equation(nominal.with_parameter_deltas({name: -STEP}))) / (2 * STEP)
+
+
+def _pictures(plan: Plan, kind: str) -> tuple[tuple[np.ndarray, str], ...]:
+    return tuple((np.radians(plan.step(plan.step(f"elbow.{kind}.{role}").depends_on[0])
+                             .joints_deg), plan.step(f"elbow.{kind}.{role}").targets[0])
+                 for role in ("py", "first", "second"))
+
+
+@pytest.mark.parametrize("camera", ["thesis", "hd"])
+@pytest.mark.parametrize("kind", ["twist", "skew"])
+def test_the_linear_sensitivity_matches_the_solvers_equation(camera: str, kind: str) -> None:
+    """horizontal_sensitivity (a change of the true arm) is minus the solver's slope in the model
+    (the pictures held), for the unknowns and for turns about the vertical it must not see."""
+    nominal, rig, plan, solver = _setup(camera)
+    pictures = _pictures(plan, kind)
+    own = _solver_slope(solver, nominal, kind, "link2.alpha" if kind == "twist" else "link2.gamma")
+    for name in PARAMETERS:
+        predicted = horizontal_sensitivity(nominal, rig, pictures, name)
+        assert predicted == pytest.approx(-_solver_slope(solver, nominal, kind, name),
+                                          abs=2e-3 * abs(own)), name
+
+
+@pytest.mark.parametrize("camera", ["thesis", "hd"])
+def test_each_elbow_equation_ignores_the_other_unknown(camera: str) -> None:
+    nominal, _, _, solver = _setup(camera)
+    twist = [_solver_slope(solver, nominal, "twist", n) for n in ("link2.alpha", "link2.gamma")]
+    skew = [_solver_slope(solver, nominal, "skew", n) for n in ("link2.alpha", "link2.gamma")]
+    assert abs(twist[1] / twist[0]) < 1e-3
+    assert abs(skew[0] / skew[1]) < 1e-3
+    # The own unknown is seen with the pair's height difference (mm per rad).
+    assert abs(twist[0]) > 50.0 and abs(skew[1]) > 50.0
+
+
+def test_the_thesis_poses_leak_the_other_unknown_by_the_pairs_height_over_the_depth() -> None:
+    """The cause: with the upper arm level (twist) or upright (skew), a turn of the outboard
+    links about the vertical shifts both lights alike, PY absorbs it as a turn of the camera,
+    which shifts each light by its depth, and centred lights are as deep as they are far from
+    the elbow axis. The leak is (mean height of the pair - elbow axis height) / depth."""
+    nominal, rig, plan, _ = _setup("thesis")
+    builder = _PlanBuilder(nominal, rig, PlanOptions())
+    taped = {t.id: t.position for t in rig.targets}
+    for kind, start, own, other in (("twist", (0, 0, 0, 0, 0), "link2.alpha", "link2.gamma"),
+                                    ("skew", (0, 90, -90, 0, 0), "link2.gamma", "link2.alpha")):
+        ids = tuple(plan.step(f"elbow.{kind}.{role}").targets[0]
+                    for role in ("py", "first", "second"))
+        base = _facing(nominal, rig, "A", np.radians(start))
+        poses = builder.centred(base, 2, ids)
+        pictures = tuple(zip(poses, ids, strict=True))
+        leak = (horizontal_sensitivity(nominal, rig, pictures, other)
+                / horizontal_sensitivity(nominal, rig, pictures, own))
+        elbow_height = forward_frames(nominal, poses[0])[2].matrix[2, 3]
+        pose = forward(nominal, poses[0]) @ rig.mount.transform()
+        depth = float(pose[:3, 2] @ (taped[ids[0]] - pose[:3, 3]))
+        mean_height = 0.5 * (taped[ids[1]][2] + taped[ids[2]][2])
+        assert abs(leak) > 0.02  # a few percent on this rig
+        assert abs(leak) == pytest.approx(abs(mean_height - elbow_height) / depth, rel=0.03)
+        # and the plan's pose tilts the upper arm to cancel it
+        moved = np.radians(plan.step(f"elbow.{kind}.py.move").joints_deg)
+        assert 0.2 < abs(math.degrees(moved[1] - base[1])) < 5.0
