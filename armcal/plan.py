@@ -443,8 +443,8 @@ class _PlanBuilder:
         (about 5 %). Tilting the inboard link by a small angle tilts the other unknown's axis
         off the vertical, adding a roll of the opposite sign; at the tilt found here (from the
         model's own sensitivities, `horizontal_sensitivity`) the two cancel and the equation
-        is sensitive only to its own unknown. Returns (base, tilt rad, leak left: the other
-        unknown's share in the equation)."""
+        is sensitive only to its own unknown. Returns (base, tilt rad, the other unknown's
+        share in the equation without the tilt)."""
         twist_name, skew_name = axis_parameters(self.model)[axis]
         own, other = (twist_name, skew_name) if kind == "twist" else (skew_name, twist_name)
         inboard = joint - 1
@@ -479,7 +479,7 @@ class _PlanBuilder:
             ok = False
         if not ok:  # keep the thesis's pose; the leak is reported in the explanation
             return base, 0.0, untilted
-        return chosen, tilt, left
+        return chosen, tilt, untilted
 
     def _tilt_text(self, axis: str, kind: str, joint: int, tilt: float, leak: float) -> str:
         other = "skew" if kind == "twist" else "twist"
@@ -492,7 +492,8 @@ class _PlanBuilder:
                     f"{other} here (the {inboard} could not be tilted to cancel it)")
         return (f"; the {inboard} turned {math.degrees(tilt):+.2f} deg more so that the "
                 f"equation does not see the {axis} {other} (chapter 3: each equation "
-                f"sensitive to its own unknown only; {100 * leak:+.3f} % left)")
+                f"sensitive to its own unknown only; untilted it would read "
+                f"{100 * leak:+.1f} % of it)")
 
     def horizontal(self, axis: str, joint: int, solve_skew: bool) -> None:
         rig, model = self.rig, self.model
