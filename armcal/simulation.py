@@ -105,6 +105,7 @@ class SimWorld:
         # The side each joint's gear last pushed against: -1, 0 (unknown, centred), +1.
         self._last_direction = np.zeros(dof)
         self._repeat_error = np.zeros(dof)
+        self._visits: dict[int, int] = {}  # pose key -> times commanded
 
     # --- the arm ------------------------------------------------------------------------
     @property
@@ -122,10 +123,18 @@ class SimWorld:
         with self._lock:
             target = self.quantise(self.truth.check_joints(joints_rad))
             if self.seed is not None:
-                # Noise depends on the pose, not on the history: a resumed run sees the same
-                # pictures as an uninterrupted one.
+                # Noise depends on the pose and on how often the arm has been sent there, not
+                # on the rest of the history: a resumed run sees the same pictures as an
+                # uninterrupted one (unless it revisits a pose first visited before the
+                # interruption). Each visit draws afresh: two pictures of one pose (a plan may
+                # take them, e.g. an aiming picture and a measuring one) have independent
+                # noise, as a real camera's would; with one key per pose they were identical,
+                # and a solver counting them as two measurements understated its sigmas.
                 pose_key = zlib.crc32(np.round(target, 9).tobytes())
-                self.rng = np.random.default_rng([self.seed, pose_key])
+                visit = self._visits.get(pose_key, 0)
+                self._visits[pose_key] = visit + 1
+                self.rng = np.random.default_rng(
+                    [self.seed, pose_key] if visit == 0 else [self.seed, pose_key, visit])
             delta = target - self._commanded
             moving = np.abs(delta) > 1e-12
             self._last_direction = np.where(moving, np.sign(delta), self._last_direction)

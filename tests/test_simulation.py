@@ -11,7 +11,7 @@ from armcal.kinematics import forward
 from armcal.plan import make_plan
 from armcal.rig import Rig
 from armcal.robot import RobotModel
-from armcal.simulation import Mechanics, SimWorld, perturbed_rig
+from armcal.simulation import Mechanics, SimWorld, perturbed_rig, synthetic_observation
 from tests.conftest import ROOT
 
 RIG = Rig.load(ROOT / "resources" / "rigs" / "rm101.json")
@@ -84,3 +84,22 @@ def test_mount_from_rig_is_used(rm101: RobotModel) -> None:
     straight = SimWorld(rm101, RIG).project_lights()[0]
     yawed = SimWorld(rm101, turned).project_lights()[0]
     assert abs(yawed.x_px - straight.x_px) > 50
+
+
+def test_two_pictures_of_one_pose_have_independent_noise(rm101: RobotModel) -> None:
+    # The hd plan takes an aiming picture and a measuring one at the same pose; with the noise
+    # keyed on the pose alone they were identical, and the solver counted one draw twice.
+    def pictures(world: SimWorld) -> list[tuple[float, float]]:
+        joints, away = [0.0, 0.2, -0.3, 0.1, 0.0], [0.1, 0.2, -0.3, 0.1, 0.0]
+        taken = []
+        for pose in (joints, away, joints):
+            observation = synthetic_observation(world, "step", pose, ("A1", "A2", "A3"),
+                                                (0.2, 0.2), frames=10)
+            if pose is joints:
+                m = next(iter(observation.targets.values()))
+                taken.append((m.x_px, m.y_px))
+        return taken
+
+    first, again = pictures(SimWorld(rm101, RIG, seed=4)), pictures(SimWorld(rm101, RIG, seed=4))
+    assert first == again  # reproducible from the seed
+    assert len(first) == 2 and first[0] != first[1]  # each visit draws afresh
