@@ -57,7 +57,13 @@ class LsqOptions:
     orientations: bool = True  # base twist/skew and every link's alpha/gamma
     joint_offsets: bool = True
     lengths: tuple[str, ...] = ()  # e.g. ("link2.l", "link3.l")
+    # The lengths' prior: how well they are known before calibrating (mm, 1 sigma; the
+    # manufacturer's tolerance). None: free, determined by the pictures alone.
+    length_sigma_mm: float | None = None
     mount: bool = True
+    # The mount's prior: how well it is known before calibrating, (mm, rad) 1 sigma per axis
+    # (a camera mounted by eye: a few mm and about half a degree). None: free.
+    mount_sigma: tuple[float, float] | None = None
     intrinsics: bool = False
     targets: bool = True
     loss: Loss = "linear"
@@ -155,14 +161,17 @@ class _Problem:
             if options.orientations:
                 self._add(f"{link.name}.alpha", link.alpha)
                 self._add(f"{link.name}.gamma", link.gamma)
+        length_prior = math.inf if options.length_sigma_mm is None else options.length_sigma_mm
         for name in options.lengths:
-            self._add(name, model.parameter(name))
+            self._add(name, model.parameter(name), length_prior)
         self.robot_count = len(self.names)
         mount = self.rig.mount
         if options.mount:
+            sigma_mm, sigma_rad = options.mount_sigma or (math.inf, math.inf)
             for axis, value in zip(MOUNT_PARAMETERS, (*mount.offset_mm, mount.roll, mount.pitch,
                                                        mount.yaw), strict=True):
-                self._add(f"camera.{axis}", value)
+                self._add(f"camera.{axis}", value,
+                          sigma_rad if is_angular(f"camera.{axis}") else sigma_mm)
         k = self.rig.camera.intrinsics
         if options.intrinsics:
             for axis in INTRINSIC_PARAMETERS:
@@ -217,6 +226,15 @@ class _Problem:
         self.joints = np.array([o.joints_rad for o in self.observations], dtype=float)
         self.priors = np.array([math.isfinite(s) for s in self.prior_sigma])
         self.prior_scale = np.array([s if math.isfinite(s) else 1.0 for s in self.prior_sigma])
+        # The rows identify() judges by: every picture and every prior except the mount's.
+        # The mount's prior only keeps the fit near a camera mounted by eye (a far minimum
+        # along a curved valley: the elbow turned by tens of degrees, the mount swung to
+        # match); what the pictures cannot tell the mount from (the wrist's offsets) stays
+        # held at nominal and named, as without it.
+        mount_prior = np.array([name.startswith("camera.") and name.split(".")[1]
+                                in MOUNT_PARAMETERS for name in self.names])
+        self.identifying_rows = np.concatenate([
+            np.ones(2 * len(self.measured), dtype=bool), ~mount_prior[self.priors]])
 
     # --- evaluation -------------------------------------------------------------------
     def _prepare(self) -> None:
@@ -489,7 +507,8 @@ class LsqSolver:
         problem = self.problem
         at = problem.nominal_array if values is None else values
         jacobian = problem.derivative(at)
-        identifiable, unobservable = identify(jacobian, problem.names, problem.nominal)
+        identifiable, unobservable = identify(jacobian[problem.identifying_rows], problem.names,
+                                              problem.nominal)
         sub = jacobian[:, identifiable]
         covariance = covariance_of(sub)
         return identifiable, covariance, unobservable
@@ -502,7 +521,8 @@ class LsqSolver:
         if len(problem.measured) == 0:
             return self._failed("no light was measured in any picture", start)
         jacobian = problem.derivative(nominal)
-        identifiable, unobservable = identify(jacobian, names, problem.nominal)
+        identifiable, unobservable = identify(jacobian[problem.identifying_rows], names,
+                                              problem.nominal)
         free = np.flatnonzero(identifiable)
 
         def residuals(x: FloatArray) -> FloatArray:
@@ -534,9 +554,13 @@ class LsqSolver:
         sigma = np.full(len(names), np.nan)
         sigma[free] = np.sqrt(np.clip(np.diag(covariance), 0.0, None))
         pixels = problem.predict(values) - problem.measured
-        data = len(problem.measured) * 2
-        chi2 = float(np.sum(np.square(pixels / problem.sigma)))
-        dof = max(data - len(free), 1)
+        # Chi-square of the fit, priors included: each free unknown with a prior brings its
+        # own row, so the degrees of freedom are data + priors - unknowns (without the priors'
+        # rows, a length pinned by its prior would wrongly count as fitted by the pictures).
+        prior = problem.priors & identifiable
+        chi2 = float(np.sum(np.square(pixels / problem.sigma))) + float(np.sum(np.square(
+            ((values - nominal) / problem.prior_scale)[prior])))
+        dof = max(pixels.size + int(np.count_nonzero(prior)) - len(free), 1)
         model, mount, _, _ = problem.unpack(values)
         result = LsqResult(
             ok=bool(solution.success), reason="" if solution.success else solution.message,

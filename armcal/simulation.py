@@ -40,6 +40,9 @@ from armcal.transforms import FloatArray
 
 REFERENCE_DISTANCE_MM: Final = 2500.0  # a light gives the nominal flux at this distance
 NAMING_GATE_PX: Final = 3.0  # a detected spot is a light's when this close to its true centre
+# How far off a camera mounted by eye is (1 sigma per axis), as perturbed_rig draws it.
+MOUNT_SIGMA_MM: Final = 2.0
+MOUNT_SIGMA_RAD: Final = 0.01
 
 
 @dataclass(frozen=True)
@@ -189,8 +192,8 @@ class SimWorld:
             self.time_s += seconds
 
 
-def perturbed_rig(rig: Rig, rng: np.random.Generator, *, mount_sigma_mm: float = 2.0,
-                  mount_sigma_rad: float = 0.01, tape: bool = True) -> Rig:
+def perturbed_rig(rig: Rig, rng: np.random.Generator, *, mount_sigma_mm: float = MOUNT_SIGMA_MM,
+                  mount_sigma_rad: float = MOUNT_SIGMA_RAD, tape: bool = True) -> Rig:
     """A 'true' rig made from a nominal one: the camera mounted a little off and, with `tape`,
     each light displaced by its taped uncertainty (one draw per light; plumb lines stay
     vertical, so all lights of a line share the line's x, y error)."""

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +17,14 @@ from armcal.lsq import LsqOptions, LsqSolver, _steps, result_document
 from armcal.plan import make_plan
 from armcal.rig import Rig
 from armcal.robot import RobotModel
-from armcal.simulation import SimWorld, acquire_synthetic, perturbed_rig
+from armcal.simulation import (
+    MOUNT_SIGMA_MM,
+    MOUNT_SIGMA_RAD,
+    SimWorld,
+    acquire_synthetic,
+    perturbed_rig,
+)
+from armcal.studies import random_truth
 from tests.conftest import ROBOT_FILES
 
 MISALIGNMENTS = {"base.twist": 0.4, "base.skew": -0.3, "link1.alpha": 0.25,
@@ -177,3 +185,59 @@ def test_a_combination_left_to_the_noise_is_not_determined() -> None:
                for value in kinds.values())
     body = document["misalignments"]["body"]
     assert abs(body["twist"] - 0.4) < 4 * sigma["body"]["twist"]
+
+
+def test_a_length_prior_removes_the_bias_of_length_errors(setup: tuple[RobotModel, Rig]
+                                                          ) -> None:
+    """Link lengths 0.2 mm off and held at nominal bias the hd camera's shoulder and elbow
+    misalignments by up to a predicted sigma, even from perfect pictures; identified with
+    their tolerance as a prior they do not."""
+    nominal, rig = setup
+    lengths = tuple(f"{link.name}.{p}" for link in nominal.links for p in ("r", "l"))
+    rng = np.random.default_rng(1)
+    truth = _truth(nominal).with_parameter_deltas(
+        {name: float(rng.uniform(-0.2, 0.2)) for name in lengths})
+    world = SimWorld(truth, perturbed_rig(rig, np.random.default_rng(4), tape=False), seed=1)
+    observations = acquire_synthetic(world, make_plan(nominal, rig), nominal, rig, (0.0, 0.0))
+
+    def errors(options: LsqOptions) -> np.ndarray:
+        result = LsqSolver(nominal, rig, observations, options).solve()
+        assert result.ok, result.reason
+        return np.array([
+            (result.misalignments[axis][kind][0] - math.radians(MISALIGNMENTS[name]))
+            / result.misalignments[axis][kind][1]
+            for axis, kind, name in (("shoulder", "twist", "link1.alpha"),
+                                     ("elbow", "twist", "link2.alpha"),
+                                     ("elbow", "skew", "link2.gamma"))])
+
+    # The hd camera's noise for the sigmas, and the by-eye mount's prior (as the Monte Carlo).
+    held = LsqOptions(pixel_sigma_px=(0.01, 0.01), mount_sigma=(MOUNT_SIGMA_MM, MOUNT_SIGMA_RAD))
+    assert np.max(np.abs(errors(held))) > 0.5
+    assert np.max(np.abs(errors(replace(held, lengths=lengths,
+                                        length_sigma_mm=0.2 / math.sqrt(3))))) < 0.15
+
+
+def test_a_mount_prior_keeps_the_fit_from_a_far_minimum() -> None:
+    """Monte Carlo trial 164 (thesis camera): with the mount free the fit turned the elbow by
+    -262 deg and swung the mount to match, until the evaluation limit; the by-eye mount's
+    prior keeps it at the truth in a few evaluations, and what is identifiable stays as the
+    pictures alone say (the wrist's offsets held at nominal, absorbed by the mount)."""
+    nominal = RobotModel.load(ROBOT_FILES["rm101"])
+    rig = Rig.load(RIGS["thesis"])
+    rng = np.random.default_rng([0, 164])
+    truth = random_truth(nominal, rng)
+    true_rig = perturbed_rig(rig, rng)
+    world = SimWorld(truth, true_rig, seed=int(rng.integers(2**31)))
+    observations = acquire_synthetic(world, make_plan(nominal, rig), nominal, rig, (0.2, 0.32))
+    free = LsqSolver(nominal, rig, observations)
+    guarded = LsqSolver(nominal, rig, observations, LsqOptions(
+        mount_sigma=(MOUNT_SIGMA_MM, MOUNT_SIGMA_RAD)))
+    assert np.array_equal(free.predicted_covariance()[0], guarded.predicted_covariance()[0])
+    result = guarded.solve()
+    assert result.ok and result.iterations < 100
+    names = list(result.names)
+    elbow = names.index("link3.theta_offset")
+    assert abs(result.values[elbow] - truth.parameter("link3.theta_offset")) < math.radians(1)
+    assert abs(result.mount.pitch - true_rig.mount.pitch) < math.radians(1)
+    assert not result.identifiable[names.index("link4.theta_offset")]
+    assert 0.5 < result.chi2_per_dof < 2.0
