@@ -47,6 +47,8 @@ from armcal.plan import Plan
 from armcal.rig import Rig
 from armcal.robot import RobotModel, axis_parameters
 from armcal.simulation import (
+    MOUNT_SIGMA_MM,
+    MOUNT_SIGMA_RAD,
     AcquisitionError,
     Mechanics,
     SimWorld,
@@ -387,14 +389,38 @@ class MonteCarloOptions:
     # One frame's centroid noise (x, y) px: the camera's (CAMERA_NOISE_PX of the calibration
     # commands); averaged over the plan's frames.
     noise_px: tuple[float, float] = (0.20, 0.32)
-    # Link lengths the lsq solve identifies too: random_truth perturbs them (0.2 mm), and a
-    # length held at nominal would bias the misalignments (most visibly with the hd camera).
-    # Those the pictures cannot see are held at nominal by the solver (an equivalent
-    # combination absorbs them). Empty: misalignments, offsets, mount and targets only.
-    lengths: tuple[str, ...] = ()
-    # "full": random_truth as the tests draw it; "identifiable": only what the solver
-    # represents exactly (no length errors, no wrist joint offsets), see run_monte_carlo.
+    # "full": random_truth as the tests draw it (every link's r and l off by up to
+    # `length_error_mm`, uniform); "identifiable": no length errors and no wrist joint
+    # offsets.
     truth: str = "full"
+    length_error_mm: float = 0.2
+    # What the lsq solve is told about the link lengths (r and l of every link):
+    # "prior": identified with the truth's tolerance as a prior (sigma length_error_mm /
+    # sqrt(3), the uniform draw's); "free": identified from the pictures alone (those they
+    # cannot see held at nominal); "nominal": held at nominal, so that their errors bias the
+    # misalignments (with the hd camera by about one predicted sigma on the shoulder and
+    # elbow). Without length errors in the truth they are held at nominal.
+    lengths: str = "prior"
+    # The camera mount's prior in the lsq solve: how perturbed_rig mounts it (by eye, 2 mm and
+    # 0.57 deg); it keeps the fit from far minima (the elbow turned by tens of degrees, the
+    # mount swung to match). False: free.
+    mount_prior: bool = True
+
+
+def monte_carlo_lsq_options(nominal: RobotModel, options: MonteCarloOptions) -> LsqOptions:
+    """The lsq solve of a Monte Carlo trial: told what the trial's truth is drawn from (the
+    lengths' tolerance, the mount's by-eye sigmas), as a user would tell it the arm's and the
+    mount's tolerances."""
+    lengths: tuple[str, ...] = ()
+    sigma: float | None = None
+    if options.truth == "full" and options.length_error_mm > 0 and options.lengths != "nominal":
+        lengths = tuple(f"{link.name}.{p}" for link in nominal.links for p in ("r", "l"))
+        if options.lengths == "prior":
+            sigma = options.length_error_mm / math.sqrt(3.0)
+    if options.lengths not in ("prior", "free", "nominal"):
+        raise ValueError(f"lengths must be prior, free or nominal, got {options.lengths!r}")
+    mount = (MOUNT_SIGMA_MM, MOUNT_SIGMA_RAD) if options.mount_prior else None
+    return LsqOptions(lengths=lengths, length_sigma_mm=sigma, mount_sigma=mount)
 
 
 def run_monte_carlo(nominal: RobotModel, rig: Rig, plan: Plan, options: MonteCarloOptions,
@@ -403,25 +429,28 @@ def run_monte_carlo(nominal: RobotModel, rig: Rig, plan: Plan, options: MonteCar
     seen through a fresh true rig (the camera mounted off, the lights off their taped places,
     perturbed_rig), with the camera's centroid noise on every light (synthetic pictures, aimed
     as the runner aims). Per misalignment: the RMSE of the identified value against the truth,
-    and for lsq the mean predicted sigma and the share of trials within 2 sigma."""
+    and for lsq the predicted sigmas (mean and root mean square), the RMSE over the latter,
+    the RMS of error / sigma and the share of trials within 2 sigma; and the mean chi-square
+    per degree of freedom of the fits."""
     start = time.perf_counter()
     axes = axis_parameters(nominal)
     errors: dict[str, list[float]] = {f"{a}.{k}": [] for a, k in MISALIGNMENTS}
-    sigmas: dict[str, list[float]] = {f"{a}.{k}": [] for a, k in MISALIGNMENTS}
+    sigmas: dict[str, list[float | None]] = {f"{a}.{k}": [] for a, k in MISALIGNMENTS}
     failed: list[dict[str, Any]] = []
+    chi2: list[float] = []
+    solve_options = monte_carlo_lsq_options(nominal, options)
     for trial in range(options.trials):
         rng = np.random.default_rng([options.seed, trial])
-        truth = (random_truth(nominal, rng) if options.truth == "full" else
+        truth = (random_truth(nominal, rng, lengths_mm=options.length_error_mm)
+                 if options.truth == "full" else
                  random_truth(nominal, rng, lengths_mm=0.0, wrist_offsets=False))
         world = SimWorld(truth, perturbed_rig(rig, rng), seed=int(rng.integers(2**31)))
         try:
             observations = acquire_synthetic(world, plan, nominal, rig, options.noise_px)
             if options.method == "lsq":
-                lengths = tuple(f"{link.name}.{p}" for link in nominal.links for p in ("r", "l")
-                                ) if options.lengths == ("all",) else options.lengths
-                result = LsqSolver(nominal, rig, observations,
-                                   LsqOptions(lengths=lengths)).solve()
+                result = LsqSolver(nominal, rig, observations, solve_options).solve()
                 ok, reason = result.ok, result.reason
+                chi2.append(result.chi2_per_dof)
                 table = {f"{a}.{k}": result.misalignments.get(a, {}).get(k, (None, None))
                          for a, k in MISALIGNMENTS}
             else:
@@ -446,8 +475,7 @@ def run_monte_carlo(nominal: RobotModel, rig: Rig, plan: Plan, options: MonteCar
             name = axes[a][k == "skew"]
             errors[key].append(math.degrees(value - (truth.parameter(name)
                                                      - nominal.parameter(name))))
-            if sigma is not None:
-                sigmas[key].append(math.degrees(sigma))
+            sigmas[key].append(None if sigma is None else math.degrees(sigma))
         if (trial + 1) % 10 == 0 or trial + 1 == options.trials:
             report(f"[{trial + 1}/{options.trials}] {time.perf_counter() - start:.0f} s")
     summary: dict[str, Any] = {}
@@ -458,14 +486,25 @@ def run_monte_carlo(nominal: RobotModel, rig: Rig, plan: Plan, options: MonteCar
         array = np.array(values)
         entry: dict[str, Any] = {"trials": len(values), "rmse_deg": float(np.sqrt(np.mean(
             array ** 2))), "mean_error_deg": float(np.mean(array))}
-        if sigmas[key]:
-            predicted = np.array(sigmas[key])
+        if all(sigma is not None for sigma in sigmas[key]):
+            predicted = np.array(sigmas[key], dtype=float)
             entry["mean_predicted_sigma_deg"] = float(np.mean(predicted))
-            entry["rmse_over_sigma"] = entry["rmse_deg"] / entry["mean_predicted_sigma_deg"]
+            # The RMSE the sigmas predict is their root mean square, not their mean: a trial's
+            # sigma depends on its truth (with the hd camera the body twist's grows fourfold
+            # with the body skew, 0.0003 to 0.0012 deg), and the mean of varying sigmas
+            # understates the expected RMSE (that body twist's by 8 %).
+            entry["rms_predicted_sigma_deg"] = float(np.sqrt(np.mean(predicted ** 2)))
+            entry["rmse_over_sigma"] = entry["rmse_deg"] / entry["rms_predicted_sigma_deg"]
+            entry["rms_normalised_error"] = float(np.sqrt(np.mean((array / predicted) ** 2)))
             entry["within_2_sigma"] = float(np.mean(np.abs(array) <= 2 * predicted))
         summary[key] = entry
     return {"format": MONTE_CARLO_FORMAT, "study": "montecarlo", "camera": options.camera,
             "method": options.method, "trials": options.trials, "seed": options.seed,
             "centroid_sigma_px": list(options.noise_px), "pictures": len(plan.captures()),
+            "truth": options.truth, "lengths": options.lengths,
+            "mount_prior": options.mount_prior,
             "failed_trials": failed, "wall_time_s": time.perf_counter() - start,
+            # Near 1 when the residuals are as the noise model says (an a-posteriori variance
+            # factor would scale the sigmas by its square root; none is applied).
+            "mean_chi2_per_dof": float(np.mean(chi2)) if chi2 else None,
             "misalignments": summary}

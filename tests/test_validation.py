@@ -58,15 +58,23 @@ def test_the_wrist_centre_error_falls_tenfold(session: tuple) -> None:
     assert errors["tool"]["rms_after_mm"] < errors["tool"]["rms_before_mm"] / 5
 
 
-def test_a_small_monte_carlo_matches_the_predicted_sigma() -> None:
-    setup = load_setup(None, None, "thesis")
+@pytest.mark.parametrize("camera", ["thesis", "hd"])
+def test_a_small_monte_carlo_matches_the_predicted_sigma(camera: str) -> None:
+    """30 trials: each misalignment's RMSE within 30 % of its predicted sigma (one standard
+    error of the ratio is 13 % here), all of them pooled within 15 %, and the fits' chi-square
+    per degree of freedom near 1. Before the fixes the hd shoulder and elbow were 1.5x..2x."""
+    setup = load_setup(None, None, camera)
     document = run_monte_carlo(setup.nominal, setup.rig, plan_for(setup), MonteCarloOptions(
-        camera="thesis", trials=30, seed=3, noise_px=CAMERA_NOISE_PX["thesis"]))
+        camera=camera, trials=30, seed=3, noise_px=CAMERA_NOISE_PX[camera]))
     assert not document["failed_trials"]
+    squares = []
     for name, entry in document["misalignments"].items():
         assert entry["trials"] == 30, name
         assert 0.7 <= entry["rmse_over_sigma"] <= 1.3, (name, entry)
         assert entry["within_2_sigma"] >= 0.8, (name, entry)
+        squares.append(entry["rms_normalised_error"] ** 2)
+    assert 0.85 <= float(np.sqrt(np.mean(squares))) <= 1.15, document["misalignments"]
+    assert 0.85 <= document["mean_chi2_per_dof"] <= 1.15
 
 
 def test_the_montecarlo_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -109,7 +109,7 @@ def command_montecarlo(args: argparse.Namespace) -> int:
             continue
         line = f"{name:<16} RMSE {entry['rmse_deg']:.5f} deg"
         if "mean_predicted_sigma_deg" in entry:
-            line += (f"  predicted sigma {entry['mean_predicted_sigma_deg']:.5f} deg  "
+            line += (f"  predicted sigma (rms) {entry['rms_predicted_sigma_deg']:.5f} deg  "
                      f"RMSE/sigma {entry['rmse_over_sigma']:.3f}  within 2 sigma "
                      f"{100 * entry['within_2_sigma']:.1f} %")
         print(line)
