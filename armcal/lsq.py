@@ -12,7 +12,8 @@ Unknowns (deltas from the nominal model and rig; mm and radians inside):
   reference has its own x, y, z.
 
 Residuals are (predicted - measured pixel) / sigma per axis, sigma the light's repeatability
-over the picture's frames (floored), plus the priors. The scaled Jacobian's singular values
+over the picture's frames (floored), plus the priors: the targets' taped sigmas and, when
+given, the lengths' tolerance and the by-eye mount's sigmas. The scaled Jacobian's singular values
 tell what the pictures cannot see: those parameters are held at nominal, each such combination
 named in a user's terms, and no sigma is given for them. The covariance of the rest comes from
 the same noise model (it is the Cramer-Rao bound when evaluated for a plan before it runs).
