@@ -40,6 +40,9 @@ from armcal.transforms import FloatArray
 
 REFERENCE_DISTANCE_MM: Final = 2500.0  # a light gives the nominal flux at this distance
 NAMING_GATE_PX: Final = 3.0  # a detected spot is a light's when this close to its true centre
+# How far off a camera mounted by eye is (1 sigma per axis), as perturbed_rig draws it.
+MOUNT_SIGMA_MM: Final = 2.0
+MOUNT_SIGMA_RAD: Final = 0.01
 
 
 @dataclass(frozen=True)
@@ -105,6 +108,7 @@ class SimWorld:
         # The side each joint's gear last pushed against: -1, 0 (unknown, centred), +1.
         self._last_direction = np.zeros(dof)
         self._repeat_error = np.zeros(dof)
+        self._visits: dict[int, int] = {}  # pose key -> times commanded
 
     # --- the arm ------------------------------------------------------------------------
     @property
@@ -122,10 +126,18 @@ class SimWorld:
         with self._lock:
             target = self.quantise(self.truth.check_joints(joints_rad))
             if self.seed is not None:
-                # Noise depends on the pose, not on the history: a resumed run sees the same
-                # pictures as an uninterrupted one.
+                # Noise depends on the pose and on how often the arm has been sent there, not
+                # on the rest of the history: a resumed run sees the same pictures as an
+                # uninterrupted one (unless it revisits a pose first visited before the
+                # interruption). Each visit draws afresh: two pictures of one pose (a plan may
+                # take them, e.g. an aiming picture and a measuring one) have independent
+                # noise, as a real camera's would; with one key per pose they were identical,
+                # and a solver counting them as two measurements understated its sigmas.
                 pose_key = zlib.crc32(np.round(target, 9).tobytes())
-                self.rng = np.random.default_rng([self.seed, pose_key])
+                visit = self._visits.get(pose_key, 0)
+                self._visits[pose_key] = visit + 1
+                self.rng = np.random.default_rng(
+                    [self.seed, pose_key] if visit == 0 else [self.seed, pose_key, visit])
             delta = target - self._commanded
             moving = np.abs(delta) > 1e-12
             self._last_direction = np.where(moving, np.sign(delta), self._last_direction)
@@ -180,8 +192,8 @@ class SimWorld:
             self.time_s += seconds
 
 
-def perturbed_rig(rig: Rig, rng: np.random.Generator, *, mount_sigma_mm: float = 2.0,
-                  mount_sigma_rad: float = 0.01, tape: bool = True) -> Rig:
+def perturbed_rig(rig: Rig, rng: np.random.Generator, *, mount_sigma_mm: float = MOUNT_SIGMA_MM,
+                  mount_sigma_rad: float = MOUNT_SIGMA_RAD, tape: bool = True) -> Rig:
     """A 'true' rig made from a nominal one: the camera mounted a little off and, with `tape`,
     each light displaced by its taped uncertainty (one draw per light; plumb lines stay
     vertical, so all lights of a line share the line's x, y error)."""
