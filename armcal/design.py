@@ -5,82 +5,96 @@ The thesis chose its 15 poses by the sensitivity rules of chapter 3 (twists by r
 0 deg, skews near +-90 deg), one axis at a time. The least-squares identification (armcal.lsq)
 uses every picture for every unknown at once, so the poses can be chosen for the whole problem:
 
-1. Candidates: random joint vectors within the joint limits (shoulder, elbow and wrist roll
-   drawn at random, around the thesis plan's configurations and over the whole range), each
-   aimed by the body and the wrist pitch so that a random point of one plumb line lands at a
-   random place in the image; a candidate keeps the lights of that line which the nominal
-   model puts inside the image, `margin` px from its edge (so the true arm, off by up to a
-   degree, still sees them; the runner re-aims in any case). The thesis plan's own poses are
-   candidates too.
-2. Information: the pictures the nominal arm would take at every candidate (synthetic
-   observations at zero noise, as `armcal predict` builds them) give LsqSolver's residual
-   Jacobian; each candidate's rows are its Fisher information, J_c^T J_c (the residuals are
-   already divided by the camera's centroid sigma over the picture's frames). The taped
-   targets' priors are information every design has.
-3. Selection: greedy, then exchange, on the weighted A-criterion sum_k C_kk / goal_k^2 over the
-   misalignments of interest (body twist and skew, shoulder twist, elbow twist and skew),
-   C the covariance of every identifiable unknown: the other unknowns (joint offsets, the
-   wrist, the camera mount, the lights' positions) are nuisance parameters, marginalised by
-   taking the misalignment block of the full inverse. Rank-r updates (Woodbury) make each
-   trial a few small matrix products.
-4. Plan and prediction: the chosen poses become a Plan of move and capture steps (each
-   picture its own centring group, corrected by the body and the wrist pitch like the body
-   pictures of the thesis plan), and the predicted sigmas are those of `armcal predict` for
-   it, the Cramer-Rao bound at nominal.
+1. Candidates: for every reference, joint vectors drawn over the whole joint range (shoulder,
+   elbow and wrist roll uniformly within their limits), the body turned towards the reference
+   either facing it or, where the body's limits allow, with the arm reaching back over the
+   shoulder; then the body and the wrist pitch aim a random point of the reference (anywhere
+   between its lowest and highest, leftmost and rightmost light) at a random pixel. A candidate
+   keeps every light of that reference which the nominal camera sees in front of it, at least
+   `margin` px inside the image (so the true arm, off by a fraction of a degree, still sees it;
+   the runner re-aims in any case), and must be within the joint limits. The thesis plan's own
+   poses are candidates too.
+2. Information: the residual Jacobian of LsqSolver at nominal for a picture at every candidate
+   (what `armcal predict` builds; the residuals are divided by the camera's centroid sigma over
+   the picture's frames), each candidate's rows its Fisher information; the taped targets'
+   priors are information every design has.
+3. Selection, on unit-scaled columns (as `armcal.lsq.covariance_of` works): greedy, then
+   Fedorov exchange (swap a chosen picture for the candidate that lowers the criterion most,
+   until no swap helps), on the weighted A-criterion sum_k lambda_k sigma_k^2 / aim_k^2 over
+   the misalignments of interest (body twist and skew, shoulder twist, elbow twist and skew);
+   every other unknown (joint offsets, the wrist, the camera mount, the lights' positions) is a
+   nuisance parameter, marginalised by taking the misalignment block of the full covariance.
+   Rank-r updates (Woodbury) make each trial a few small matrix products. The aim of each
+   misalignment is the smaller of its goal and the reference pose set's sigma divided by
+   `factor`; Lawson's reweighting of lambda, a few rounds, turns the sum into the minimax of
+   sigma_k / aim_k, the worst misalignment first.
+4. Plan and prediction: the chosen poses become a Plan of move and capture steps (each picture
+   its own centring group, corrected by the body and the wrist pitch like the body pictures of
+   the thesis plan); every sigma this module reports is `armcal predict`'s for that plan
+   (identify + covariance_of of LsqSolver, the Cramer-Rao bound at nominal).
 
-The comparison is with the thesis's own pose set at the same picture count: its 15 pictures
-taken in turn until the count is reached (60 pictures: each thesis pose four times).
+The reference pose set is the thesis's at the same picture count: the pictures of
+`armcal.plan.make_plan` (15, with the same frames), taken in turn until the count is reached
+(60 pictures: each thesis pose four times), `repeated_plan`.
 """
 
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Final
 
 import numpy as np
 
-from armcal.camera import world_to_camera
 from armcal.commands.calibration import CAMERA_NOISE_PX, predicted_document
 from armcal.kinematics import forward_batch
-from armcal.lsq import LsqOptions, LsqSolver, identify
-from armcal.observation import Observation
+from armcal.lsq import (
+    SIGMA_LIMIT_MM,
+    SIGMA_LIMIT_RAD,
+    LsqOptions,
+    LsqSolver,
+    covariance_of,
+    identify,
+)
+from armcal.observation import Observation, TargetMeasurement
 from armcal.plan import WRIST_PITCH, Plan, PlanError, Step
 from armcal.rig import Rig
-from armcal.robot import RobotModel, axis_parameters
-from armcal.simulation import SimWorld, synthetic_observation
+from armcal.robot import RobotModel, axis_parameters, is_angular
 from armcal.transforms import FloatArray
 
 DESIGN_FORMAT: Final = "armcal.design/1"
-# The misalignments a design is for, with the sigma each should reach (deg): the weights of
-# the A-criterion. The shoulder skew is not observable (it equals a body joint offset).
+# The misalignments a design is for, with the sigma each should reach (deg). The shoulder skew
+# is not observable with plumb lines (it equals a body joint offset).
 INTEREST: Final = (("body", "twist", 0.01), ("body", "skew", 0.01), ("shoulder", "twist", 0.005),
                    ("elbow", "twist", 0.005), ("elbow", "skew", 0.01))
 MARGIN_FRACTION: Final = 0.08  # lights at least this share of the smaller image side inside
-_BODY, _SHOULDER, _ELBOW, _ROLL = 0, 1, 2, 4
-_DIFFERENCE_STEP: Final = 1e-6  # rad or mm: central differences of the residuals
-_RIDGE: Final = 1e-9  # relative, keeps the information of a few pictures invertible
+_BODY: Final = 0
+_AIM_TOLERANCE_PX: Final = 1e-3
 
 
 @dataclass(frozen=True)
 class DesignOptions:
     pictures: int = 15
-    frames: int = 10
-    candidates: int = 1500
+    frames: int = 10  # frames averaged per picture (the thesis averaged ten)
+    candidates: int = 12000  # joint vectors drawn; those that see no light are dropped
     seed: int = 0
     margin_px: float | None = None  # None: MARGIN_FRACTION of the smaller image side
     exchange_passes: int = 4
+    balance_rounds: int = 4  # Lawson rounds towards the minimax of sigma / aim
+    factor: float = 2.0  # aim at this many times the reference set's sigma, or the goal
+    bound: bool = False  # also bound what any design from these candidates can reach
 
 
 @dataclass(frozen=True)
 class Candidate:
-    """A pose (radians) and the lights of one line the nominal camera sees from it."""
+    """A pose (radians) and the lights of one reference the nominal camera sees from it."""
 
     joints: FloatArray
     reference: str
     targets: tuple[str, ...]
-    origin: str  # "thesis" or "random"
+    origin: str  # "thesis", "facing" or "reaching back"
 
 
 @dataclass
@@ -88,33 +102,54 @@ class Design:
     plan: Plan
     candidates: list[Candidate]
     chosen: list[int]
-    prediction: dict[str, Any]  # predicted_document of the plan
-    criterion: float
+    prediction: dict[str, Any]  # predicted_document of the designed plan
+    baseline: dict[str, Any] | None  # predicted_document of the reference pose set
+    aims_deg: dict[str, float]  # misalignment -> the sigma the design aimed at
+    worst_ratio: float  # max over the misalignments of predicted sigma / aim
     explanations: list[str] = field(default_factory=list)
+    # No design of this many pictures from these candidates, repeats allowed, has a worst
+    # sigma / aim below this (`lower_bound`, with the final weights); None: not computed.
+    bound_ratio: float | None = None
+    seconds: float = 0.0
 
 
-def _pixels(model: RobotModel, rig: Rig, joints: FloatArray, point: FloatArray) -> FloatArray:
-    """Nominal pixels of one world point for N joint vectors, (N, 2)."""
+# --- candidates ---------------------------------------------------------------------------
+
+
+def _camera_points(model: RobotModel, rig: Rig, joints: FloatArray, points: FloatArray
+                   ) -> FloatArray:
+    """World points (N, 3) or (N, M, 3) in the nominal camera frame of N joint vectors."""
     poses = forward_batch(model, joints) @ rig.mount.transform()
-    in_camera = np.einsum("nji,nj->ni", poses[:, :3, :3], point[None, :] - poses[:, :3, 3])
+    rotation, origin = poses[:, :3, :3], poses[:, :3, 3]
+    if points.ndim == 2:
+        return np.einsum("nji,nj->ni", rotation, points - origin)
+    return np.einsum("nji,nmj->nmi", rotation, points - origin[:, None, :])
+
+
+def _pixels(model: RobotModel, rig: Rig, joints: FloatArray, points: FloatArray) -> FloatArray:
+    """Nominal pixels (N, 2) of one world point per joint vector (NaN behind the camera)."""
+    in_camera = _camera_points(model, rig, joints, points)
     pixels = rig.camera.project(in_camera)
     return np.where(in_camera[:, 2:3] > 0, pixels, np.nan)
 
 
-def aim(model: RobotModel, rig: Rig, joints: FloatArray, point: FloatArray,
-        goal_px: FloatArray, iterations: int = 12) -> FloatArray:
-    """Turn the body and the wrist pitch of N joint vectors so that `point` (mm) lands at
-    `goal_px` (N, 2) in the nominal camera (Newton's method; NaN rows where it fails)."""
+def aim(model: RobotModel, rig: Rig, joints: FloatArray, points: FloatArray,
+        goal_px: FloatArray, iterations: int = 15) -> FloatArray:
+    """Turn the body and the wrist pitch of N joint vectors so that `points` (mm; one (3,) for
+    all, or (N, 3)) land at `goal_px` (N, 2) in the nominal camera (Newton's method; NaN rows
+    where it fails)."""
     joints = np.array(joints, dtype=float)
+    count = len(joints)
+    points = np.broadcast_to(np.asarray(points, dtype=float), (count, 3))
     columns = (_BODY, WRIST_PITCH)
     for _ in range(iterations):
-        here = _pixels(model, rig, joints, point)
-        jacobian = np.zeros((len(joints), 2, 2))
+        here = _pixels(model, rig, joints, points)
+        jacobian = np.zeros((count, 2, 2))
         for position, joint in enumerate(columns):
             moved = joints.copy()
             moved[:, joint] += 1e-6
-            jacobian[:, :, position] = (_pixels(model, rig, moved, point) - here) / 1e-6
-        bad = ~np.all(np.isfinite(jacobian.reshape(len(joints), -1)), axis=1) \
+            jacobian[:, :, position] = (_pixels(model, rig, moved, points) - here) / 1e-6
+        bad = ~np.all(np.isfinite(jacobian.reshape(count, -1)), axis=1) \
             | (np.abs(np.linalg.det(np.nan_to_num(jacobian))) < 1e-9)
         jacobian[bad] = np.eye(2)
         step = np.linalg.solve(jacobian, np.nan_to_num(goal_px - here)[:, :, None])[:, :, 0]
@@ -122,21 +157,28 @@ def aim(model: RobotModel, rig: Rig, joints: FloatArray, point: FloatArray,
         joints[:, columns[0]] += step[:, 0]
         joints[:, columns[1]] += step[:, 1]
         joints[bad] = np.nan
-    final = _pixels(model, rig, np.nan_to_num(joints), point)
-    joints[~(np.linalg.norm(final - goal_px, axis=1) < 1e-3)] = np.nan
+    final = _pixels(model, rig, np.nan_to_num(joints), points)
+    joints[~(np.linalg.norm(final - goal_px, axis=1) < _AIM_TOLERANCE_PX)] = np.nan
     return joints
+
+
+def visible(model: RobotModel, rig: Rig, joints: FloatArray, reference: str,
+            margin_px: float) -> np.ndarray:
+    """(N, lights) mask: which lights of `reference` the nominal camera sees at each of N
+    joint vectors, in front of it and `margin_px` inside the image."""
+    points = rig.reference(reference).positions()
+    in_camera = _camera_points(model, rig, np.atleast_2d(joints),
+                               np.broadcast_to(points, (len(np.atleast_2d(joints)), *points.shape)))
+    pixels = rig.camera.project(in_camera.reshape(-1, 3))
+    inside = rig.camera.intrinsics.contains(np.nan_to_num(pixels, nan=-1e9), margin_px)
+    return inside.reshape(in_camera.shape[:2]) & (in_camera[:, :, 2] > 0)
 
 
 def lights_in_view(model: RobotModel, rig: Rig, joints: FloatArray, reference: str,
                    margin_px: float) -> tuple[str, ...]:
     """The lights of `reference` the nominal camera sees at `joints`, `margin_px` inside."""
-    targets = rig.reference(reference).targets
-    pose = forward_batch(model, joints[None, :])[0] @ rig.mount.transform()
-    points = world_to_camera(pose, np.array([t.position_mm for t in targets]))
-    pixels = rig.camera.project(points)
-    inside = rig.camera.intrinsics.contains(np.nan_to_num(pixels, nan=-1e9), margin_px)
-    return tuple(t.id for t, ok, p in zip(targets, inside, points, strict=True)
-                 if ok and p[2] > 0)
+    seen = visible(model, rig, joints[None, :], reference, margin_px)[0]
+    return tuple(t.id for t, ok in zip(rig.reference(reference).targets, seen, strict=True) if ok)
 
 
 def default_margin(rig: Rig) -> float:
@@ -144,135 +186,257 @@ def default_margin(rig: Rig) -> float:
     return MARGIN_FRACTION * min(k.width_px, k.height_px)
 
 
-def candidate_poses(model: RobotModel, rig: Rig, count: int, rng: np.random.Generator,
-                    margin_px: float, seeds: Sequence[FloatArray] = ()) -> list[Candidate]:
-    """About `count` aimed random poses within the limits seeing at least two lights of a
-    line, half drawn around `seeds` (e.g. the thesis plan's poses), half over the range."""
+def _wrap(angle: FloatArray) -> FloatArray:
+    return np.asarray((angle + math.pi) % (2 * math.pi) - math.pi, dtype=float)
+
+
+def candidate_poses(model: RobotModel, rig: Rig, draws: int, rng: np.random.Generator,
+                    margin_px: float) -> list[Candidate]:
+    """Aimed random poses within the limits seeing at least one light of a reference, from
+    `draws` joint vectors shared among the references and the two ways of facing them."""
     limits = model.limits_rad
     k = rig.camera.intrinsics
     size = np.array([k.width_px, k.height_px], dtype=float)
-    candidates: list[Candidate] = []
+    ways = []
     for reference in rig.references:
-        line = np.array([t.position_mm for t in reference.vertical_targets or reference.targets])
-        draws = 3 * count // max(len(rig.references), 1)
-        joints = rng.uniform(limits[:, 0], limits[:, 1], (draws, model.dof))
-        # Keep the arm in front of its body: the camera must look out at the line.
-        joints[:, _SHOULDER] = rng.uniform(math.radians(-45), math.radians(100), draws)
-        joints[:, _ELBOW] = rng.uniform(math.radians(-120), math.radians(60), draws)
-        if seeds:
-            near = np.arange(draws) % 2 == 0
-            picks = np.array(seeds)[rng.integers(0, len(seeds), draws)]
-            spread = np.radians([0.0, 15.0, 15.0, 0.0, 90.0])[: model.dof]
-            jittered = picks + rng.normal(0.0, 1.0, picks.shape) * spread
-            joints[near] = jittered[near]
-        joints[:, _ROLL] = rng.uniform(-math.pi, math.pi, draws)
-        azimuth = math.atan2(line[0, 1], line[0, 0])
-        joints[:, _BODY] = azimuth
-        joints[:, WRIST_PITCH] = -(joints[:, _SHOULDER] + joints[:, _ELBOW])
-        low, high = line[:, 2].min(), line[:, 2].max()
-        point_z = rng.uniform(low, high, draws)
-        goal = rng.uniform(0.1, 0.9, (draws, 2)) * (size - 1)
-        for z in np.unique(np.round(point_z, -1)):
-            rows = np.flatnonzero(np.round(point_z, -1) == z)
-            point = np.array([line[0, 0], line[0, 1], z])
-            joints[rows] = aim(model, rig, joints[rows], point, goal[rows])
-        for row in joints:
-            if not np.all(np.isfinite(row)) or model.limit_violations(row):
-                continue
-            ids = lights_in_view(model, rig, row, reference.name, margin_px)
-            if len(ids) >= 2:
-                candidates.append(Candidate(row, reference.name, ids, "random"))
-    rng.shuffle(candidates)
-    return candidates[:count]
+        points = reference.positions()
+        azimuth = math.atan2(float(np.mean(points[:, 1])), float(np.mean(points[:, 0])))
+        for back in (False, True):
+            body = float(_wrap(np.array(azimuth + (math.pi if back else 0.0))))
+            # The body must be able to turn the view onto the reference, a few degrees spare.
+            if limits[_BODY, 0] + 0.1 < body < limits[_BODY, 1] - 0.1:
+                ways.append((reference, body, back))
+    candidates: list[Candidate] = []
+    for reference, body, back in ways:
+        count = max(draws // max(len(ways), 1), 1)
+        points = reference.positions()
+        joints = rng.uniform(limits[:, 0], limits[:, 1], (count, model.dof))
+        joints[:, _BODY] = body
+        # Start with the camera level (ahead, or back over the shoulder); aim() refines.
+        joints[:, WRIST_PITCH] = (math.pi if back else 0.0) - joints[:, 1:WRIST_PITCH].sum(axis=1)
+        low, high = points.min(axis=0), points.max(axis=0)
+        target = low + rng.uniform(0.0, 1.0, (count, 3)) * (high - low)
+        goal = margin_px + rng.uniform(0.0, 1.0, (count, 2)) * (size - 1 - 2 * margin_px)
+        joints = aim(model, rig, joints, target, goal)
+        joints = joints[np.all(np.isfinite(joints), axis=1)]
+        joints = joints[np.all((joints >= limits[:, 0]) & (joints <= limits[:, 1]), axis=1)]
+        seen = visible(model, rig, joints, reference.name, margin_px)
+        ids = [t.id for t in reference.targets]
+        for row, mask in zip(joints, seen, strict=True):
+            if mask.any():
+                candidates.append(Candidate(row, reference.name,
+                                            tuple(i for i, ok in zip(ids, mask, strict=True) if ok),
+                                            "reaching back" if back else "facing"))
+    return candidates
 
 
-def information_blocks(model: RobotModel, rig: Rig, candidates: Sequence[Candidate],
-                       noise_px: tuple[float, float], frames: int
-                       ) -> tuple[FloatArray, FloatArray, list[str], np.ndarray]:
-    """(per-candidate scaled Jacobian rows (n, r, p), prior information (p, p), the names of
-    the p identifiable unknowns, their mask over every unknown)."""
-    world = SimWorld(model, rig, seed=None)
-    observations: dict[str, Observation] = {}
+# --- information ------------------------------------------------------------------------
+
+
+@dataclass
+class Information:
+    """The pictures' residual Jacobian at nominal over every unknown of LsqSolver (rows in
+    sigmas), and the same on the unknowns the whole candidate pool identifies, unit-scaled."""
+
+    model: RobotModel
+    names: list[str]  # every unknown
+    rows: list[FloatArray]  # per candidate, its rows over every unknown
+    prior: FloatArray  # the taped targets' prior rows over every unknown
+    kept: list[str]  # the unknowns the pool identifies
+    scale: FloatArray  # their column norms over the pool
+    pool: Pool  # every candidate's rows on those unknowns, scaled
+    base: FloatArray  # information every design has: the priors, and identify's limits
+
+    def jacobian(self, chosen: Sequence[int]) -> FloatArray:
+        return np.vstack([self.rows[c] for c in chosen] + [self.prior])
+
+    def sigmas(self, chosen: Sequence[int]) -> dict[str, float]:
+        """Predicted sigma (rad, mm) of every identifiable unknown for the chosen pictures:
+        identify and covariance_of, the computation of `armcal predict`."""
+        jacobian = self.jacobian(chosen)
+        identifiable, _ = identify(jacobian, self.names, self.model)
+        covariance = covariance_of(jacobian[:, identifiable])
+        names = [n for n, ok in zip(self.names, identifiable, strict=True) if ok]
+        return dict(zip(names, np.sqrt(np.clip(np.diag(covariance), 0.0, None)).tolist(),
+                        strict=True))
+
+
+def information(model: RobotModel, rig: Rig, candidates: Sequence[Candidate],
+                noise_px: tuple[float, float], frames: int) -> Information:
+    """The Fisher information of a picture at every candidate. The Jacobian at nominal does not
+    depend on the measured pixels, only on which lights are measured and their sigma."""
+    observations = {}
     for index, candidate in enumerate(candidates):
-        step_id = f"c{index}"
-        observations[step_id] = synthetic_observation(world, step_id, candidate.joints,
-                                                      candidate.targets, (0.0, 0.0), frames)
-    solver = LsqSolver(model, rig, observations,
-                       LsqOptions(pixel_sigma_px=noise_px, frames=frames))
-    problem = solver.problem
+        measured = {i: TargetMeasurement(0.0, 0.0, *noise_px, frames) for i in candidate.targets}
+        observations[f"c{index}"] = Observation(f"c{index}", tuple(candidate.joints.tolist()),
+                                                measured)
+    problem = LsqSolver(model, rig, observations,
+                        LsqOptions(pixel_sigma_px=noise_px, frames=frames)).problem
     names = list(problem.names)
-    at = np.array(problem.nominal_values, dtype=float)
-    jacobian = problem.jacobian(at, np.full(len(names), _DIFFERENCE_STEP))
-    identifiable, _ = identify(jacobian, names, model)
-    jacobian = jacobian[:, identifiable]
-    measurements = len(problem.measured)
-    data, prior = jacobian[: 2 * measurements], jacobian[2 * measurements:]
-    order = {o.step_id: i for i, o in enumerate(problem.observations)}
-    picture = np.array([int(problem.observations[p].step_id[1:]) for p in problem.picture])
-    rows_of: list[list[int]] = [[] for _ in candidates]
-    for m, c in enumerate(picture):
-        rows_of[c] += [2 * m, 2 * m + 1]
-    width = max(len(r) for r in rows_of)
-    blocks = np.zeros((len(candidates), width, jacobian.shape[1]))
-    for c, rows in enumerate(rows_of):
-        if rows and f"c{c}" in order:
-            blocks[c, : len(rows)] = data[rows]
+    jacobian = problem.derivative(problem.nominal_array)
+    data_rows = 2 * len(problem.measured)
+    data, prior = jacobian[:data_rows], jacobian[data_rows:]
+    picture = np.repeat(problem.picture, 2)
+    order = np.argsort(picture, kind="stable")
+    bounds = np.searchsorted(picture[order], np.arange(len(candidates) + 1))
+    rows = [data[order[bounds[c]:bounds[c + 1]]] for c in range(len(candidates))]
+    # identify() depends on the Jacobian only through J^T J: R of its QR is the same problem
+    # in as many rows as unknowns.
+    reduced: FloatArray = np.asarray(np.linalg.qr(jacobian, mode="r"), dtype=float)
+    identifiable, _ = identify(reduced, names, model)
     kept = [n for n, ok in zip(names, identifiable, strict=True) if ok]
-    return blocks, prior.T @ prior, kept, identifiable
+    scale = np.linalg.norm(jacobian[:, identifiable], axis=0)
+    scale = np.where(scale > 0, scale, 1.0)
+    pool = Pool([block[:, identifiable] / scale for block in rows])
+    scaled_prior = prior[:, identifiable] / scale
+    # identify() holds an unknown whose sigma exceeds its limit at nominal; as information, a
+    # prior at that limit, which only matters for what the chosen pictures leave undetermined.
+    limit = np.array([SIGMA_LIMIT_RAD if is_angular(n) else SIGMA_LIMIT_MM for n in kept])
+    base = scaled_prior.T @ scaled_prior + np.diag(1.0 / (limit * scale) ** 2)
+    return Information(model, names, rows, prior, kept, scale, pool, base)
+
+
+# --- selection --------------------------------------------------------------------------
+
+
+def _covariance(information_matrix: FloatArray) -> FloatArray:
+    factor = np.linalg.cholesky(information_matrix)
+    inverse = np.linalg.inv(factor)
+    return np.asarray(inverse.T @ inverse, dtype=float)
+
+
+class Pool:
+    """Candidates' scaled rows, kept in buckets of equal row count (most pictures of the thesis
+    camera see one or two lights), so that trying them all costs what their rows cost."""
+
+    def __init__(self, blocks: Sequence[FloatArray],
+                 indices: Sequence[int] | np.ndarray | None = None) -> None:
+        self.blocks = list(blocks)  # per candidate (rows, unknowns)
+        self.indices = np.arange(len(self.blocks)) if indices is None else np.asarray(indices)
+        by_rows: dict[int, list[int]] = {}
+        for position, index in enumerate(self.indices):
+            by_rows.setdefault(len(self.blocks[index]), []).append(position)
+        self.buckets = [(np.array(positions), np.array([self.blocks[self.indices[p]]
+                                                        for p in positions]))
+                        for positions in by_rows.values()]
+
+    def __len__(self) -> int:
+        return len(self.indices)
+
+    def information(self, index: int) -> FloatArray:
+        block = self.blocks[index]
+        return np.asarray(block.T @ block, dtype=float)
+
+    def subset(self, indices: Sequence[int] | np.ndarray) -> Pool:
+        return Pool(self.blocks, indices)
+
+    def gains(self, covariance: FloatArray, interest: np.ndarray, weights: FloatArray
+              ) -> FloatArray:
+        """Decrease of sum_k weights_k C_kk when each candidate's rows are added (Woodbury),
+        in the order of `indices`."""
+        result = np.empty(len(self.indices))
+        for positions, blocks in self.buckets:
+            # Stacked products, not one large GEMM: OpenBLAS's threads cost more than they
+            # save on matrices this thin, all the more on a loaded machine.
+            g = blocks @ covariance
+            s = np.eye(blocks.shape[1])[None] + g @ blocks.transpose(0, 2, 1)
+            gi = g[:, :, interest]
+            result[positions] = np.einsum("nrk,nrk,k->n", gi, np.linalg.solve(s, gi), weights)
+        return result
 
 
 def _criterion(covariance: FloatArray, interest: np.ndarray, weights: FloatArray) -> float:
     return float(np.sum(weights * np.diag(covariance)[interest]))
 
 
-def _gains(covariance: FloatArray, blocks: FloatArray, interest: np.ndarray,
-           weights: FloatArray, sign: float = 1.0) -> FloatArray:
-    """Decrease of the criterion when each block is added (sign +1) or removed (-1)."""
-    g = blocks @ covariance  # (n, r, p)
-    s = sign * np.eye(blocks.shape[1])[None] + g @ blocks.transpose(0, 2, 1)
-    gi = g[:, :, interest]  # (n, r, k)
-    solved = np.linalg.solve(s, gi)
-    return sign * np.einsum("nrk,nrk,k->n", gi, solved, weights)
-
-
-def _update(covariance: FloatArray, block: FloatArray, sign: float) -> FloatArray:
-    """Covariance after adding (+1) or removing (-1) one picture's rows (Woodbury)."""
-    g = block @ covariance
-    s = sign * np.eye(block.shape[0]) + g @ block.T
-    result: FloatArray = covariance - g.T @ np.linalg.solve(s, g)
-    return 0.5 * (result + result.T)
-
-
-def select(blocks: FloatArray, prior: FloatArray, interest: np.ndarray, weights: FloatArray,
-           count: int, passes: int = 4) -> list[int]:
-    """`count` distinct candidates minimising the weighted A-criterion: greedy, then
-    exchanges of one chosen picture for a better candidate until none improves it."""
-    information = prior + _RIDGE * np.diag(np.einsum("nrp,nrp->p", blocks, blocks))
-    covariance: FloatArray = np.asarray(np.linalg.inv(information), dtype=float)
-    chosen: list[int] = []
-    available = np.ones(len(blocks), dtype=bool)
-    for _ in range(min(count, len(blocks))):
-        gains = np.where(available, _gains(covariance, blocks, interest, weights), -np.inf)
+def select(pool: Pool, base: FloatArray, interest: np.ndarray, weights: FloatArray,
+           count: int, passes: int = 4, start: Sequence[int] = (), shortlist: int = 400,
+           report: Callable[[str], None] = lambda line: None) -> list[int]:
+    """`count` distinct candidates minimising sum_k weights_k C_kk (C on the scaled columns):
+    greedy from `start`, then Fedorov exchange of one chosen picture at a time for the best
+    candidate, until a pass improves nothing. Each pass tries the `shortlist` candidates that
+    would lower the criterion most if added to the design it starts from."""
+    information_matrix = base.copy()
+    chosen = list(start)[:count]
+    for c in chosen:
+        information_matrix += pool.information(c)
+    covariance = _covariance(information_matrix)
+    while len(chosen) < min(count, len(pool)):
+        gains = pool.gains(covariance, interest, weights)
+        gains[chosen] = -np.inf
         best = int(np.argmax(gains))
         chosen.append(best)
-        available[best] = False
-        covariance = _update(covariance, blocks[best], 1.0)
-    for _ in range(passes):
-        improved = False
+        information_matrix += pool.information(best)
+        covariance = _covariance(information_matrix)
+    for number in range(passes):
+        gains = pool.gains(covariance, interest, weights)
+        gains[chosen] = -np.inf
+        trial = np.argsort(-gains)[:shortlist]
+        trials = pool.subset(trial)
+        swaps = 0
         for position in range(len(chosen)):
             current = _criterion(covariance, interest, weights)
             out = chosen[position]
-            without = _update(covariance, blocks[out], -1.0)
-            gains = np.where(available, _gains(without, blocks, interest, weights), -np.inf)
-            best = int(np.argmax(gains))
-            if _criterion(without, interest, weights) - gains[best] < current * (1 - 1e-9):
+            without = information_matrix - pool.information(out)
+            covariance_without = _covariance(without)
+            gains = trials.gains(covariance_without, interest, weights)
+            gains[np.isin(trial, chosen)] = -np.inf
+            best = int(trial[np.argmax(gains)])
+            if _criterion(covariance_without, interest, weights) - float(np.max(gains)) \
+                    < current * (1 - 1e-6):
                 chosen[position] = best
-                available[best], available[out] = False, True
-                covariance = _update(without, blocks[best], 1.0)
-                improved = True
-        if not improved:
+                information_matrix = without + pool.information(best)
+                covariance = _covariance(information_matrix)
+                swaps += 1
+        report(f"  exchange pass {number + 1}: {swaps} swap(s), criterion "
+               f"{_criterion(covariance, interest, weights):.4g}")
+        if not swaps:
             break
     return chosen
+
+
+def lower_bound(pool: Pool, base: FloatArray, interest: np.ndarray, weights: FloatArray,
+                pictures: int, start: Sequence[int], iterations: int = 300,
+                support: int = 1500) -> float:
+    """A lower bound of sum_k weights_k C_kk over every design of `pictures` pictures from the
+    pool, repeats allowed. The convex relaxation (a share w_i of the pictures at candidate i)
+    is improved by the multiplicative algorithm, from `start`, on the `support` most promising
+    candidates; convexity bounds the optimum below: phi* >= phi(w) - n (max_i d_i - w . d), with
+    d_i = -dphi/dw_i / n over the whole pool."""
+    start_share = np.zeros(len(pool))
+    np.add.at(start_share, np.asarray(start, dtype=int), 1.0 / len(start))
+    covariance = _covariance(base + pictures * sum(
+        share * pool.information(i) for i, share in enumerate(start_share) if share))
+    promising = np.argsort(-_derivatives(pool, covariance, interest, weights))[:support]
+    members = np.union1d(promising, np.asarray(start, dtype=int))
+    subset = pool.subset(members)
+    each = np.array([pool.information(i) for i in members]).reshape(len(members), -1)
+    share = 0.8 * start_share[members] + 0.2 / len(members)
+
+    def covariance_at(share: FloatArray) -> FloatArray:
+        return _covariance(base + pictures * (share @ each).reshape(base.shape))
+
+    best = -math.inf
+    for number in range(iterations + 1):
+        covariance = covariance_at(share)
+        derivative = _derivatives(subset, covariance, interest, weights)
+        inside = float(share @ derivative)
+        if number % 50 == 0 or number == iterations:
+            everywhere = float(np.max(_derivatives(pool, covariance, interest, weights)))
+            value = _criterion(covariance, interest, weights)
+            best = max(best, value - pictures * (everywhere - inside))
+        share = share * derivative / inside
+    return best
+
+
+def _derivatives(pool: Pool, covariance: FloatArray, interest: np.ndarray,
+                 weights: FloatArray) -> FloatArray:
+    """d_i = sum_k weights_k (C M_i C)_kk for every candidate of the pool."""
+    result = np.empty(len(pool))
+    for positions, blocks in pool.buckets:
+        g = blocks @ (covariance[:, interest] * np.sqrt(weights))
+        result[positions] = np.einsum("nrk,nrk->n", g, g)
+    return result
 
 
 def repeated_plan(plan: Plan, pictures: int) -> Plan:
@@ -297,63 +461,123 @@ def _describe_pose(model: RobotModel, candidate: Candidate) -> str:
     degrees = np.degrees(candidate.joints)
     joints = ", ".join(f"{name} {value:.1f}" for name, value in
                        zip(model.joint_names, degrees, strict=True))
-    return (f"{joints} deg; sees {', '.join(candidate.targets)} of line {candidate.reference}"
-            f" ({'around a thesis pose' if candidate.origin == 'thesis' else 'random draw'})")
+    how = {"thesis": "a thesis pose", "facing": "facing it",
+           "reaching back": "reaching back over the shoulder"}[candidate.origin]
+    return (f"{joints} deg; sees {', '.join(candidate.targets)} of reference "
+            f"{candidate.reference} ({how})")
 
 
-def design_poses(model: RobotModel, rig: Rig, camera: str, thesis: Plan,
+def interest_parameters(model: RobotModel) -> list[tuple[str, str]]:
+    """(label, parameter name) of the misalignments of INTEREST the model has."""
+    axes = axis_parameters(model)
+    return [(f"{axis}.{kind}", axes[axis][kind == "skew"]) for axis, kind, _ in INTEREST
+            if axis in axes]
+
+
+def _sigma_deg(document: dict[str, Any], label: str) -> float | None:
+    axis, kind = label.split(".")
+    value = document["misalignment_sigma_deg"].get(axis, {}).get(kind)
+    return None if value is None else float(value)
+
+
+def design_poses(model: RobotModel, rig: Rig, camera: str, thesis: Plan | None,
                  options: DesignOptions,
                  report: Callable[[str], None] = lambda line: None) -> Design:
-    """The designed plan for `options.pictures` pictures, with its prediction."""
-    if options.pictures < 1:
-        raise PlanError(f"a design needs at least one picture, not {options.pictures}")
-    if model.dof < 5:
-        raise PlanError(f"pose design needs a body, shoulder, elbow, wrist pitch and roll; "
-                        f"robot '{model.name}' has {model.dof} joints")
+    """The designed plan for `options.pictures` pictures, with its prediction and that of the
+    reference pose set (`thesis` taken in turn to the same count; None: aim at the goals)."""
+    started = time.perf_counter()
+    if options.pictures < 1 or options.frames < 1:
+        raise PlanError(f"a design needs at least one picture of one frame, not "
+                        f"{options.pictures} of {options.frames}")
+    if model.dof <= WRIST_PITCH:
+        raise PlanError(f"pose design aims the camera with the body and the wrist pitch; robot "
+                        f"'{model.name}' has {model.dof} joints")
     rng = np.random.default_rng(options.seed)
     margin = default_margin(rig) if options.margin_px is None else options.margin_px
     noise = CAMERA_NOISE_PX.get(camera, CAMERA_NOISE_PX["thesis"])
-    seeds = [np.radians(thesis.step(s.depends_on[0]).joints_deg) for s in thesis.captures()]
-    thesis_candidates = []
-    for s, joints in zip(thesis.captures(), seeds, strict=True):
-        ids = lights_in_view(model, rig, joints, s.reference, margin) if s.reference else ()
-        if ids:
-            thesis_candidates.append(Candidate(joints, s.reference, ids, "thesis"))
+    baseline = None
+    if thesis is not None:
+        report(f"predicting the thesis pose set at {options.pictures} pictures")
+        reference_plan = repeated_plan(thesis, options.pictures)
+        baseline = predicted_document(model, rig, reference_plan, camera)
+    candidates = []
+    if thesis is not None:
+        for step in thesis.captures():
+            joints = np.radians(thesis.step(step.depends_on[0]).joints_deg)
+            ids = lights_in_view(model, rig, joints, step.reference, margin)
+            if ids:
+                candidates.append(Candidate(joints, step.reference, ids, "thesis"))
     report(f"drawing {options.candidates} candidate poses")
-    candidates = thesis_candidates + candidate_poses(
-        model, rig, options.candidates, rng, margin, seeds)
+    candidates += candidate_poses(model, rig, options.candidates, rng, margin)
     if len(candidates) < options.pictures:
-        raise PlanError(f"only {len(candidates)} candidate poses see two lights of a line; "
-                        "check the rig")
-    report(f"{len(candidates)} candidates; the information of each picture")
-    blocks, prior, names, _ = information_blocks(model, rig, candidates, noise, options.frames)
-    axes = axis_parameters(model)
-    interest_names = [axes[a][kind == "skew"] for a, kind, _ in INTEREST]
-    present = [i for i, n in enumerate(interest_names) if n in names]
-    interest = np.array([names.index(interest_names[i]) for i in present])
-    weights = np.array([1.0 / math.radians(INTEREST[i][2]) ** 2 for i in present])
-    report(f"choosing {options.pictures} of them (greedy, then exchanges)")
-    chosen = select(blocks, prior, interest, weights, options.pictures, options.exchange_passes)
-    information = prior + _RIDGE * np.diag(np.einsum("nrp,nrp->p", blocks, blocks))
-    for c in chosen:
-        information += blocks[c].T @ blocks[c]
-    covariance: FloatArray = np.asarray(np.linalg.inv(information), dtype=float)
-    explanations = []
-    for c in chosen:
-        without = _update(covariance, blocks[c], -1.0)
-        loss = np.sqrt(np.diag(without)[interest] / np.diag(covariance)[interest]) - 1
-        worst = int(np.argmax(loss))
-        axis, kind, _ = INTEREST[present[worst]]
-        explanations.append(
-            f"Chosen by the A-optimal design (misalignment sigmas weighted by their goals, the "
-            f"other unknowns as nuisance): without this picture the predicted sigma of the "
-            f"{axis} {kind} would be {100 * loss[worst]:.1f} % larger, of the others at most "
-            f"{100 * float(np.sort(loss)[-2] if len(loss) > 1 else 0.0):.1f} %.")
+        raise PlanError(f"only {len(candidates)} candidate poses see a light of a reference; "
+                        "check the rig, or draw more candidates")
+    report(f"{len(candidates)} candidates see a light; the information of each picture")
+    info = information(model, rig, candidates, noise, options.frames)
+    labels = [(label, name) for label, name in interest_parameters(model) if name in info.kept]
+    if not labels:
+        raise PlanError("no candidate pose makes a misalignment of interest observable")
+    interest = np.array([info.kept.index(name) for _, name in labels])
+    goals = {f"{axis}.{kind}": goal for axis, kind, goal in INTEREST}
+    aims = {}
+    for label, _ in labels:
+        theirs = _sigma_deg(baseline, label) if baseline else None
+        aims[label] = min(goals[label], theirs / options.factor) if theirs else goals[label]
+    aim_rad = np.radians([aims[label] for label, _ in labels])
+    scale = info.scale[interest]
+    lam: FloatArray = np.full(len(labels), 1.0 / len(labels))
+    chosen: list[int] = []
+    best: tuple[float, list[int], FloatArray] | None = None
+    for round_number in range(max(options.balance_rounds, 1)):
+        report(f"choosing {options.pictures} pictures (round {round_number + 1}: greedy, then "
+               "exchanges)")
+        chosen = select(info.pool, info.base, interest, lam / (aim_rad * scale) ** 2,
+                        options.pictures, options.exchange_passes, chosen, report=report)
+        sigmas = info.sigmas(chosen)
+        ratios = np.array([sigmas.get(name, math.inf) for _, name in labels]) / aim_rad
+        report("  sigma / aim: " + ", ".join(f"{label} {r:.2f}" for (label, _), r in
+                                             zip(labels, ratios, strict=True)))
+        if best is None or float(np.max(ratios)) < best[0]:
+            best = (float(np.max(ratios)), list(chosen), lam)
+        if not np.all(np.isfinite(ratios)):
+            break
+        lam = lam * ratios ** 2
+        lam /= lam.sum()
+    assert best is not None
+    worst, chosen, lam = best
+    bound = None
+    if options.bound:
+        report("bounding what any design of these candidates can reach")
+        value = lower_bound(info.pool, info.base, interest, lam / (aim_rad * scale) ** 2,
+                            options.pictures, chosen)
+        bound = math.sqrt(max(value, 0.0))
+    explanations = _explanations(info, chosen, labels)
     plan = designed_plan(model, rig, [candidates[c] for c in chosen], explanations,
                          options.frames, camera)
+    report("predicting the designed plan")
     prediction = predicted_document(model, rig, plan, camera)
-    return Design(plan, candidates, chosen, prediction,
-                  _criterion(covariance, interest, weights), explanations)
+    return Design(plan, candidates, chosen, prediction, baseline, aims, worst, explanations,
+                  bound_ratio=bound, seconds=time.perf_counter() - started)
+
+
+def _explanations(info: Information, chosen: Sequence[int],
+                  labels: Sequence[tuple[str, str]]) -> list[str]:
+    """Why each picture is there: how much larger the predicted sigmas would be without it."""
+    interest = np.array([info.kept.index(name) for _, name in labels])
+    information_matrix = info.base + sum(info.pool.information(c) for c in chosen)
+    variance = np.diag(_covariance(information_matrix))[interest]
+    explanations = []
+    for c in chosen:
+        without = information_matrix - info.pool.information(c)
+        loss = np.sqrt(np.diag(_covariance(without))[interest] / variance) - 1
+        order = np.argsort(-loss)
+        explanations.append(
+            f"Chosen by the optimal design (the misalignment sigmas against their aims, the "
+            f"other unknowns as nuisance): without this picture the predicted sigma of the "
+            f"{labels[order[0]][0].replace('.', ' ')} would be {100 * loss[order[0]]:.1f} % "
+            f"larger, of the others at most "
+            f"{100 * float(loss[order[1]] if len(order) > 1 else 0.0):.1f} %.")
+    return explanations
 
 
 def designed_plan(model: RobotModel, rig: Rig, poses: Sequence[Candidate],
@@ -374,13 +598,14 @@ def designed_plan(model: RobotModel, rig: Rig, poses: Sequence[Candidate],
                 {"frames_per_picture": frames, "designed": True, "camera_preset": camera})
 
 
-def comparison(designed: dict[str, Any], thesis: dict[str, Any]) -> dict[str, Any]:
+def comparison(designed: dict[str, Any], thesis: dict[str, Any] | None) -> dict[str, Any]:
     """Per misalignment: designed and thesis predicted sigma (deg) and thesis / designed."""
     table: dict[str, Any] = {}
     for axis, kind, goal in INTEREST:
-        mine = designed["misalignment_sigma_deg"].get(axis, {}).get(kind)
-        theirs = thesis["misalignment_sigma_deg"].get(axis, {}).get(kind)
-        table[f"{axis}.{kind}"] = {
+        label = f"{axis}.{kind}"
+        mine = _sigma_deg(designed, label)
+        theirs = _sigma_deg(thesis, label) if thesis else None
+        table[label] = {
             "designed_deg": mine, "thesis_deg": theirs, "goal_deg": goal,
             "ratio": (theirs / mine) if mine and theirs else None,
             "meets_goal": mine is not None and mine <= goal}

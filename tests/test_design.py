@@ -1,9 +1,13 @@
-"""Pose design: the designed poses beat the thesis's pose set on predicted sigma, stay within
-the joint limits with the lights in view, and run through the runner's aiming."""
+"""Pose design: the designed poses beat the thesis's pose set on predicted sigma (measured by
+the model, as `armcal predict` computes it), stay within the joint limits with the lights in
+view, and run through the runner's aiming; the exchange and the bound are checked against
+brute force on small pools."""
 
 from __future__ import annotations
 
+import itertools
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -15,36 +19,74 @@ from armcal.commands.calibration import CAMERA_NOISE_PX, load_setup, plan_for, p
 from armcal.design import (
     Design,
     DesignOptions,
+    _covariance,
+    _criterion,
+    candidate_poses,
     comparison,
     default_margin,
     design_poses,
+    information,
+    interest_parameters,
+    lower_bound,
     repeated_plan,
+    select,
 )
+from armcal.kinematics import forward
 from armcal.lsq import LsqSolver
 from armcal.plan import Plan
 from armcal.simulation import SimWorld, acquire_synthetic, perturbed_rig
 from armcal.studies import random_truth
 
+FIVE = ("body.twist", "body.skew", "shoulder.twist", "elbow.twist", "elbow.skew")
+
 
 @pytest.fixture(scope="module")
 def design() -> tuple[Design, dict]:
     setup = load_setup(None, None, "thesis")
-    thesis = plan_for(setup)
-    made = design_poses(setup.nominal, setup.rig, setup.camera, thesis,
-                        DesignOptions(pictures=15, candidates=500, seed=1))
-    baseline = predicted_document(setup.nominal, setup.rig, repeated_plan(thesis, 15), "thesis")
-    return made, comparison(made.prediction, baseline)
+    made = design_poses(setup.nominal, setup.rig, setup.camera, plan_for(setup),
+                        DesignOptions(pictures=15, candidates=3000, seed=1, bound=True))
+    return made, comparison(made.prediction, made.baseline)
 
 
 def test_the_design_beats_the_thesis_pose_set_at_equal_count(design: tuple[Design, dict]
                                                               ) -> None:
     made, table = design
     assert len(made.plan.captures()) == 15
+    assert made.baseline is not None and made.baseline["pictures"] == 15
     for name in ("shoulder.twist", "elbow.twist", "elbow.skew"):
         assert table[name]["ratio"] >= 2.0, (name, table[name])
+    # The body axes are bounded by the taped light heights (README, pose design): the model
+    # allows less than 2x there, and the design gets most of what it allows.
     for name in ("body.twist", "body.skew"):
-        assert table[name]["ratio"] >= 1.0, (name, table[name])
-    assert table["elbow.twist"]["meets_goal"]
+        assert table[name]["ratio"] >= 1.3, (name, table[name])
+    assert table["elbow.twist"]["meets_goal"] and table["body.twist"]["meets_goal"]
+
+
+def test_the_bound_is_below_what_the_design_reaches_and_close_to_it(
+        design: tuple[Design, dict]) -> None:
+    made, _ = design
+    assert made.bound_ratio is not None
+    assert made.bound_ratio <= made.worst_ratio
+    assert made.worst_ratio < 1.15 * made.bound_ratio
+
+
+def test_the_designed_plan_predicts_what_armcal_predict_says(
+        design: tuple[Design, dict], tmp_path: Path) -> None:
+    made, _ = design
+    plan_file, out = tmp_path / "plan.json", tmp_path / "prediction.json"
+    plan_file.write_text(json.dumps(made.plan.to_dict()))
+    assert main(["predict", "--camera", "thesis", "--plan", str(plan_file),
+                 "--json", str(out)]) == 0
+    predicted = json.loads(out.read_text())["misalignment_sigma_deg"]
+    # What the selection minimised, from the candidate pool's rows, is that same number.
+    setup = load_setup(None, None, "thesis")
+    info = information(setup.nominal, setup.rig, made.candidates, CAMERA_NOISE_PX["thesis"], 10)
+    sigmas = info.sigmas(made.chosen)
+    for label, name in interest_parameters(setup.nominal):
+        axis, kind = label.split(".")
+        assert predicted[axis][kind] == pytest.approx(made.prediction["misalignment_sigma_deg"]
+                                                      [axis][kind], rel=1e-9)
+        assert predicted[axis][kind] == pytest.approx(math.degrees(sigmas[name]), rel=1e-6)
 
 
 def test_repeating_the_thesis_set_scales_like_more_pictures() -> None:
@@ -70,10 +112,26 @@ def test_designed_poses_are_within_limits_with_the_lights_in_view(
     for step in plan.captures():
         joints = centring.planned_joints(step)
         assert not setup.nominal.limit_violations(joints), step.id
-        assert len(step.targets) >= 2 and step.explanation.startswith("Chosen")
+        assert step.targets and step.explanation.startswith("Chosen")
         pixels = np.array(list(centring.expected_pixels(step).values()))
         assert np.all(setup.rig.camera.intrinsics.contains(pixels, margin)), step.id
-        assert all(t.startswith(step.reference) for t in step.targets)
+        camera = forward(setup.nominal, joints) @ setup.rig.mount.transform()
+        for target in step.targets:
+            light = setup.rig.reference(step.reference).target(target).position
+            assert (light - camera[:3, 3]) @ camera[:3, 2] > 0, (step.id, target)
+
+
+def test_candidates_cover_the_joint_range_and_both_ways_of_facing() -> None:
+    setup = load_setup(None, None, "thesis")
+    candidates = candidate_poses(setup.nominal, setup.rig, 3000, np.random.default_rng(0),
+                                 default_margin(setup.rig))
+    joints = np.degrees(np.array([c.joints for c in candidates]))
+    assert {c.origin for c in candidates} == {"facing", "reaching back"}
+    assert {c.reference for c in candidates} == {"A", "B"}
+    assert np.ptp(joints[:, 4]) > 300  # wrist roll over its range
+    assert np.ptp(joints[:, 1]) > 150 and np.ptp(joints[:, 2]) > 150
+    assert any(len(c.targets) == 1 for c in candidates)
+    assert any(len(c.targets) == 4 for c in candidates)
 
 
 def test_the_designed_plan_runs_and_solves_on_a_true_arm(design: tuple[Design, dict]) -> None:
@@ -87,18 +145,71 @@ def test_the_designed_plan_runs_and_solves_on_a_true_arm(design: tuple[Design, d
     assert len(observations) == 15
     result = LsqSolver(setup.nominal, setup.rig, observations).solve()
     assert result.ok
-    value, sigma = result.misalignments["elbow"]["twist"]
-    true = truth.parameter("link2.alpha") - setup.nominal.parameter("link2.alpha")
-    assert value is not None and sigma is not None and abs(value - true) < 5 * sigma
+    for name, (axis, kind) in (("link2.alpha", ("elbow", "twist")),
+                               ("base.twist", ("body", "twist"))):
+        value, sigma = result.misalignments[axis][kind]
+        true = truth.parameter(name) - setup.nominal.parameter(name)
+        assert value is not None and sigma is not None and abs(value - true) < 5 * sigma
+
+
+def _small_pool(seed: int) -> tuple:
+    setup = load_setup(None, None, "thesis")
+    candidates = candidate_poses(setup.nominal, setup.rig, 80, np.random.default_rng(seed),
+                                 default_margin(setup.rig))[:18]
+    info = information(setup.nominal, setup.rig, candidates, CAMERA_NOISE_PX["thesis"], 10)
+    interest = np.array([info.kept.index(name) for _, name in interest_parameters(setup.nominal)
+                         if name in info.kept])
+    weights = 1.0 / (math.radians(0.01) * info.scale[interest]) ** 2
+    return info, interest, weights
+
+
+def _value(info: object, chosen: tuple[int, ...] | list[int], interest: np.ndarray,
+           weights: np.ndarray) -> float:
+    matrix = info.base + sum(info.pool.information(c) for c in chosen)  # type: ignore[attr-defined]
+    return _criterion(_covariance(matrix), interest, weights)
+
+
+def test_the_exchange_finds_the_best_design_of_small_pools_mostly() -> None:
+    # Exchanging one picture at a time can stop at a local optimum; on small pools, where
+    # brute force knows the best, it reaches it in most cases and comes close in the others.
+    found = []
+    for seed in (3, 4):
+        info, interest, weights = _small_pool(seed)
+        for count in (3, 4):
+            best = min(_value(info, c, interest, weights)
+                       for c in itertools.combinations(range(len(info.pool)), count))
+            chosen = select(info.pool, info.base, interest, weights, count, passes=10)
+            assert len(set(chosen)) == count
+            found.append(_value(info, chosen, interest, weights) / best)
+    assert max(found) < 1.15, found
+    assert sum(ratio < 1.001 for ratio in found) >= 3, found
+
+
+def test_the_lower_bound_is_below_every_design() -> None:
+    info, interest, weights = _small_pool(3)
+    count = 3
+    best = min(_value(info, c, interest, weights)
+               for c in itertools.combinations_with_replacement(range(len(info.pool)), count))
+    start = select(info.pool, info.base, interest, weights, count)
+    bound = lower_bound(info.pool, info.base, interest, weights, count, start)
+    # Valid for every design; tight only for many pictures (the fixture's test), where the
+    # relaxation to shares of pictures loses little.
+    assert 0 < bound <= best
 
 
 def test_the_design_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out, plan_file = tmp_path / "design.json", tmp_path / "plan.json"
-    assert main(["design", "--camera", "hd", "--pictures", "8", "--candidates", "200",
-                 "--json", str(out), "--plan-out", str(plan_file)]) == 0
+    assert main(["design", "--camera", "hd", "--pictures", "8", "--candidates", "600",
+                 "--rounds", "2", "--json", str(out), "--plan-out", str(plan_file)]) == 0
     document = json.loads(out.read_text())
     assert document["format"] == "armcal.design/1" and document["pictures"] == 8
-    assert set(document["comparison"]) == {"body.twist", "body.skew", "shoulder.twist",
-                                           "elbow.twist", "elbow.skew"}
+    assert set(document["comparison"]) == set(FIVE)
+    assert document["thesis"]["pictures"] == 8 and document["bound_ratio"] is None
     assert len(Plan.from_dict(json.loads(plan_file.read_text())).captures()) == 8
-    assert "ratio" in capsys.readouterr().out
+    captured = capsys.readouterr()
+    assert "ratio" in captured.out and "choosing 8 pictures" in captured.err
+
+
+def test_the_design_command_rejects_bad_counts(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["design", "--pictures", "0", "--json", "unused.json"]) == 2
+    assert "--pictures" in capsys.readouterr().err

@@ -7,39 +7,57 @@ import sys
 from typing import Any
 
 from armcal.cli import CommandError, write_json
-from armcal.commands.calibration import RIGS, load_setup, plan_for, predicted_document
-from armcal.design import DESIGN_FORMAT, DesignOptions, comparison, design_poses, repeated_plan
+from armcal.commands.calibration import RIGS, load_setup, plan_for
+from armcal.design import DESIGN_FORMAT, DesignOptions, comparison, design_poses
+from armcal.plan import Plan, PlanError
 
 
 def _progress(line: str) -> None:
     print(line, file=sys.stderr, flush=True)
 
 
+def _text(value: float | None) -> str:
+    return "not seen" if value is None else f"{value:.5f} deg"
+
+
 def command_design(args: argparse.Namespace) -> int:
     if args.pictures < 1 or args.frames < 1 or args.candidates < 1:
         raise CommandError("--pictures, --frames and --candidates must be at least 1")
+    if args.factor <= 0:
+        raise CommandError(f"--factor must be positive, not {args.factor}")
     setup = load_setup(args.robot, args.rig, args.camera)
-    thesis = plan_for(setup)
+    thesis: Plan | None
+    try:
+        thesis = plan_for(setup)
+    except PlanError as error:
+        _progress(f"no thesis plan for this rig ({error}); aiming at the goals alone")
+        thesis = None
     options = DesignOptions(pictures=args.pictures, frames=args.frames,
-                            candidates=args.candidates, seed=args.seed)
+                            candidates=args.candidates, seed=args.seed,
+                            balance_rounds=args.rounds, factor=args.factor, bound=args.bound)
     design = design_poses(setup.nominal, setup.rig, setup.camera, thesis, options, _progress)
-    baseline = predicted_document(setup.nominal, setup.rig, repeated_plan(thesis, args.pictures),
-                                  setup.camera)
-    table = comparison(design.prediction, baseline)
-    print(f"{args.pictures} pictures of {args.frames} frames, {setup.camera} camera; the thesis "
-          f"pose set ({len(thesis.captures())} poses) taken in turn to the same count")
-    print(f"{'misalignment':<16} {'designed':>12} {'thesis':>12} {'ratio':>7}  goal")
+    table = comparison(design.prediction, design.baseline)
+    print(f"{args.pictures} pictures of {args.frames} frames, {setup.camera} camera, "
+          f"{len(design.candidates)} candidate poses, {design.seconds:.0f} s; the thesis pose set "
+          f"({len(thesis.captures()) if thesis else 0} poses) taken in turn to the same count")
+    print(f"{'misalignment':<16} {'designed':>12} {'thesis set':>12} {'ratio':>7} "
+          f"{'aim':>12}  goal")
     for name, row in table.items():
-        def text(value: float | None) -> str:
-            return "not seen" if value is None else f"{value:.5f} deg"
         ratio = "" if row["ratio"] is None else f"{row['ratio']:.2f}x"
-        print(f"{name:<16} {text(row['designed_deg']):>12} {text(row['thesis_deg']):>12} "
-              f"{ratio:>7}  {row['goal_deg']} deg {'met' if row['meets_goal'] else 'NOT met'}")
+        aim = design.aims_deg.get(name)
+        print(f"{name:<16} {_text(row['designed_deg']):>12} {_text(row['thesis_deg']):>12} "
+              f"{ratio:>7} {_text(aim):>12}  {row['goal_deg']} deg "
+              f"{'met' if row['meets_goal'] else 'NOT met'}")
+    print(f"worst sigma / aim {design.worst_ratio:.3f}")
+    if design.bound_ratio is not None:
+        print(f"no design of {args.pictures} pictures from these candidates gets the worst "
+              f"sigma / aim below {design.bound_ratio:.3f}")
     document: dict[str, Any] = {
         "format": DESIGN_FORMAT, "camera": setup.camera, "pictures": args.pictures,
         "frames_per_picture": args.frames, "candidates": len(design.candidates),
-        "seed": args.seed, "criterion": design.criterion, "comparison": table,
-        "designed": design.prediction, "thesis": baseline,
+        "seed": args.seed, "aims_deg": design.aims_deg, "worst_ratio": design.worst_ratio,
+        "bound_ratio": design.bound_ratio, "seconds": design.seconds, "comparison": table,
+        "designed": design.prediction, "thesis": design.baseline,
         "poses_deg": [[float(v) for v in s.joints_deg] for s in design.plan.steps
                       if s.kind == "move"],
         "plan": design.plan.to_dict(),
@@ -61,8 +79,18 @@ def register(commands: Any) -> None:
     design.add_argument("--camera", choices=sorted(RIGS), help="camera preset (and default rig)")
     design.add_argument("--pictures", type=int, required=True, help="number of pictures (poses)")
     design.add_argument("--frames", type=int, default=10, help="frames per picture (default 10)")
-    design.add_argument("--candidates", type=int, default=1500,
-                        help="random candidate poses to choose from (default 1500)")
+    design.add_argument("--candidates", type=int, default=DesignOptions.candidates,
+                        help="random joint vectors to draw candidate poses from (default "
+                             f"{DesignOptions.candidates})")
+    design.add_argument("--rounds", type=int, default=DesignOptions.balance_rounds,
+                        help="reweighting rounds towards the worst misalignment (default "
+                             f"{DesignOptions.balance_rounds})")
+    design.add_argument("--factor", type=float, default=DesignOptions.factor,
+                        help="aim at the thesis set's sigma divided by this, or the goal if "
+                             f"smaller (default {DesignOptions.factor})")
+    design.add_argument("--bound", action="store_true",
+                        help="also bound what any design from these candidates can reach "
+                             "(a few seconds more)")
     design.add_argument("--seed", type=int, default=0, help="seed of the candidate draw")
     design.add_argument("--json", required=True, metavar="OUT", help="result file")
     design.add_argument("--plan-out", metavar="PLAN.json", help="write the designed plan")
