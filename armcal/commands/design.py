@@ -1,4 +1,5 @@
-"""`armcal design`: robot poses chosen for the smallest predicted misalignment sigmas."""
+"""`armcal design`: robot poses chosen for the smallest predicted misalignment sigmas;
+`armcal cross-plan`: the thesis plan plus the body's two-target pictures on cross references."""
 
 from __future__ import annotations
 
@@ -7,9 +8,22 @@ import sys
 from typing import Any
 
 from armcal.cli import CommandError, write_json
-from armcal.commands.calibration import RIGS, load_setup, plan_for
-from armcal.design import DESIGN_FORMAT, DesignOptions, comparison, design_poses
-from armcal.plan import Plan, PlanError
+from armcal.commands.calibration import (
+    CENTROID_SIGMA_PX,
+    RIGS,
+    load_setup,
+    plan_for,
+    predicted_document,
+)
+from armcal.cross_plan import cross_plan
+from armcal.design import (
+    DESIGN_FORMAT,
+    DesignOptions,
+    comparison,
+    design_poses,
+    repeated_plan,
+)
+from armcal.plan import Plan, PlanError, PlanOptions
 
 
 def _progress(line: str) -> None:
@@ -70,6 +84,32 @@ def command_design(args: argparse.Namespace) -> int:
     return 0
 
 
+def command_cross_plan(args: argparse.Namespace) -> int:
+    setup = load_setup(args.robot, args.rig, args.camera)
+    thesis = plan_for(setup)
+    plan = cross_plan(setup.nominal, setup.rig, PlanOptions(
+        centroid_sigma_px=CENTROID_SIGMA_PX.get(setup.camera, 0.25)))
+    print(plan.summary())
+    write_json(args.json, plan.to_dict())
+    document = predicted_document(setup.nominal, setup.rig, plan, setup.camera)
+    baseline = predicted_document(setup.nominal, setup.rig, thesis, setup.camera)
+    count = len(plan.captures())
+    same_count = predicted_document(setup.nominal, setup.rig, repeated_plan(thesis, count),
+                                    setup.camera)
+    print(f"predicted sigma (deg) with the cross pictures ({count} pictures), of the thesis plan "
+          f"({len(thesis.captures())}) and of the thesis poses taken in turn to {count}:")
+    for axis, kinds in document["misalignment_sigma_deg"].items():
+        for kind, value in kinds.items():
+            if value is None:
+                print(f"  {axis} {kind}: not observable")
+                continue
+            print(f"  {axis} {kind}: {value:.5f}, thesis plan "
+                  f"{baseline['misalignment_sigma_deg'][axis][kind]:.5f}, thesis poses to "
+                  f"{count} {same_count['misalignment_sigma_deg'][axis][kind]:.5f}")
+    print(f"plan written to {args.json} (armcal predict --rig ... --plan {args.json})")
+    return 0
+
+
 def register(commands: Any) -> None:
     design = commands.add_parser(
         "design", help="choose robot poses that minimise the predicted misalignment sigmas, "
@@ -95,3 +135,13 @@ def register(commands: Any) -> None:
     design.add_argument("--json", required=True, metavar="OUT", help="result file")
     design.add_argument("--plan-out", metavar="PLAN.json", help="write the designed plan")
     design.set_defaults(handler=command_design)
+
+    cross = commands.add_parser(
+        "cross-plan", help="the thesis plan plus the body's two-target pictures on the rig's "
+                           "cross references, with its predicted sigmas")
+    cross.add_argument("--robot", help="nominal robot model file (default: the RM-101)")
+    cross.add_argument("--rig", required=True, help="rig file with a cross reference, e.g. "
+                                                    "resources/rigs/rm101-cross.json")
+    cross.add_argument("--camera", choices=sorted(RIGS), help="camera preset")
+    cross.add_argument("--json", required=True, metavar="PLAN.json", help="write the plan")
+    cross.set_defaults(handler=command_cross_plan)
