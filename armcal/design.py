@@ -27,11 +27,15 @@ uses every picture for every unknown at once, so the poses can be chosen for the
    Rank-r updates (Woodbury) make each trial a few small matrix products. The aim of each
    misalignment is the smaller of its goal and the reference pose set's sigma divided by
    `factor`; Lawson's reweighting of lambda, a few rounds, turns the sum into the minimax of
-   sigma_k / aim_k, the worst misalignment first.
+   sigma_k / aim_k, the worst misalignment first, the goals before the aims (a design that
+   misses a goal counts as worse than any that meets them all).
 4. Plan and prediction: the chosen poses become a Plan of move and capture steps (each picture
    its own centring group, corrected by the body and the wrist pitch like the body pictures of
    the thesis plan); every sigma this module reports is `armcal predict`'s for that plan
    (identify + covariance_of of LsqSolver, the Cramer-Rao bound at nominal).
+5. Optionally, how far from the best the design is: `lower_bound` relaxes the choice to shares
+   of the pictures (a convex problem) and bounds its optimum from below, so that no design of
+   as many pictures from the same candidates, repeats allowed, does better.
 
 The reference pose set is the thesis's at the same picture count: the pictures of
 `armcal.plan.make_plan` (15, with the same frames), taken in turn until the count is reached
@@ -82,7 +86,7 @@ class DesignOptions:
     seed: int = 0
     margin_px: float | None = None  # None: MARGIN_FRACTION of the smaller image side
     exchange_passes: int = 4
-    balance_rounds: int = 4  # Lawson rounds towards the minimax of sigma / aim
+    balance_rounds: int = 6  # Lawson rounds towards the minimax of sigma / aim
     factor: float = 2.0  # aim at this many times the reference set's sigma, or the goal
     bound: bool = False  # also bound what any design from these candidates can reach
 
@@ -524,27 +528,32 @@ def design_poses(model: RobotModel, rig: Rig, camera: str, thesis: Plan | None,
         theirs = _sigma_deg(baseline, label) if baseline else None
         aims[label] = min(goals[label], theirs / options.factor) if theirs else goals[label]
     aim_rad = np.radians([aims[label] for label, _ in labels])
+    goal_rad = np.radians([goals[label] for label, _ in labels])
     scale = info.scale[interest]
     lam: FloatArray = np.full(len(labels), 1.0 / len(labels))
     chosen: list[int] = []
-    best: tuple[float, list[int], FloatArray] | None = None
+    best: tuple[tuple[float, float], list[int], FloatArray] | None = None
     for round_number in range(max(options.balance_rounds, 1)):
         report(f"choosing {options.pictures} pictures (round {round_number + 1}: greedy, then "
                "exchanges)")
         chosen = select(info.pool, info.base, interest, lam / (aim_rad * scale) ** 2,
                         options.pictures, options.exchange_passes, chosen, report=report)
-        sigmas = info.sigmas(chosen)
-        ratios = np.array([sigmas.get(name, math.inf) for _, name in labels]) / aim_rad
+        sigmas = np.array([info.sigmas(chosen).get(name, math.inf) for _, name in labels])
+        ratios, over = sigmas / aim_rad, sigmas / goal_rad
         report("  sigma / aim: " + ", ".join(f"{label} {r:.2f}" for (label, _), r in
                                              zip(labels, ratios, strict=True)))
-        if best is None or float(np.max(ratios)) < best[0]:
-            best = (float(np.max(ratios)), list(chosen), lam)
+        # Goals first: a design that misses one is worse than any that meets them all.
+        key = (max(1.0, float(np.max(over))), float(np.max(ratios)))
+        if best is None or key < best[0]:
+            best = (key, list(chosen), lam)
         if not np.all(np.isfinite(ratios)):
             break
-        lam = lam * ratios ** 2
+        # Lawson: more weight where sigma / aim is largest; a missed goal counts as the worst.
+        badness = np.where(over > 1.0, np.maximum(ratios, over * float(np.max(ratios))), ratios)
+        lam = lam * badness ** 2
         lam /= lam.sum()
     assert best is not None
-    worst, chosen, lam = best
+    (_, worst), chosen, lam = best
     bound = None
     if options.bound:
         report("bounding what any design of these candidates can reach")

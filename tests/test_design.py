@@ -34,6 +34,7 @@ from armcal.design import (
 from armcal.kinematics import forward
 from armcal.lsq import LsqSolver
 from armcal.plan import Plan
+from armcal.rig import Rig
 from armcal.simulation import SimWorld, acquire_synthetic, perturbed_rig
 from armcal.studies import random_truth
 
@@ -59,7 +60,26 @@ def test_the_design_beats_the_thesis_pose_set_at_equal_count(design: tuple[Desig
     # allows less than 2x there, and the design gets most of what it allows.
     for name in ("body.twist", "body.skew"):
         assert table[name]["ratio"] >= 1.3, (name, table[name])
-    assert table["elbow.twist"]["meets_goal"] and table["body.twist"]["meets_goal"]
+    assert all(table[name]["meets_goal"] for name in FIVE), table
+
+
+def test_the_body_axes_are_limited_by_the_taped_light_heights(design: tuple[Design, dict]
+                                                               ) -> None:
+    # A tilt of the body axis moves each line's lights up or down in the base frame as a whole,
+    # as an error of their taped heights would (1 mm at 3 m is 0.019 deg): with heights taped
+    # to 0.1 mm the same designed poses beat the thesis set on the body by far more than 2x.
+    made, _ = design
+    setup = load_setup(None, None, "thesis")
+    document = setup.rig.to_dict()
+    for reference in document["references"]:
+        reference["height_sigma_mm"] = 0.1
+    tight = Rig.from_dict(document)
+    mine = predicted_document(setup.nominal, tight, made.plan, "thesis")
+    theirs = predicted_document(setup.nominal, tight, repeated_plan(plan_for(setup), 15),
+                                "thesis")
+    for kind in ("twist", "skew"):
+        assert theirs["misalignment_sigma_deg"]["body"][kind] \
+            > 2.0 * mine["misalignment_sigma_deg"]["body"][kind]
 
 
 def test_the_bound_is_below_what_the_design_reaches_and_close_to_it(

@@ -31,7 +31,7 @@ def _progress(line: str) -> None:
 
 
 def _text(value: float | None) -> str:
-    return "not seen" if value is None else f"{value:.5f} deg"
+    return "unobservable" if value is None else f"{value:.3g} deg"
 
 
 def command_design(args: argparse.Namespace) -> int:
