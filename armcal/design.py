@@ -8,12 +8,13 @@ uses every picture for every unknown at once, so the poses can be chosen for the
 1. Candidates: for every reference, joint vectors drawn over the whole joint range (shoulder,
    elbow and wrist roll uniformly within their limits), the body turned towards the reference
    either facing it or, where the body's limits allow, with the arm reaching back over the
-   shoulder; then the body and the wrist pitch aim a random point of the reference (anywhere
-   between its lowest and highest, leftmost and rightmost light) at a random pixel. A candidate
-   keeps every light of that reference which the nominal camera sees in front of it, at least
-   `margin` px inside the image (so the true arm, off by a fraction of a degree, still sees it;
-   the runner re-aims in any case), and must be within the joint limits. The thesis plan's own
-   poses are candidates too.
+   shoulder; then the body and the wrist pitch aim a random light of the reference, the
+   anchor, at a random pixel at least `pointing_deg` inside the image: the true arm points the
+   camera a degree or more away from where the nominal model says, and the runner re-aims a
+   picture only from a light it sees; re-aimed, every light comes back to where the plan put
+   it. A candidate keeps every light of the reference that the nominal camera sees in front of
+   it, anywhere at least `margin` px inside the image, and must be within the joint limits. The
+   thesis plan's own poses are candidates too (those with an anchor).
 2. Information: the residual Jacobian of LsqSolver at nominal for a picture at every candidate
    (what `armcal predict` builds; the residuals are divided by the camera's centroid sigma over
    the picture's frames), each candidate's rows its Fisher information; the taped targets'
@@ -85,6 +86,7 @@ class DesignOptions:
     candidates: int = 12000  # joint vectors drawn; those that see no light are dropped
     seed: int = 0
     margin_px: float | None = None  # None: MARGIN_FRACTION of the smaller image side
+    pointing_deg: float = 3.0  # how far off the true arm may point: the anchor's margin
     exchange_passes: int = 4
     balance_rounds: int = 6  # Lawson rounds towards the minimax of sigma / aim
     factor: float = 2.0  # aim at this many times the reference set's sigma, or the goal
@@ -167,22 +169,35 @@ def aim(model: RobotModel, rig: Rig, joints: FloatArray, points: FloatArray,
 
 
 def visible(model: RobotModel, rig: Rig, joints: FloatArray, reference: str,
-            margin_px: float) -> np.ndarray:
+            margin_px: float | tuple[float, float]) -> np.ndarray:
     """(N, lights) mask: which lights of `reference` the nominal camera sees at each of N
-    joint vectors, in front of it and `margin_px` inside the image."""
+    joint vectors, in front of it and `margin_px` (one for both image axes, or x and y) inside
+    the image."""
+    joints = np.atleast_2d(joints)
     points = rig.reference(reference).positions()
-    in_camera = _camera_points(model, rig, np.atleast_2d(joints),
-                               np.broadcast_to(points, (len(np.atleast_2d(joints)), *points.shape)))
-    pixels = rig.camera.project(in_camera.reshape(-1, 3))
-    inside = rig.camera.intrinsics.contains(np.nan_to_num(pixels, nan=-1e9), margin_px)
+    in_camera = _camera_points(model, rig, joints,
+                               np.broadcast_to(points, (len(joints), *points.shape)))
+    pixels = np.nan_to_num(rig.camera.project(in_camera.reshape(-1, 3)), nan=-1e9)
+    k = rig.camera.intrinsics
+    margin = np.broadcast_to(np.asarray(margin_px, dtype=float), (2,))
+    size = np.array([k.width_px, k.height_px], dtype=float)
+    inside = np.all((pixels >= -0.5 + margin) & (pixels <= size - 0.5 - margin), axis=1)
     return inside.reshape(in_camera.shape[:2]) & (in_camera[:, :, 2] > 0)
 
 
 def lights_in_view(model: RobotModel, rig: Rig, joints: FloatArray, reference: str,
-                   margin_px: float) -> tuple[str, ...]:
+                   margin_px: float | tuple[float, float]) -> tuple[str, ...]:
     """The lights of `reference` the nominal camera sees at `joints`, `margin_px` inside."""
     seen = visible(model, rig, joints[None, :], reference, margin_px)[0]
     return tuple(t.id for t, ok in zip(rig.reference(reference).targets, seen, strict=True) if ok)
+
+
+def anchor_margin(rig: Rig, pointing_deg: float) -> tuple[float, float]:
+    """(x, y) px: how far a light moves in the image when the camera points `pointing_deg`
+    away, at most a pixel short of the image's middle."""
+    k = rig.camera.intrinsics
+    shift = math.tan(math.radians(pointing_deg))
+    return (min(k.fx * shift, (k.width_px - 3) / 2), min(k.fy * shift, (k.height_px - 3) / 2))
 
 
 def default_margin(rig: Rig) -> float:
@@ -195,9 +210,11 @@ def _wrap(angle: FloatArray) -> FloatArray:
 
 
 def candidate_poses(model: RobotModel, rig: Rig, draws: int, rng: np.random.Generator,
-                    margin_px: float) -> list[Candidate]:
-    """Aimed random poses within the limits seeing at least one light of a reference, from
-    `draws` joint vectors shared among the references and the two ways of facing them."""
+                    margin_px: float, anchor_px: tuple[float, float] = (0.0, 0.0)
+                    ) -> list[Candidate]:
+    """Aimed random poses within the limits seeing lights of a reference `margin_px` inside
+    the image, one of them `anchor_px` inside, from `draws` joint vectors shared among the
+    references and the two ways of facing them."""
     limits = model.limits_rad
     k = rig.camera.intrinsics
     size = np.array([k.width_px, k.height_px], dtype=float)
@@ -218,16 +235,19 @@ def candidate_poses(model: RobotModel, rig: Rig, draws: int, rng: np.random.Gene
         joints[:, _BODY] = body
         # Start with the camera level (ahead, or back over the shoulder); aim() refines.
         joints[:, WRIST_PITCH] = (math.pi if back else 0.0) - joints[:, 1:WRIST_PITCH].sum(axis=1)
-        low, high = points.min(axis=0), points.max(axis=0)
-        target = low + rng.uniform(0.0, 1.0, (count, 3)) * (high - low)
-        goal = margin_px + rng.uniform(0.0, 1.0, (count, 2)) * (size - 1 - 2 * margin_px)
+        # A random light, the anchor, to a random pixel where it stays in view when the arm
+        # points off; the other lights fall where they may.
+        target = points[rng.integers(0, len(points), count)]
+        low = np.maximum(margin_px, np.asarray(anchor_px, dtype=float))
+        goal = low + rng.uniform(0.0, 1.0, (count, 2)) * (size - 1 - 2 * low)
         joints = aim(model, rig, joints, target, goal)
         joints = joints[np.all(np.isfinite(joints), axis=1)]
         joints = joints[np.all((joints >= limits[:, 0]) & (joints <= limits[:, 1]), axis=1)]
         seen = visible(model, rig, joints, reference.name, margin_px)
+        anchored = np.any(visible(model, rig, joints, reference.name, anchor_px), axis=1)
         ids = [t.id for t in reference.targets]
-        for row, mask in zip(joints, seen, strict=True):
-            if mask.any():
+        for row, mask, anchor in zip(joints, seen, anchored, strict=True):
+            if anchor and mask.any():
                 candidates.append(Candidate(row, reference.name,
                                             tuple(i for i, ok in zip(ids, mask, strict=True) if ok),
                                             "reaching back" if back else "facing"))
@@ -498,6 +518,7 @@ def design_poses(model: RobotModel, rig: Rig, camera: str, thesis: Plan | None,
                         f"'{model.name}' has {model.dof} joints")
     rng = np.random.default_rng(options.seed)
     margin = default_margin(rig) if options.margin_px is None else options.margin_px
+    anchor = anchor_margin(rig, options.pointing_deg)
     noise = CAMERA_NOISE_PX.get(camera, CAMERA_NOISE_PX["thesis"])
     baseline = None
     if thesis is not None:
@@ -509,10 +530,10 @@ def design_poses(model: RobotModel, rig: Rig, camera: str, thesis: Plan | None,
         for step in thesis.captures():
             joints = np.radians(thesis.step(step.depends_on[0]).joints_deg)
             ids = lights_in_view(model, rig, joints, step.reference, margin)
-            if ids:
+            if ids and lights_in_view(model, rig, joints, step.reference, anchor):
                 candidates.append(Candidate(joints, step.reference, ids, "thesis"))
     report(f"drawing {options.candidates} candidate poses")
-    candidates += candidate_poses(model, rig, options.candidates, rng, margin)
+    candidates += candidate_poses(model, rig, options.candidates, rng, margin, anchor)
     if len(candidates) < options.pictures:
         raise PlanError(f"only {len(candidates)} candidate poses see a light of a reference; "
                         "check the rig, or draw more candidates")

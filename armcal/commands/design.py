@@ -39,6 +39,8 @@ def command_design(args: argparse.Namespace) -> int:
         raise CommandError("--pictures, --frames and --candidates must be at least 1")
     if args.factor <= 0:
         raise CommandError(f"--factor must be positive, not {args.factor}")
+    if not 0 <= args.pointing_deg < 30:
+        raise CommandError(f"--pointing-deg must be between 0 and 30, not {args.pointing_deg}")
     setup = load_setup(args.robot, args.rig, args.camera)
     thesis: Plan | None
     try:
@@ -48,7 +50,8 @@ def command_design(args: argparse.Namespace) -> int:
         thesis = None
     options = DesignOptions(pictures=args.pictures, frames=args.frames,
                             candidates=args.candidates, seed=args.seed,
-                            balance_rounds=args.rounds, factor=args.factor, bound=args.bound)
+                            balance_rounds=args.rounds, factor=args.factor, bound=args.bound,
+                            pointing_deg=args.pointing_deg)
     design = design_poses(setup.nominal, setup.rig, setup.camera, thesis, options, _progress)
     table = comparison(design.prediction, design.baseline)
     print(f"{args.pictures} pictures of {args.frames} frames, {setup.camera} camera, "
@@ -128,6 +131,10 @@ def register(commands: Any) -> None:
     design.add_argument("--factor", type=float, default=DesignOptions.factor,
                         help="aim at the thesis set's sigma divided by this, or the goal if "
                              f"smaller (default {DesignOptions.factor})")
+    design.add_argument("--pointing-deg", type=float, default=DesignOptions.pointing_deg,
+                        help="how far off the true arm may point the camera: every picture has "
+                             "a light this far inside the image, to re-aim from (default "
+                             f"{DesignOptions.pointing_deg})")
     design.add_argument("--bound", action="store_true",
                         help="also bound what any design from these candidates can reach "
                              "(a few seconds more)")
