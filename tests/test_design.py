@@ -156,8 +156,8 @@ def test_candidates_cover_the_joint_range_and_both_ways_of_facing() -> None:
 
 def test_every_designed_picture_can_be_reaimed_on_arms_a_degree_off(
         design: tuple[Design, dict]) -> None:
-    # Misalignments up to 1 deg and a camera mounted 0.6 deg off point the camera up to about
-    # 2.5 deg away from the nominal model; each picture's anchor light stays in view.
+    # Misalignments up to 1 deg and a camera mounted 0.6 deg off point the camera 2 to 3 deg
+    # away from the nominal model at worst; each picture's anchor light stays in view.
     made, _ = design
     setup = load_setup(None, None, "thesis")
     for seed in range(8):
