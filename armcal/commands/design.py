@@ -1,4 +1,5 @@
-"""`armcal design`: robot poses chosen for the smallest predicted misalignment sigmas."""
+"""`armcal design`: robot poses chosen for the smallest predicted misalignment sigmas;
+`armcal cross-plan`: the thesis plan plus the body's two-target pictures on cross references."""
 
 from __future__ import annotations
 
@@ -7,39 +8,73 @@ import sys
 from typing import Any
 
 from armcal.cli import CommandError, write_json
-from armcal.commands.calibration import RIGS, load_setup, plan_for, predicted_document
-from armcal.design import DESIGN_FORMAT, DesignOptions, comparison, design_poses, repeated_plan
+from armcal.commands.calibration import (
+    CENTROID_SIGMA_PX,
+    RIGS,
+    load_setup,
+    plan_for,
+    predicted_document,
+)
+from armcal.cross_plan import cross_plan
+from armcal.design import (
+    DESIGN_FORMAT,
+    DesignOptions,
+    comparison,
+    design_poses,
+    repeated_plan,
+)
+from armcal.plan import Plan, PlanError, PlanOptions
 
 
 def _progress(line: str) -> None:
     print(line, file=sys.stderr, flush=True)
 
 
+def _text(value: float | None) -> str:
+    return "unobservable" if value is None else f"{value:.3g} deg"
+
+
 def command_design(args: argparse.Namespace) -> int:
     if args.pictures < 1 or args.frames < 1 or args.candidates < 1:
         raise CommandError("--pictures, --frames and --candidates must be at least 1")
+    if args.factor <= 0:
+        raise CommandError(f"--factor must be positive, not {args.factor}")
+    if not 0 <= args.pointing_deg < 30:
+        raise CommandError(f"--pointing-deg must be between 0 and 30, not {args.pointing_deg}")
     setup = load_setup(args.robot, args.rig, args.camera)
-    thesis = plan_for(setup)
+    thesis: Plan | None
+    try:
+        thesis = plan_for(setup)
+    except PlanError as error:
+        _progress(f"no thesis plan for this rig ({error}); aiming at the goals alone")
+        thesis = None
     options = DesignOptions(pictures=args.pictures, frames=args.frames,
-                            candidates=args.candidates, seed=args.seed)
+                            candidates=args.candidates, seed=args.seed,
+                            balance_rounds=args.rounds, factor=args.factor, bound=args.bound,
+                            pointing_deg=args.pointing_deg)
     design = design_poses(setup.nominal, setup.rig, setup.camera, thesis, options, _progress)
-    baseline = predicted_document(setup.nominal, setup.rig, repeated_plan(thesis, args.pictures),
-                                  setup.camera)
-    table = comparison(design.prediction, baseline)
-    print(f"{args.pictures} pictures of {args.frames} frames, {setup.camera} camera; the thesis "
-          f"pose set ({len(thesis.captures())} poses) taken in turn to the same count")
-    print(f"{'misalignment':<16} {'designed':>12} {'thesis':>12} {'ratio':>7}  goal")
+    table = comparison(design.prediction, design.baseline)
+    print(f"{args.pictures} pictures of {args.frames} frames, {setup.camera} camera, "
+          f"{len(design.candidates)} candidate poses, {design.seconds:.0f} s; the thesis pose set "
+          f"({len(thesis.captures()) if thesis else 0} poses) taken in turn to the same count")
+    print(f"{'misalignment':<16} {'designed':>12} {'thesis set':>12} {'ratio':>7} "
+          f"{'aim':>12}  goal")
     for name, row in table.items():
-        def text(value: float | None) -> str:
-            return "not seen" if value is None else f"{value:.5f} deg"
         ratio = "" if row["ratio"] is None else f"{row['ratio']:.2f}x"
-        print(f"{name:<16} {text(row['designed_deg']):>12} {text(row['thesis_deg']):>12} "
-              f"{ratio:>7}  {row['goal_deg']} deg {'met' if row['meets_goal'] else 'NOT met'}")
+        aim = design.aims_deg.get(name)
+        print(f"{name:<16} {_text(row['designed_deg']):>12} {_text(row['thesis_deg']):>12} "
+              f"{ratio:>7} {_text(aim):>12}  {row['goal_deg']} deg "
+              f"{'met' if row['meets_goal'] else 'NOT met'}")
+    print(f"worst sigma / aim {design.worst_ratio:.3f}")
+    if design.bound_ratio is not None:
+        print(f"no design of {args.pictures} pictures from these candidates gets the worst "
+              f"sigma / aim below {design.bound_ratio:.3f}")
     document: dict[str, Any] = {
         "format": DESIGN_FORMAT, "camera": setup.camera, "pictures": args.pictures,
         "frames_per_picture": args.frames, "candidates": len(design.candidates),
-        "seed": args.seed, "criterion": design.criterion, "comparison": table,
-        "designed": design.prediction, "thesis": baseline,
+        "seed": args.seed, "aims_deg": design.aims_deg, "worst_ratio": design.worst_ratio,
+        "bound_ratio": design.bound_ratio, "seconds": design.seconds, "comparison": table,
+        "designed": design.prediction, "thesis": design.baseline,
         "poses_deg": [[float(v) for v in s.joints_deg] for s in design.plan.steps
                       if s.kind == "move"],
         "plan": design.plan.to_dict(),
@@ -52,6 +87,32 @@ def command_design(args: argparse.Namespace) -> int:
     return 0
 
 
+def command_cross_plan(args: argparse.Namespace) -> int:
+    setup = load_setup(args.robot, args.rig, args.camera)
+    thesis = plan_for(setup)
+    plan = cross_plan(setup.nominal, setup.rig, PlanOptions(
+        centroid_sigma_px=CENTROID_SIGMA_PX.get(setup.camera, 0.25)))
+    print(plan.summary())
+    write_json(args.json, plan.to_dict())
+    document = predicted_document(setup.nominal, setup.rig, plan, setup.camera)
+    baseline = predicted_document(setup.nominal, setup.rig, thesis, setup.camera)
+    count = len(plan.captures())
+    same_count = predicted_document(setup.nominal, setup.rig, repeated_plan(thesis, count),
+                                    setup.camera)
+    print(f"predicted sigma (deg) with the cross pictures ({count} pictures), of the thesis plan "
+          f"({len(thesis.captures())}) and of the thesis poses taken in turn to {count}:")
+    for axis, kinds in document["misalignment_sigma_deg"].items():
+        for kind, value in kinds.items():
+            if value is None:
+                print(f"  {axis} {kind}: not observable")
+                continue
+            print(f"  {axis} {kind}: {value:.5f}, thesis plan "
+                  f"{baseline['misalignment_sigma_deg'][axis][kind]:.5f}, thesis poses to "
+                  f"{count} {same_count['misalignment_sigma_deg'][axis][kind]:.5f}")
+    print(f"plan written to {args.json} (armcal predict --rig ... --plan {args.json})")
+    return 0
+
+
 def register(commands: Any) -> None:
     design = commands.add_parser(
         "design", help="choose robot poses that minimise the predicted misalignment sigmas, "
@@ -61,9 +122,33 @@ def register(commands: Any) -> None:
     design.add_argument("--camera", choices=sorted(RIGS), help="camera preset (and default rig)")
     design.add_argument("--pictures", type=int, required=True, help="number of pictures (poses)")
     design.add_argument("--frames", type=int, default=10, help="frames per picture (default 10)")
-    design.add_argument("--candidates", type=int, default=1500,
-                        help="random candidate poses to choose from (default 1500)")
+    design.add_argument("--candidates", type=int, default=DesignOptions.candidates,
+                        help="random joint vectors to draw candidate poses from (default "
+                             f"{DesignOptions.candidates})")
+    design.add_argument("--rounds", type=int, default=DesignOptions.balance_rounds,
+                        help="reweighting rounds towards the worst misalignment (default "
+                             f"{DesignOptions.balance_rounds})")
+    design.add_argument("--factor", type=float, default=DesignOptions.factor,
+                        help="aim at the thesis set's sigma divided by this, or the goal if "
+                             f"smaller (default {DesignOptions.factor})")
+    design.add_argument("--pointing-deg", type=float, default=DesignOptions.pointing_deg,
+                        help="how far off the true arm may point the camera: every picture has "
+                             "a light this far inside the image, to re-aim from (default "
+                             f"{DesignOptions.pointing_deg})")
+    design.add_argument("--bound", action="store_true",
+                        help="also bound what any design from these candidates can reach "
+                             "(a few seconds more)")
     design.add_argument("--seed", type=int, default=0, help="seed of the candidate draw")
     design.add_argument("--json", required=True, metavar="OUT", help="result file")
     design.add_argument("--plan-out", metavar="PLAN.json", help="write the designed plan")
     design.set_defaults(handler=command_design)
+
+    cross = commands.add_parser(
+        "cross-plan", help="the thesis plan plus the body's two-target pictures on the rig's "
+                           "cross references, with its predicted sigmas")
+    cross.add_argument("--robot", help="nominal robot model file (default: the RM-101)")
+    cross.add_argument("--rig", required=True, help="rig file with a cross reference, e.g. "
+                                                    "resources/rigs/rm101-cross.json")
+    cross.add_argument("--camera", choices=sorted(RIGS), help="camera preset")
+    cross.add_argument("--json", required=True, metavar="PLAN.json", help="write the plan")
+    cross.set_defaults(handler=command_cross_plan)
