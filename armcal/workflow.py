@@ -13,13 +13,13 @@ import numpy as np
 
 from armcal.camera import camera_preset
 from armcal.errors import InputError
-from armcal.lsq import LsqSolver
+from armcal.lsq import LsqOptions, LsqSolver
 from armcal.lsq import result_document as lsq_document
 from armcal.observation import Observation
 from armcal.plan import Plan, PlanOptions, make_plan
 from armcal.rig import Rig
 from armcal.robot import RobotModel
-from armcal.simulation import Mechanics, SimWorld, perturbed_rig
+from armcal.simulation import MOUNT_SIGMA_MM, MOUNT_SIGMA_RAD, Mechanics, SimWorld, perturbed_rig
 from armcal.thesis_solver import ThesisSolver
 from armcal.thesis_solver import result_document as thesis_document
 
@@ -34,6 +34,11 @@ CENTROID_SIGMA_PX: Final = {"thesis": 0.25, "hd": 0.02}
 # the thesis's reported 0.20 / 0.32 px, and the hd benchmark's 0.01 px per axis.
 CAMERA_NOISE_PX: Final = {"thesis": (0.20, 0.32), "hd": (0.01, 0.01)}
 METHODS: Final = ("thesis", "lsq")
+# What is known of a real arm and rig before calibrating, as the least-squares priors: link
+# lengths to a machining tolerance (1 sigma), the camera mounted by eye. Without them a length
+# held at nominal biases the misalignments, most with designed poses that see it strongly
+# (a 0.15 mm length error moved a designed plan's shoulder twist by 70 sigma).
+LENGTH_SIGMA_MM: Final = 0.2
 
 
 class SetupError(InputError):
@@ -85,6 +90,14 @@ def make_world(truth: RobotModel, rig: Rig, seed: int, options: dict[str, Any]) 
     return SimWorld(truth, true_rig, mechanics=mechanics, seed=seed)
 
 
+def lsq_options(nominal: RobotModel, **choices: Any) -> LsqOptions:
+    """The least-squares options of a calibration: every link's r and l identified with the
+    LENGTH_SIGMA_MM prior, the mount with the by-eye prior; `choices` set other fields."""
+    lengths = tuple(f"{link.name}.{p}" for link in nominal.links for p in ("r", "l"))
+    return LsqOptions(lengths=lengths, length_sigma_mm=LENGTH_SIGMA_MM,
+                      mount_sigma=(MOUNT_SIGMA_MM, MOUNT_SIGMA_RAD), **choices)
+
+
 @dataclass(frozen=True)
 class SolveOutcome:
     """A solved session: the result document (armcal.result/1), or why the solve failed."""
@@ -112,7 +125,7 @@ def solve_observations(nominal: RobotModel, rig: Rig, plan: Plan,
     if method not in METHODS:
         raise SetupError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
     if method == "lsq":
-        solver = LsqSolver(nominal, rig, observations)
+        solver = LsqSolver(nominal, rig, observations, lsq_options(nominal))
         lsq = solver.solve()
         residuals: tuple[PictureResidual, ...] = ()
         if lsq.ok:

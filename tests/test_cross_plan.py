@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from armcal.cli import RESOURCES, main
+from armcal.cli import main
 from armcal.commands.calibration import (
     CAMERA_NOISE_PX,
     Setup,
@@ -24,6 +24,7 @@ from armcal.plan import PlanError
 from armcal.rig import Rig
 from armcal.simulation import SimWorld, acquire_synthetic, perturbed_rig
 from armcal.studies import random_truth
+from armcal.workflow import RESOURCES
 
 CROSS_RIG = RESOURCES / "rigs" / "rm101-cross.json"
 

@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 
 from armcal.cli import CommandError, write_json
-from armcal.lsq import LsqOptions, LsqSolver
+from armcal.lsq import LsqSolver
 from armcal.plan import Plan
 from armcal.registry import create
 from armcal.rig import Rig
@@ -32,6 +32,7 @@ from armcal.workflow import (  # re-exported: other commands and tests take them
     TRUTH_EXAMPLE,
     Setup,
     load_setup,
+    lsq_options,
     make_world,
     plan_for,
     solve_observations,
@@ -54,6 +55,17 @@ def _progress(event: RunEvent) -> None:
     if event.kind in ("step_finished", "step_failed", "retake", "run_finished", "aborted"):
         print(f"[{event.done}/{event.total}] {event.kind} {event.step_id} {event.message}",
               file=sys.stderr)
+
+
+def load_plan(path: str) -> Plan:
+    """A plan file (armcal.plan/1: from `plan --json`, `design --plan-out`, `cross-plan`)."""
+    try:
+        document = json.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise CommandError(f"--plan {path}: file not found") from None
+    except json.JSONDecodeError as error:
+        raise CommandError(f"--plan {path}: not JSON (line {error.lineno}: {error.msg})") from None
+    return Plan.from_dict(document, source=path)
 
 
 def driver_spec(text: str | None, default: str) -> tuple[str, str | None]:
@@ -109,7 +121,7 @@ def command_calibrate(args: argparse.Namespace) -> int:
             raise CommandError("name the devices with --robot-driver DRIVER[:ADDRESS] and "
                                "--camera-driver DRIVER[:ADDRESS] (see armcal devices), or use "
                                "--sim for the simulated rig")
-        plan = plan_for(setup)
+        plan = load_plan(args.plan) if args.plan else plan_for(setup)
         options = {"camera": setup.camera, "seed": args.seed, "method": args.method,
                    "backlash_deg": args.backlash_deg, "steps_per_deg": args.steps_per_deg,
                    "robot_driver": args.robot_driver or "sim",
@@ -180,8 +192,8 @@ def predicted_document(nominal: RobotModel, rig: Rig, plan: Plan, camera: str) -
                                                       (0.0, 0.0), step.frames)
     noise = CAMERA_NOISE_PX.get(camera, CAMERA_NOISE_PX["thesis"])
     frames = max(step.frames for step in plan.captures())
-    solver = LsqSolver(nominal, rig, observations, LsqOptions(pixel_sigma_px=noise,
-                                                              frames=frames))
+    solver = LsqSolver(nominal, rig, observations,
+                       lsq_options(nominal, pixel_sigma_px=noise, frames=frames))
     identifiable, covariance, unobservable = solver.predicted_covariance()
     names = solver.problem.names
     sigma = np.full(len(names), np.nan)
@@ -204,8 +216,7 @@ def predicted_document(nominal: RobotModel, rig: Rig, plan: Plan, camera: str) -
 
 def command_predict(args: argparse.Namespace) -> int:
     setup = load_setup(args.robot, args.rig, args.camera)
-    plan = Plan.from_dict(json.loads(Path(args.plan).read_text(encoding="utf-8")),
-                          source=args.plan) if args.plan else plan_for(setup)
+    plan = load_plan(args.plan) if args.plan else plan_for(setup)
     document = predicted_document(setup.nominal, setup.rig, plan, setup.camera)
     for axis, kinds in document["misalignment_sigma_deg"].items():
         text = "   ".join(f"{kind} " + ("not observable" if value is None else f"{value:.4f} deg")
@@ -292,6 +303,8 @@ def register(commands: Any) -> None:
     calibrate.add_argument("--robot", help="nominal robot model file (default: the RM-101)")
     calibrate.add_argument("--rig", help="rig file")
     calibrate.add_argument("--camera", choices=sorted(RIGS), help="camera preset")
+    calibrate.add_argument("--plan", help="plan file to run (default: the thesis plan for the "
+                                          "robot and rig; a designed or cross plan also)")
     calibrate.add_argument("--method", default="thesis", choices=list(METHODS),
                            help="solver: thesis (the thesis's equations) or lsq (least squares "
                                 "over every picture, with sigmas)")
