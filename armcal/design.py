@@ -58,6 +58,7 @@ from armcal.kinematics import forward_batch
 from armcal.lsq import (
     SIGMA_LIMIT_MM,
     SIGMA_LIMIT_RAD,
+    LsqOptions,
     LsqSolver,
     covariance_of,
     identify,
@@ -67,7 +68,6 @@ from armcal.plan import WRIST_PITCH, Plan, PlanError, Step
 from armcal.rig import Rig
 from armcal.robot import RobotModel, axis_parameters, is_angular
 from armcal.transforms import FloatArray
-from armcal.workflow import lsq_options
 
 DESIGN_FORMAT: Final = "armcal.design/1"
 # The misalignments a design is for, with the sigma each should reach (deg). The shoulder skew
@@ -295,7 +295,7 @@ def information(model: RobotModel, rig: Rig, candidates: Sequence[Candidate],
         observations[f"c{index}"] = Observation(f"c{index}", tuple(candidate.joints.tolist()),
                                                 measured)
     problem = LsqSolver(model, rig, observations,
-                        lsq_options(model, pixel_sigma_px=noise_px, frames=frames)).problem
+                        LsqOptions(pixel_sigma_px=noise_px, frames=frames)).problem
     names = list(problem.names)
     jacobian = problem.derivative(problem.nominal_array)
     data_rows = 2 * len(problem.measured)

@@ -60,16 +60,17 @@ def test_the_wrist_centre_error_falls_tenfold(session: tuple) -> None:
 
 @pytest.mark.parametrize("camera", ["thesis", "hd"])
 def test_a_small_monte_carlo_matches_the_predicted_sigma(camera: str) -> None:
-    """30 trials: each misalignment's RMSE within 30 % of its predicted sigma (one standard
-    error of the ratio is 13 % here), all of them pooled within 15 %, and the fits' chi-square
-    per degree of freedom near 1. Before the fixes the hd shoulder and elbow were 1.5x..2x."""
+    """100 trials: each misalignment's RMSE within 30 % of its predicted sigma (one standard
+    error of the ratio is about 7 % here; 30 trials, 13 %, proved too few: one unlucky subset
+    gave 1.5), all of them pooled within 15 %, and the fits' chi-square per degree of freedom
+    near 1. Before the fixes the hd shoulder and elbow were 1.5x..2x."""
     setup = load_setup(None, None, camera)
     document = run_monte_carlo(setup.nominal, setup.rig, plan_for(setup), MonteCarloOptions(
-        camera=camera, trials=30, seed=3, noise_px=CAMERA_NOISE_PX[camera]))
+        camera=camera, trials=100, seed=3, noise_px=CAMERA_NOISE_PX[camera]))
     assert not document["failed_trials"]
     squares = []
     for name, entry in document["misalignments"].items():
-        assert entry["trials"] == 30, name
+        assert entry["trials"] == 100, name
         assert 0.7 <= entry["rmse_over_sigma"] <= 1.3, (name, entry)
         assert entry["within_2_sigma"] >= 0.8, (name, entry)
         squares.append(entry["rms_normalised_error"] ** 2)

@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 
 from armcal.cli import CommandError, write_json
-from armcal.lsq import LsqSolver
+from armcal.lsq import LsqOptions, LsqSolver
 from armcal.plan import Plan
 from armcal.registry import create
 from armcal.rig import Rig
@@ -32,7 +32,6 @@ from armcal.workflow import (  # re-exported: other commands and tests take them
     TRUTH_EXAMPLE,
     Setup,
     load_setup,
-    lsq_options,
     make_world,
     plan_for,
     solve_observations,
@@ -192,8 +191,8 @@ def predicted_document(nominal: RobotModel, rig: Rig, plan: Plan, camera: str) -
                                                       (0.0, 0.0), step.frames)
     noise = CAMERA_NOISE_PX.get(camera, CAMERA_NOISE_PX["thesis"])
     frames = max(step.frames for step in plan.captures())
-    solver = LsqSolver(nominal, rig, observations,
-                       lsq_options(nominal, pixel_sigma_px=noise, frames=frames))
+    solver = LsqSolver(nominal, rig, observations, LsqOptions(pixel_sigma_px=noise,
+                                                              frames=frames))
     identifiable, covariance, unobservable = solver.predicted_covariance()
     names = solver.problem.names
     sigma = np.full(len(names), np.nan)
@@ -257,7 +256,7 @@ def command_demo(args: argparse.Namespace) -> int:
     code = command_calibrate(argparse.Namespace(
         sim=True, truth=str(TRUTH_EXAMPLE), robot=None, rig=None, camera=args.camera,
         method="thesis", seed=0, backlash_deg=0.0, steps_per_deg=None, session=str(folder),
-        robot_driver=None, camera_driver=None,
+        robot_driver=None, camera_driver=None, plan=None,
         resume=False, json=str(result_file)))
     if code != 0:
         return code
