@@ -14,7 +14,11 @@ from armcal.workflow import METHODS, RIGS
 def register(commands: Any) -> None:
     gui = commands.add_parser("gui", help="the desktop application")
     gui.add_argument("--sim", action="store_true",
-                     help="drive the simulated rig (the only drivers in this version)")
+                     help="start on the simulated rig (the default drivers)")
+    gui.add_argument("--robot-driver", metavar="DRIVER[:ADDRESS]", default="sim",
+                     help="robot driver (armcal devices lists them; also in the Set-up panel)")
+    gui.add_argument("--camera-driver", metavar="DRIVER[:ADDRESS]", default="sim",
+                     help="camera driver")
     gui.add_argument("--robot", help="nominal robot model file (default: the RM-101)")
     gui.add_argument("--rig", help="rig file")
     gui.add_argument("--camera", choices=sorted(RIGS), help="camera preset")

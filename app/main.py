@@ -50,6 +50,13 @@ def run_gui(args: argparse.Namespace) -> int:
     controller = Controller(state, seed=args.seed, realtime_factor=0.0 if args.exit_when_done
                             else 0.05)
     window = MainWindow(state, controller, quiet=bool(args.exit_when_done))
+    refused: list[str] = []
+    controller.error_raised.connect(refused.append)
+    if (args.robot_driver, args.camera_driver) != ("sim", "sim") and not controller.set_drivers(
+            args.robot_driver, args.camera_driver):
+        print(f"armcal gui: error: {refused[-1]}", file=sys.stderr)
+        window.close()  # stops the panels' jobs and the controller's threads
+        return 2
     window.show()
     if args.teaching:
         state.set_teaching(True)

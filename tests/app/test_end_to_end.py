@@ -146,3 +146,13 @@ def test_the_window_works_without_opengl(qtbot: QtBot, state: AppState, controll
     qtbot.waitUntil(lambda: state.run_state in ("finished", "failed"), timeout=120000)
     assert state.run_state == "finished"
     assert window.results_panel.views["misalignments"].rowCount() >= 3
+
+
+def test_gui_with_an_unknown_driver_exits_with_the_reason(tmp_path: Path) -> None:
+    environment = dict(os.environ, HOME=str(tmp_path), QT_QPA_PLATFORM="offscreen")
+    result = subprocess.run(
+        [sys.executable, "-m", "armcal", "gui", "--robot-driver", "warp-drive",
+         "--exit-when-done"], capture_output=True, text=True, timeout=120, env=environment,
+        check=False)
+    assert result.returncode == 2
+    assert "warp-drive" in result.stderr and "is not installed" in result.stderr
