@@ -42,8 +42,10 @@ class CameraPanel(QWidget):
                                                      style=Qt.PenStyle.DashLine))
         self.nominal_paths = pg.PlotDataItem(pen=pg.mkPen("#39cccc", width=1), connect="finite")
         self.injected_paths = pg.PlotDataItem(pen=pg.mkPen("#ff851b", width=2), connect="finite")
-        for item in (self.vertical, self.nominal_paths, self.injected_paths, self.expected,
-                     self.detected, self.unlabelled, self.rejected):
+        # The view frames the picture; lines and paths that run beyond it do not zoom it out.
+        for item in (self.vertical, self.nominal_paths, self.injected_paths):
+            self.plot.addItem(item, ignoreBounds=True)
+        for item in (self.expected, self.detected, self.unlabelled, self.rejected):
             self.plot.addItem(item)
         self._labels: list[pg.TextItem] = []
         self.rejected_reasons: list[str] = []
