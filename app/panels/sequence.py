@@ -319,6 +319,8 @@ class SequencePanel(QWidget):
                 margin = SELECTION_MARGIN_PX
                 frame.setRect(item.path().boundingRect().adjusted(-margin, -margin, margin,
                                                                   margin))
+        if item is not None:  # chosen elsewhere (the teaching panel): bring it into view
+            self.view.ensureVisible(item, SCROLL_MARGIN_PX, SCROLL_MARGIN_PX)
         self.show_details(step_id if item is not None else "")
 
     def show_details(self, step_id: str) -> None:

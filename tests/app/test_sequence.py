@@ -227,3 +227,12 @@ def test_whole_plan_scales_the_flowchart_into_the_view(qtbot: QtBot, state: AppS
     assert shown().adjusted(-1, -1, 1, 1).contains(panel.scene.sceneRect())
     panel.fit_box.setChecked(False)
     assert panel.view.transform().isIdentity()
+
+
+def test_a_step_chosen_elsewhere_is_scrolled_into_view(qtbot: QtBot, state: AppState,
+                                                       controller: Controller) -> None:
+    panel = _panel(qtbot, state, controller)
+    last = state.plan.steps[-1].id
+    state.select_step(last)
+    visible = panel.view.mapToScene(panel.view.viewport().rect()).boundingRect()
+    assert visible.intersects(panel.nodes[last].path().boundingRect())
