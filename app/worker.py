@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -15,7 +16,15 @@ from PySide6.QtCore import QObject, QThread, Signal
 
 from app.state import LiveFrame
 from armcal.detection import average_detections, detect_spots
-from armcal.device_interfaces import Camera, CameraSettings, Frame, MoveStatus, Robot
+from armcal.device_interfaces import (
+    Camera,
+    CameraSettings,
+    DeviceResult,
+    Frame,
+    JointReading,
+    MoveStatus,
+    Robot,
+)
 from armcal.overlay import expected_pixels, picture_overlay
 from armcal.plan import Plan
 from armcal.registry import create
@@ -31,18 +40,18 @@ from armcal.workflow import Setup, solve_observations
 class ReportingRobot:
     """A robot that tells the window where the arm is after each reading and move."""
 
-    def __init__(self, robot: Robot, on_joints: Any) -> None:
+    def __init__(self, robot: Robot, on_joints: Callable[[FloatArray], None]) -> None:
         self._robot = robot
         self._on_joints = on_joints
         self.name = robot.name
 
-    def connect(self, timeout_s: float = 5.0) -> Any:
+    def connect(self, timeout_s: float = 5.0) -> DeviceResult:
         return self._robot.connect(timeout_s)
 
     def joint_limits_rad(self) -> FloatArray:
         return self._robot.joint_limits_rad()
 
-    def read_joints(self, timeout_s: float = 2.0) -> Any:
+    def read_joints(self, timeout_s: float = 2.0) -> JointReading:
         reading = self._robot.read_joints(timeout_s)
         if reading.ok and reading.joints_rad is not None:
             self._on_joints(np.array(reading.joints_rad))
@@ -57,7 +66,7 @@ class ReportingRobot:
         if status.ok:
             self._on_joints(np.array(status.target_rad))
 
-    def stop(self) -> Any:
+    def stop(self) -> DeviceResult:
         return self._robot.stop()
 
     def close(self) -> None:
@@ -67,19 +76,19 @@ class ReportingRobot:
 class ReportingCamera:
     """A camera that hands every grabbed frame to the window too."""
 
-    def __init__(self, camera: Camera, on_frame: Any) -> None:
+    def __init__(self, camera: Camera, on_frame: Callable[[np.ndarray], None]) -> None:
         self._camera = camera
         self._on_frame = on_frame
         self.name = camera.name
         self.last_image: np.ndarray | None = None
 
-    def connect(self, timeout_s: float = 5.0) -> Any:
+    def connect(self, timeout_s: float = 5.0) -> DeviceResult:
         return self._camera.connect(timeout_s)
 
     def settings(self) -> CameraSettings:
         return self._camera.settings()
 
-    def apply_settings(self, settings: CameraSettings) -> Any:
+    def apply_settings(self, settings: CameraSettings) -> DeviceResult:
         return self._camera.apply_settings(settings)
 
     def grab(self, timeout_s: float = 2.0) -> Frame:
