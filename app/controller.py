@@ -42,6 +42,7 @@ class Controller(QObject):
         self.realtime_factor = realtime_factor
         self.live_feed = live_feed
         self.session_root = Path(tempfile.gettempdir())
+        self._fault_session = ""  # the session of a run paused by a fault
         self.robot_driver = "sim"  # DRIVER[:ADDRESS] (armcal devices lists them)
         self.camera_driver = "sim"
         self._thread: QThread | None = None
@@ -181,6 +182,7 @@ class Controller(QObject):
     def start_run(self, session_folder: str | Path | None = None, resume: bool = False) -> bool:
         if self.running:
             return False
+        self._fault_session = ""
         state = self.state
         if resume:
             if session_folder is None:
@@ -234,9 +236,14 @@ class Controller(QObject):
             self._control.pause()
 
     def resume(self) -> None:
+        """Go on: a paused run continues; a run paused by a fault is resumed from its session
+        (the drivers reconnect, finished pictures are not taken again)."""
         if self._control is not None:
             self._control.resume()
             self.state.set_run_state("running")
+        elif self.paused_after_fault:
+            folder, self._fault_session = self._fault_session, ""
+            self.start_run(folder, resume=True)
 
     def step(self) -> None:
         """Take the next picture, then hold."""
@@ -252,6 +259,14 @@ class Controller(QObject):
     def abort(self) -> None:
         if self._control is not None:
             self._control.abort()
+        elif self.paused_after_fault:
+            self._fault_session = ""
+            self.state.set_run_state("aborted")
+
+    @property
+    def paused_after_fault(self) -> bool:
+        """The last run stopped at a fault with its session kept: Resume continues it."""
+        return bool(self._fault_session) and not self.running
 
     def shutdown(self) -> None:
         """Leave nothing running: abort a run (the robot is stopped by the runner), stop the
@@ -310,6 +325,13 @@ class Controller(QObject):
         elif outcome.aborted:
             state.set_run_state("aborted")
             state.log_message(f"aborted; resume the session {state.session_folder}")
+        elif outcome.failed_step:
+            # A fault in mid-run: the arm was told to stop, every picture is in the session.
+            self._fault_session = state.session_folder
+            state.set_run_state("paused")
+            self.error_raised.emit(f"the run is paused at {outcome.failed_step}: "
+                                   f"{outcome.reason} (session kept in {state.session_folder}; "
+                                   "fix the cause and press Resume)")
         else:
             state.set_run_state("failed")
             self.error_raised.emit(f"the run stopped: {outcome.reason} (session kept in "

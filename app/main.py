@@ -63,7 +63,8 @@ def run_gui(args: argparse.Namespace) -> int:
     exit_code = [0]
 
     def finished(run_state: str) -> None:
-        if run_state not in ("finished", "failed", "aborted"):
+        stopped_by_fault = run_state == "paused" and controller.paused_after_fault
+        if run_state not in ("finished", "failed", "aborted") and not stopped_by_fault:
             return
         exit_code[0] = 0 if run_state == "finished" and state.result is not None \
             and state.result.ok else 1

@@ -156,3 +156,20 @@ def test_gui_with_an_unknown_driver_exits_with_the_reason(tmp_path: Path) -> Non
         check=False)
     assert result.returncode == 2
     assert "warp-drive" in result.stderr and "is not installed" in result.stderr
+
+
+def test_a_fault_pauses_the_run_and_resume_finishes_it(qtbot: QtBot, state: AppState,
+                                                       controller: Controller) -> None:
+    errors: list[str] = []
+    controller.error_raised.connect(errors.append)
+    assert controller.start_run()
+    controller._world.faults.drop_frames = 10**6  # the camera goes away
+    qtbot.waitUntil(lambda: state.run_state == "paused" and controller.paused_after_fault,
+                    timeout=60000)
+    assert "no picture from the camera" in errors[-1] and "Resume" in errors[-1]
+    kept = len(Session.open(state.session_folder).observations())
+    controller.resume()  # a new connection to the rig, whose camera is back
+    qtbot.waitUntil(lambda: state.run_state in ("finished", "failed"), timeout=120000)
+    assert state.run_state == "finished" and state.result is not None and state.result.ok
+    session = Session.open(state.session_folder)
+    assert len(session.observations()) == len(state.plan.captures()) >= kept
