@@ -13,7 +13,7 @@ from PySide6.QtCore import QObject, Signal
 from PySide6.QtGui import QAction
 from PySide6.QtWidgets import QFileDialog, QMenu, QWidget
 
-from app.jobs import Job, Report
+from app.jobs import Job, JobCancelledError, Report
 from app.state import AppState
 from armcal.export import FORMATS, SUFFIXES, calibrated_model, export_text
 from armcal.files import write_atomic
@@ -25,6 +25,7 @@ TITLES = {"robot": "Calibrated robot file", "urdf": "URDF", "mdh-csv": "Modified
 
 class ExportMenu(QObject):
     finished = Signal(str)  # what was written, or why not
+    progressed = Signal(int, int, str)  # done, total, what
 
     def __init__(self, state: AppState, menu: QMenu, parent: QWidget) -> None:
         super().__init__(parent)
@@ -38,6 +39,11 @@ class ExportMenu(QObject):
         self._add(menu, "report", "Report (HTML and PDF)...", self.ask_report)
         self._add(menu, "filter", "Filter a program for the calibrated robot...",
                   self.ask_filter)
+        menu.addSeparator()
+        self.cancel_action = QAction("Cancel the export in progress", self)
+        self.cancel_action.triggered.connect(self.cancel)
+        self.cancel_action.setEnabled(False)
+        menu.addAction(self.cancel_action)
         state.result_changed.connect(self._enable)
         self._enable()
 
@@ -56,10 +62,23 @@ class ExportMenu(QObject):
         job = Job(work)
         job.succeeded.connect(self.finished.emit)
         job.failed.connect(lambda why: self.finished.emit(f"export failed: {why}"))
-        job.finished.connect(lambda: self.jobs.remove(job) if job in self.jobs else None)
+        job.cancelled.connect(lambda: self.finished.emit("cancelled; nothing was written"))
+        job.progressed.connect(self.progressed.emit)
+        job.finished.connect(lambda: self._job_ended(job))
         self.jobs.append(job)
+        self.cancel_action.setEnabled(True)
         job.start()
         return job
+
+    def _job_ended(self, job: Job) -> None:
+        if job in self.jobs:
+            self.jobs.remove(job)
+        self.cancel_action.setEnabled(bool(self.jobs))
+
+    def cancel(self) -> None:
+        """Stop the running exports at their next step (a program's next target)."""
+        for job in self.jobs:
+            job.cancel()
 
     def _document(self) -> dict[str, Any]:
         outcome = self.state.result
@@ -99,7 +118,13 @@ class ExportMenu(QObject):
         def work(report: Report, cancelled: Callable[[], bool]) -> str:
             calibrated = calibrated_model(nominal, document)
             text = Path(source).read_text(encoding="utf-8")
-            result = filter_program_text(nominal, calibrated, text, str(source))
+
+            def step(done: int, total: int) -> None:
+                report(done, total, f"filtering {Path(source).name}: {done}/{total}")
+                if cancelled():
+                    raise JobCancelledError
+
+            result = filter_program_text(nominal, calibrated, text, str(source), step)
             write_atomic(target, result.text.encode("utf-8"))
             notes = [*result.malformed, *result.flagged]
             return (f"wrote {target}: {result.corrected} target(s) corrected, "

@@ -134,6 +134,7 @@ class MainWindow(QMainWindow):
         self._action(files, "Quit", self.close, QKeySequence.StandardKey.Quit)
         self.export_menu = ExportMenu(self.state, self.menuBar().addMenu("&Export"), self)
         self.export_menu.finished.connect(self.state.log_message)
+        self.export_menu.progressed.connect(self._progress)
         run = self.menuBar().addMenu("&Run")
         self._action(run, "Run", lambda: self.controller.start_run(), "F5")
         self._action(run, "Step", self.controller.step, "F10")

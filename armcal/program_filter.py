@@ -14,6 +14,7 @@ import csv
 import io
 import math
 import re
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Final
 
@@ -30,6 +31,15 @@ POSITION_TOLERANCE_MM: Final = 0.01
 ORIENTATION_TOLERANCE_DEG: Final = 0.001
 POSITION_WEIGHT: Final = 1000.0  # per mm, against 1 per mrad of orientation
 POSE_STARTS: Final = 16  # starting points tried for a Cartesian target beyond the seeds
+
+
+# progress(done, total): told before each target or line; it may raise to cancel the work.
+Progress = Callable[[int, int], None]
+
+
+def _report(progress: Progress | None, done: int, total: int) -> None:
+    if progress is not None:
+        progress(done, total)
 
 
 class ProgramError(InputError):
@@ -126,7 +136,7 @@ def _csv_rows(text: str, source: str) -> tuple[list[str], list[tuple[int, list[s
 
 
 def filter_joint_csv(nominal: RobotModel, calibrated: RobotModel, text: str,
-                     source: str = "<csv>") -> FilterReport:
+                     source: str = "<csv>", progress: Progress | None = None) -> FilterReport:
     """Rows of joint targets in degrees (one column per joint, named in the header; other
     columns are kept). Adds the residual and a status per row."""
     header, rows = _csv_rows(text, source)
@@ -135,7 +145,8 @@ def filter_joint_csv(nominal: RobotModel, calibrated: RobotModel, text: str,
     writer = csv.writer(out, lineterminator="\n")
     writer.writerow([*header, "position_error_mm", "orientation_error_deg", "status"])
     flagged, malformed, corrected = [], [], 0
-    for line, row in rows:
+    for done, (line, row) in enumerate(rows):
+        _report(progress, done, len(rows))
         try:
             joints = np.radians([float(row[c]) for c in columns])
             if not np.all(np.isfinite(joints)):
@@ -176,7 +187,8 @@ def _joint_columns(header: list[str], dof: int, source: str) -> list[int]:
 POSE_COLUMNS: Final = ("x_mm", "y_mm", "z_mm", "roll_deg", "pitch_deg", "yaw_deg")
 
 
-def filter_pose_csv(calibrated: RobotModel, text: str, source: str = "<csv>") -> FilterReport:
+def filter_pose_csv(calibrated: RobotModel, text: str, source: str = "<csv>",
+                    progress: Progress | None = None) -> FilterReport:
     """Rows of Cartesian tool poses (x_mm, y_mm, z_mm, roll_deg, pitch_deg, yaw_deg; URDF
     fixed-axis angles): the calibrated arm's joints for each, seeded by the previous row's
     solution (the first by the middle of the joint ranges)."""
@@ -193,7 +205,8 @@ def filter_pose_csv(calibrated: RobotModel, text: str, source: str = "<csv>") ->
                      "position_error_mm", "orientation_error_deg", "status"])
     seed = calibrated.limits_rad.mean(axis=1)
     flagged, malformed, corrected = [], [], 0
-    for line, row in rows:
+    for done, (line, row) in enumerate(rows):
+        _report(progress, done, len(rows))
         try:
             x, y, z, roll, pitch, yaw = (float(row[c]) for c in columns)
         except (ValueError, IndexError):
@@ -215,13 +228,15 @@ def filter_pose_csv(calibrated: RobotModel, text: str, source: str = "<csv>") ->
 _MOVEJ = re.compile(r"(movej\s*\(\s*)\[([^\]]*)\]")
 
 
-def filter_urscript(nominal: RobotModel, calibrated: RobotModel, text: str) -> FilterReport:
+def filter_urscript(nominal: RobotModel, calibrated: RobotModel, text: str,
+                    progress: Progress | None = None) -> FilterReport:
     """A UR script program: every `movej([q1, ..., q6], ...)` with joint angles in radians gets
     the calibrated joints; everything else, including pose targets `movej(p[...])`, stays as it
     was. A movej whose list cannot be read is reported with its line number and kept."""
     lines = text.splitlines(keepends=True)
     flagged, malformed, corrected = [], [], 0
     for number, line in enumerate(lines, start=1):
+        _report(progress, number - 1, len(lines))
         code = line.split("#", 1)[0]
         if "movej" not in code:
             continue
@@ -253,15 +268,15 @@ def filter_urscript(nominal: RobotModel, calibrated: RobotModel, text: str) -> F
 
 
 def filter_program_text(nominal: RobotModel, calibrated: RobotModel, text: str,
-                        source: str) -> FilterReport:
+                        source: str, progress: Progress | None = None) -> FilterReport:
     """Filter by kind of file: a UR script (.script), a pose CSV (an x_mm column) or a
     joint-target CSV."""
     if nominal.dof != calibrated.dof:
         raise ProgramError(f"the nominal model has {nominal.dof} joints, the calibrated one "
                            f"{calibrated.dof}")
     if source.lower().endswith((".script", ".urscript")):
-        return filter_urscript(nominal, calibrated, text)
+        return filter_urscript(nominal, calibrated, text, progress)
     header = text.splitlines()[0].lower() if text.strip() else ""
     if "x_mm" in header:
-        return filter_pose_csv(calibrated, text, source)
-    return filter_joint_csv(nominal, calibrated, text, source)
+        return filter_pose_csv(calibrated, text, source, progress)
+    return filter_joint_csv(nominal, calibrated, text, source, progress)

@@ -75,3 +75,26 @@ def test_report_and_filter(qtbot: QtBot, state: AppState, tmp_path: Path) -> Non
     said = _wait(qtbot, menu, menu.filter(program, tmp_path / "out.csv"))
     assert said[0].startswith(f"wrote {tmp_path / 'out.csv'}")
     menu.shutdown()
+
+
+def test_filtering_reports_progress_and_can_be_cancelled(qtbot: QtBot, state: AppState,
+                                                         tmp_path: Path) -> None:
+    menu = _menu(qtbot, state)
+    _solve(state)
+    middle = np.degrees(state.setup.nominal.limits_rad.mean(axis=1))
+    rows = [",".join(f"{v + 0.5 * k:.3f}" for v in middle) for k in range(40)]
+    program = tmp_path / "targets.csv"
+    program.write_text("j1,j2,j3,j4,j5\n" + "\n".join(rows) + "\n", encoding="utf-8")
+    steps: list[tuple[int, int]] = []
+    menu.progressed.connect(lambda done, total, _: steps.append((done, total)))
+    said: list[str] = []
+    menu.finished.connect(said.append)
+    menu.filter(program, tmp_path / "out.csv")
+    qtbot.waitUntil(lambda: len(steps) >= 2, timeout=60000)
+    assert menu.cancel_action.isEnabled()
+    menu.cancel()
+    qtbot.waitUntil(lambda: bool(said), timeout=60000)
+    assert said == ["cancelled; nothing was written"]
+    assert not (tmp_path / "out.csv").exists()
+    assert all(total == 40 for _, total in steps) and steps[-1][0] < 40
+    qtbot.waitUntil(lambda: not menu.cancel_action.isEnabled(), timeout=10000)
