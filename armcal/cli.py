@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import json
 import pkgutil
 import sys
 from collections.abc import Callable, Sequence
@@ -27,6 +28,18 @@ COMMAND_GROUP = "armcal.commands"
 
 class CommandError(InputError):
     """A problem with the user's arguments that ends the command with a one-line reason."""
+
+
+def read_json(path: str | Path, what: str = "") -> Any:
+    """A JSON file given on the command line; a missing or broken one is the user's to fix
+    (`what` names the option, e.g. "--plan")."""
+    label = f"{what} {path}".strip()
+    try:
+        return json.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise CommandError(f"{label}: file not found") from None
+    except json.JSONDecodeError as error:
+        raise CommandError(f"{label}: not JSON (line {error.lineno}: {error.msg})") from None
 
 
 def write_json(path: str | Path, document: Any) -> None:

@@ -14,7 +14,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from armcal.cli import CommandError, write_json
+from armcal.cli import CommandError, read_json, write_json
 from armcal.lsq import LsqOptions, LsqSolver
 from armcal.plan import Plan
 from armcal.registry import create
@@ -58,13 +58,7 @@ def _progress(event: RunEvent) -> None:
 
 def load_plan(path: str) -> Plan:
     """A plan file (armcal.plan/1: from `plan --json`, `design --plan-out`, `cross-plan`)."""
-    try:
-        document = json.loads(Path(path).read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise CommandError(f"--plan {path}: file not found") from None
-    except json.JSONDecodeError as error:
-        raise CommandError(f"--plan {path}: not JSON (line {error.lineno}: {error.msg})") from None
-    return Plan.from_dict(document, source=path)
+    return Plan.from_dict(read_json(path, "--plan"), source=path)
 
 
 def driver_spec(text: str | None, default: str) -> tuple[str, str | None]:

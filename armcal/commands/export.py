@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from armcal.cli import CommandError, write_json
+from armcal.cli import CommandError, read_json, write_json
 from armcal.export import FORMATS, ExportError, export_text
 from armcal.files import write_atomic
 from armcal.program_filter import ProgramError, filter_program_text
@@ -18,12 +18,7 @@ from armcal.workflow import DEFAULT_ROBOT
 
 
 def load_result(path: str) -> dict[str, Any]:
-    try:
-        document = json.loads(Path(path).read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise CommandError(f"{path}: file not found") from None
-    except json.JSONDecodeError as error:
-        raise CommandError(f"{path}: not JSON (line {error.lineno}: {error.msg})") from None
+    document = read_json(path)
     if not isinstance(document, dict) or document.get("format") != "armcal.result/1":
         raise CommandError(f"{path}: not an armcal.result/1 file (from calibrate or solve)")
     if not document.get("ok", False):
