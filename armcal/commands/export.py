@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 from typing import Any
@@ -77,7 +76,7 @@ def command_report(args: argparse.Namespace) -> int:
     nominal = RobotModel.load(args.robot or DEFAULT_ROBOT)
     study = None
     if args.study:
-        study = json.loads(Path(args.study).read_text(encoding="utf-8"))
+        study = read_json(args.study, "--study")
     report = build_report(document, nominal, session=args.session, study=study)
     _write_text(args.html, report.html)
     print(f"wrote {args.html}")
