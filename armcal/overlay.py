@@ -10,11 +10,11 @@ from typing import Protocol
 
 import numpy as np
 
-from armcal.camera import world_to_camera
 from armcal.detection import DetectionResult, fit_line
 from armcal.kinematics import forward
 from armcal.rig import Rig
 from armcal.robot import RobotModel
+from armcal.simulation import project_lights
 
 
 class _Located(Protocol):
@@ -74,11 +74,5 @@ def expected_pixels(model: RobotModel, rig: Rig, joints_rad: np.ndarray) -> dict
     """Where `model` puts every light of the rig in the picture at `joints_rad` (px), for the
     lights in front of the camera and inside the picture."""
     pose = forward(model, joints_rad) @ rig.mount.transform()
-    targets = rig.targets
-    if not targets:
-        return {}
-    points = world_to_camera(pose, np.array([t.position_mm for t in targets]))
-    pixels = rig.camera.project(points)
-    inside = rig.camera.intrinsics.contains(np.nan_to_num(pixels, nan=-1e9))
-    return {t.id: px for t, px, p, ok in zip(targets, pixels, points, inside, strict=True)
-            if ok and p[2] > 0}
+    return {light.target_id: np.array([light.x_px, light.y_px])
+            for light in project_lights(rig, pose) if light.in_view}

@@ -171,17 +171,7 @@ class SimWorld:
     def project_lights(self, camera_pose: ArrayLike | None = None) -> list[ProjectedLight]:
         """Every light of the true rig projected into the true camera."""
         pose = self.camera_pose() if camera_pose is None else np.asarray(camera_pose)
-        targets = self.rig.targets
-        if not targets:
-            return []
-        points = world_to_camera(pose, np.array([t.position_mm for t in targets]))
-        pixels = self.camera.project(points)
-        inside = self.camera.intrinsics.contains(np.nan_to_num(pixels, nan=-1e9))
-        return [
-            ProjectedLight(t.id, float(px[0]), float(px[1]), float(np.linalg.norm(p)),
-                           bool(ok and p[2] > 0))
-            for t, px, p, ok in zip(targets, pixels, points, inside, strict=True)
-        ]
+        return project_lights(self.rig, pose)
 
     def flux_scale(self, distance_mm: float) -> float:
         """Brightness relative to the nominal flux: inverse square from the reference distance."""
@@ -190,6 +180,23 @@ class SimWorld:
     def advance(self, seconds: float) -> None:
         with self._lock:
             self.time_s += seconds
+
+
+def project_lights(rig: Rig, camera_pose: ArrayLike) -> list[ProjectedLight]:
+    """Every light of `rig` projected into its camera at `camera_pose` (4 x 4, mm); in view:
+    in front of the camera and inside the picture."""
+    targets = rig.targets
+    if not targets:
+        return []
+    pose = np.asarray(camera_pose, dtype=float)
+    points = world_to_camera(pose, np.array([t.position_mm for t in targets]))
+    pixels = rig.camera.project(points)
+    inside = rig.camera.intrinsics.contains(np.nan_to_num(pixels, nan=-1e9))
+    return [
+        ProjectedLight(t.id, float(px[0]), float(px[1]), float(np.linalg.norm(p)),
+                       bool(ok and p[2] > 0))
+        for t, px, p, ok in zip(targets, pixels, points, inside, strict=True)
+    ]
 
 
 def perturbed_rig(rig: Rig, rng: np.random.Generator, *, mount_sigma_mm: float = MOUNT_SIGMA_MM,

@@ -90,12 +90,12 @@ def make_world(truth: RobotModel, rig: Rig, seed: int, options: dict[str, Any]) 
     return SimWorld(truth, true_rig, mechanics=mechanics, seed=seed)
 
 
-def lsq_options(nominal: RobotModel, **choices: Any) -> LsqOptions:
+def lsq_options(nominal: RobotModel) -> LsqOptions:
     """The least-squares options of a calibration: every link's r and l identified with the
-    LENGTH_SIGMA_MM prior, the mount with the by-eye prior; `choices` set other fields."""
+    LENGTH_SIGMA_MM prior, the mount with the by-eye prior."""
     lengths = tuple(f"{link.name}.{p}" for link in nominal.links for p in ("r", "l"))
     return LsqOptions(lengths=lengths, length_sigma_mm=LENGTH_SIGMA_MM,
-                      mount_sigma=(MOUNT_SIGMA_MM, MOUNT_SIGMA_RAD), **choices)
+                      mount_sigma=(MOUNT_SIGMA_MM, MOUNT_SIGMA_RAD))
 
 
 @dataclass(frozen=True)
