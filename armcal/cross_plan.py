@@ -19,9 +19,9 @@ from typing import Final
 
 import numpy as np
 
-from armcal.design import aim, default_margin, lights_in_view
+from armcal.design import aim, default_margin
 from armcal.kinematics import forward
-from armcal.plan import Plan, PlanError, PlanOptions, Step, image_axes, make_plan
+from armcal.plan import Plan, PlanError, PlanOptions, Step, image_axes, lights_in_view, make_plan
 from armcal.rig import Rig
 from armcal.robot import RobotModel
 from armcal.targets import Reference

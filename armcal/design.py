@@ -54,7 +54,6 @@ from typing import Any, Final
 import numpy as np
 
 from armcal.commands.calibration import CAMERA_NOISE_PX, predicted_document
-from armcal.kinematics import forward_batch
 from armcal.lsq import (
     SIGMA_LIMIT_MM,
     SIGMA_LIMIT_RAD,
@@ -64,7 +63,7 @@ from armcal.lsq import (
     identify,
 )
 from armcal.observation import Observation, TargetMeasurement
-from armcal.plan import WRIST_PITCH, Plan, PlanError, Step
+from armcal.plan import WRIST_PITCH, Plan, PlanError, Step, camera_points, lights_in_view, visible
 from armcal.rig import Rig
 from armcal.robot import RobotModel, axis_parameters, is_angular
 from armcal.transforms import FloatArray
@@ -122,19 +121,9 @@ class Design:
 # --- candidates ---------------------------------------------------------------------------
 
 
-def _camera_points(model: RobotModel, rig: Rig, joints: FloatArray, points: FloatArray
-                   ) -> FloatArray:
-    """World points (N, 3) or (N, M, 3) in the nominal camera frame of N joint vectors."""
-    poses = forward_batch(model, joints) @ rig.mount.transform()
-    rotation, origin = poses[:, :3, :3], poses[:, :3, 3]
-    if points.ndim == 2:
-        return np.einsum("nji,nj->ni", rotation, points - origin)
-    return np.einsum("nji,nmj->nmi", rotation, points - origin[:, None, :])
-
-
 def _pixels(model: RobotModel, rig: Rig, joints: FloatArray, points: FloatArray) -> FloatArray:
     """Nominal pixels (N, 2) of one world point per joint vector (NaN behind the camera)."""
-    in_camera = _camera_points(model, rig, joints, points)
+    in_camera = camera_points(model, rig, joints, points)
     pixels = rig.camera.project(in_camera)
     return np.where(in_camera[:, 2:3] > 0, pixels, np.nan)
 
@@ -166,30 +155,6 @@ def aim(model: RobotModel, rig: Rig, joints: FloatArray, points: FloatArray,
     final = _pixels(model, rig, np.nan_to_num(joints), points)
     joints[~(np.linalg.norm(final - goal_px, axis=1) < _AIM_TOLERANCE_PX)] = np.nan
     return joints
-
-
-def visible(model: RobotModel, rig: Rig, joints: FloatArray, reference: str,
-            margin_px: float | tuple[float, float]) -> np.ndarray:
-    """(N, lights) mask: which lights of `reference` the nominal camera sees at each of N
-    joint vectors, in front of it and `margin_px` (one for both image axes, or x and y) inside
-    the image."""
-    joints = np.atleast_2d(joints)
-    points = rig.reference(reference).positions()
-    in_camera = _camera_points(model, rig, joints,
-                               np.broadcast_to(points, (len(joints), *points.shape)))
-    pixels = np.nan_to_num(rig.camera.project(in_camera.reshape(-1, 3)), nan=-1e9)
-    k = rig.camera.intrinsics
-    margin = np.broadcast_to(np.asarray(margin_px, dtype=float), (2,))
-    size = np.array([k.width_px, k.height_px], dtype=float)
-    inside = np.all((pixels >= -0.5 + margin) & (pixels <= size - 0.5 - margin), axis=1)
-    return inside.reshape(in_camera.shape[:2]) & (in_camera[:, :, 2] > 0)
-
-
-def lights_in_view(model: RobotModel, rig: Rig, joints: FloatArray, reference: str,
-                   margin_px: float | tuple[float, float]) -> tuple[str, ...]:
-    """The lights of `reference` the nominal camera sees at `joints`, `margin_px` inside."""
-    seen = visible(model, rig, joints[None, :], reference, margin_px)[0]
-    return tuple(t.id for t, ok in zip(rig.reference(reference).targets, seen, strict=True) if ok)
 
 
 def anchor_margin(rig: Rig, pointing_deg: float) -> tuple[float, float]:

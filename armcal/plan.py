@@ -22,7 +22,9 @@ body-shoulder-elbow topology (vertical first axis, then parallel horizontal axes
 
 from __future__ import annotations
 
+import itertools
 import math
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Final, Literal
@@ -36,12 +38,18 @@ from armcal.files import write_json_atomic
 from armcal.kinematics import forward, forward_batch
 from armcal.rig import Rig
 from armcal.robot import RobotModel, axis_parameters
+from armcal.transforms import FloatArray
 
 PLAN_FORMAT: Final = "armcal.plan/1"
 StepKind = Literal["move", "capture", "fit_vertical", "solve_pitch_yaw", "solve_axis",
                    "update_model"]
 AXES: Final = ("body", "shoulder", "elbow")
 _SIDE_FRACTION: Final = 0.08  # lights this far from the image edge on the body pictures
+# A horizontal axis's pictures also record the line's other lights this share of the image's
+# width and height inside it: twice the runner's centring tolerance, so that a picture
+# accepted off-centre still shows them.
+_NEIGHBOUR_MARGIN_FRACTION: Final = 0.12
+_NEAR_TIE: Final = 0.02  # choices of lights whose predicted variances are this close tie
 _MAX_TILT_RAD: Final = math.radians(15.0)  # largest inboard tilt that decouples an equation
 _LEAK_TOLERANCE: Final = 1e-5  # share of the other unknown an equation may keep
 
@@ -144,6 +152,12 @@ class PlanOptions:
     include_wrist: bool = False
     body_reference: str = "A"
     skew_reference: str = "B"
+    # Beyond the thesis: the horizontal axes' pictures may also record the other lights of
+    # the line in view (`_PlanBuilder.choose_neighbours` decides which equations gain), with
+    # the camera turned by `line_tilt_deg` about its axis (the last joint) so that the line
+    # crosses the image rows (lights sharing a row share its noise and pixel phase).
+    neighbours: bool = False
+    line_tilt_deg: float = 5.0
 
 
 def _pixel(model: RobotModel, rig: Rig, joints_rad: np.ndarray,
@@ -201,47 +215,159 @@ def _solve_joint(
 WRIST_PITCH: Final = 3
 
 
-def horizontal_sensitivity(model: RobotModel, rig: Rig,
-                           pictures: tuple[tuple[np.ndarray, str], ...], parameter: str,
-                           step: float = 1e-6) -> float:
-    """First-order change (mm per unit of `parameter`, radians or mm) of a horizontal axis's
-    equation when the true arm differs from `model` in `parameter`: the lower light's position
-    across the view minus the upper one's, each reconstructed from its picture at its taped
-    depth, after PY has put the PY light where it was seen.
+HorizontalPictures = tuple[tuple[np.ndarray, str | tuple[str, ...]], ...]
 
-    `pictures` are (joints, light) of the PY, first (lower light) and second (upper light)
-    pictures. Linearised, as the thesis's equations are solved near nominal: the measured
-    pixels move by d pixel / d parameter, PY moves the mount's pitch and yaw to absorb the PY
-    light's move, and what is left of each light's move, scaled by its depth over the focal
-    length, is its error across the view. Checked against the solver's own equation in
-    tests/test_plan_decoupling.py."""
-    intrinsics = rig.camera.intrinsics
+
+@dataclass(frozen=True)
+class HorizontalLinearisation:
+    """A horizontal axis's equation linearised at nominal in the measured pixels: the mean
+    position across the view of the lights of the first picture minus that of the second,
+    each light reconstructed from its picture at its taped depth, after PY has turned the
+    camera so that its lights' mean direction is where it was seen (ThesisSolver).
+
+    `weights[j]` (lights, 2) is d equation (mm) / d pixel (x, y) of each light of picture j
+    (PY, first, second): a light's pixel error, scaled by its depth over the focal length, is
+    its error across the view; PY's pitch and yaw take up the PY lights' mean error and turn
+    every light of the other two pictures."""
+
+    pictures: tuple[tuple[np.ndarray, tuple[str, ...]], ...]
+    weights: tuple[FloatArray, ...]
+
+    @staticmethod
+    def at(model: RobotModel, rig: Rig, pictures: HorizontalPictures,
+           step: float = 1e-6) -> HorizontalLinearisation:
+        intrinsics = rig.camera.intrinsics
+        mount = rig.mount
+        turned = [CameraMount(mount.offset_mm, mount.roll, mount.pitch + step, mount.yaw),
+                  CameraMount(mount.offset_mm, mount.roll, mount.pitch, mount.yaw + step)]
+        positions = {t.id: t.position_mm for t in rig.targets}
+        named = tuple((joints, (lights,) if isinstance(lights, str) else tuple(lights))
+                      for joints, lights in pictures)
+        mount_rates, lateral = [], []
+        view = (forward(model, named[0][0]) @ mount.transform())[:3, 2]
+        across = np.array([-view[1], view[0], 0.0]) / math.hypot(view[0], view[1])
+        for joints, ids in named:
+            points = np.array([positions[i] for i in ids], dtype=float)
+            pose = forward(model, joints) @ mount.transform()
+            here = rig.camera.project(world_to_camera(pose, points))
+            mount_rates.append(np.stack([
+                (rig.camera.project(world_to_camera(forward(model, joints) @ m.transform(),
+                                                    points)) - here) / step for m in turned],
+                axis=-1))  # (lights, 2 px, 2 mount angles)
+            depths = world_to_camera(pose, points)[:, 2]
+            # d across (mm) / d pixel: the pixel's step in the camera at the light's depth.
+            lateral.append((across @ pose[:3, :2])[None, :]
+                           / np.array([intrinsics.fx, intrinsics.fy]) * depths[:, None])
+        signs = (1.0, -1.0)
+        to_mount = -sum(sign * np.mean(np.einsum("lp,lpm->lm", lateral[j], mount_rates[j]),
+                                       axis=0)
+                        for sign, j in zip(signs, (1, 2), strict=True))
+        py_weights = np.linalg.solve(mount_rates[0].mean(axis=0).T, to_mount)
+        weights = (np.tile(py_weights / len(named[0][1]), (len(named[0][1]), 1)),
+                   *(sign * lateral[j] / len(named[j][1])
+                     for sign, j in zip(signs, (1, 2), strict=True)))
+        return HorizontalLinearisation(named, weights)
+
+    def response(self, moves_px: tuple[FloatArray, ...]) -> float:
+        """The equation's change (mm) when each picture's lights move by `moves_px[j]`."""
+        return float(sum(np.sum(w * m) for w, m in zip(self.weights, moves_px, strict=True)))
+
+    def noise_mm(self, pixel_sigma_px: float) -> float:
+        """The equation's standard deviation (mm) from independent pixel noise."""
+        return pixel_sigma_px * math.sqrt(sum(float(np.sum(w ** 2)) for w in self.weights))
+
+
+def _light_moves(model: RobotModel, truth: RobotModel, rig: Rig,
+                 pictures: tuple[tuple[np.ndarray, tuple[str, ...]], ...], step: float,
+                 shifts_mm: dict[str, np.ndarray] | None = None) -> tuple[FloatArray, ...]:
+    """Pixel moves (per unit) of each picture's lights when the arm is `truth` instead of
+    `model` and, with `shifts_mm`, lights hang that far (per unit) from where they were taped."""
+    positions = {t.id: t.position_mm for t in rig.targets}
+    moves = []
+    for joints, ids in pictures:
+        points = np.array([positions[i] for i in ids], dtype=float)
+        here = rig.camera.project(world_to_camera(forward(model, joints) @ rig.mount.transform(),
+                                                  points))
+        really = points + step * np.array([(shifts_mm or {}).get(i, np.zeros(3)) for i in ids])
+        seen = rig.camera.project(world_to_camera(forward(truth, joints) @ rig.mount.transform(),
+                                                  really))
+        moves.append((seen - here) / step)
+    return tuple(moves)
+
+
+def horizontal_sensitivity(model: RobotModel, rig: Rig, pictures: HorizontalPictures,
+                           parameter: str, step: float = 1e-6) -> float:
+    """First-order change (mm per unit of `parameter`, radians or mm) of a horizontal axis's
+    equation (HorizontalLinearisation) when the true arm differs from `model` in `parameter`.
+    `pictures` are (joints, lights) of the PY, first and second pictures; lights are one id or
+    several. Linearised, as the thesis's equations are solved near nominal. Checked against
+    the solver's own equation in tests/test_plan_decoupling.py."""
+    linear = HorizontalLinearisation.at(model, rig, pictures, step)
     truth = model.with_parameter_deltas({parameter: step})
-    mount = rig.mount
-    turned = [CameraMount(mount.offset_mm, mount.roll, mount.pitch + step, mount.yaw),
-              CameraMount(mount.offset_mm, mount.roll, mount.pitch, mount.yaw + step)]
-    moved, mount_rates, poses = [], [], []
-    for joints, target_id in pictures:
-        point = [next(t for t in rig.targets if t.id == target_id).position_mm]
-        pose = forward(model, joints) @ mount.transform()
-        here = rig.camera.project(world_to_camera(pose, point))[0]
-        seen = rig.camera.project(world_to_camera(forward(truth, joints) @ mount.transform(),
-                                                  point))[0]
-        moved.append((seen - here) / step)
-        mount_rates.append(np.column_stack([
-            (rig.camera.project(world_to_camera(forward(model, joints) @ m.transform(),
-                                                point))[0] - here) / step for m in turned]))
-        poses.append((pose, world_to_camera(pose, point)[0][2]))
-    py_change = np.linalg.solve(mount_rates[0], moved[0])
-    view = poses[0][0][:3, 2]
-    across = np.array([-view[1], view[0], 0.0]) / math.hypot(view[0], view[1])
-    lateral = []
-    for index in (1, 2):
-        left = moved[index] - mount_rates[index] @ py_change  # measured minus PY's prediction
-        pose, depth = poses[index]
-        in_camera = np.array([left[0] / intrinsics.fx, left[1] / intrinsics.fy, 0.0]) * depth
-        lateral.append(float(across @ (pose[:3, :3] @ in_camera)))
-    return lateral[0] - lateral[1]
+    return linear.response(_light_moves(model, truth, rig, linear.pictures, step))
+
+
+@dataclass(frozen=True)
+class _EquationTerms:
+    """One horizontal equation for one choice of lights: its sensitivity to each unknown
+    (mm per rad), its variance from pixel noise (mm^2) and its response to each taped
+    quantity's error (mm per sigma)."""
+
+    sensitivities: FloatArray
+    pixel_variance: float
+    tape: FloatArray
+
+
+def _tape_errors(rig: Rig, ids: Sequence[str]) -> list[dict[str, np.ndarray]]:
+    """One shift per sigma for every taped quantity the lights `ids` depend on: each line's
+    position in x and in y (all its lights move together) and each light's height."""
+    shifts: list[dict[str, np.ndarray]] = []
+    for reference in rig.references:
+        members = [t for t in reference.targets if t.id in ids]
+        for k in (0, 1) if members else ():
+            direction = np.zeros(3)
+            direction[k] = members[0].sigma_mm[k]
+            shifts.append({t.id: direction for t in reference.targets})
+        shifts += [{t.id: np.array([0.0, 0.0, t.sigma_mm[2]])} for t in members]
+    return shifts
+
+
+def _equation_terms(model: RobotModel, rig: Rig, pictures: HorizontalPictures,
+                    unknowns: Sequence[str], pixel_sigma_px: float,
+                    tape: list[dict[str, np.ndarray]], step: float = 1e-6) -> _EquationTerms:
+    linear = HorizontalLinearisation.at(model, rig, pictures, step)
+    sensitivities = np.array([linear.response(_light_moves(
+        model, model.with_parameter_deltas({name: step}), rig, linear.pictures, step))
+        for name in unknowns])
+    responses = np.array([linear.response(_light_moves(model, model, rig, linear.pictures, step,
+                                                       shift)) for shift in tape])
+    return _EquationTerms(sensitivities, linear.noise_mm(pixel_sigma_px) ** 2, responses)
+
+
+def _covariance_of(terms: Sequence[_EquationTerms]) -> FloatArray:
+    """J^-1 N J^-T: J every equation's sensitivity to every unknown, N the equations'
+    covariance (pixel noise is each picture's own; a taped error reaches every equation that
+    uses its lights, so their errors correlate)."""
+    rows = np.array([t.sensitivities for t in terms])
+    responses = np.array([t.tape for t in terms])
+    noise = np.diag([t.pixel_variance for t in terms]) + responses @ responses.T
+    inverse = np.linalg.inv(rows)
+    return np.asarray(inverse @ noise @ inverse.T)
+
+
+def horizontal_covariance(model: RobotModel, rig: Rig, equations: Sequence[HorizontalPictures],
+                          unknowns: Sequence[str], pixel_sigma_px: float) -> FloatArray:
+    """Predicted covariance (rad^2) of the horizontal axes' misalignments `unknowns`, one per
+    equation, solved together as ThesisSolver's sweeps do, from one picture's centroid sigma
+    (px over its frames, the same for every light) and the rig's taped sigmas. Every
+    equation's sensitivity to every unknown counts: a light off the image centre also sees
+    the camera's roll, which the outboard axes' twists change. The body's errors are not in
+    it (it is solved before)."""
+    ids = sorted({i for pictures in equations for _, lights in pictures
+                  for i in ((lights,) if isinstance(lights, str) else lights)})
+    tape = _tape_errors(rig, ids)
+    return _covariance_of([_equation_terms(model, rig, pictures, unknowns, pixel_sigma_px, tape)
+                           for pictures in equations])
 
 
 def image_axes(model: RobotModel, rig: Rig, joints: np.ndarray) -> tuple[int, int]:
@@ -277,6 +403,53 @@ def _facing(model: RobotModel, rig: Rig, reference: str, start: np.ndarray, *,
     return joints
 
 
+def camera_points(model: RobotModel, rig: Rig, joints: FloatArray, points: FloatArray
+                   ) -> FloatArray:
+    """World points (N, 3) or (N, M, 3) in the nominal camera frame of N joint vectors."""
+    poses = forward_batch(model, joints) @ rig.mount.transform()
+    rotation, origin = poses[:, :3, :3], poses[:, :3, 3]
+    if points.ndim == 2:
+        return np.einsum("nji,nj->ni", rotation, points - origin)
+    return np.einsum("nji,nmj->nmi", rotation, points - origin[:, None, :])
+
+
+def visible(model: RobotModel, rig: Rig, joints: FloatArray, reference: str,
+            margin_px: float | tuple[float, float]) -> np.ndarray:
+    """(N, lights) mask: which lights of `reference` the nominal camera sees at each of N
+    joint vectors, in front of it and `margin_px` (one for both image axes, or x and y) inside
+    the image."""
+    joints = np.atleast_2d(joints)
+    points = rig.reference(reference).positions()
+    in_camera = camera_points(model, rig, joints,
+                               np.broadcast_to(points, (len(joints), *points.shape)))
+    pixels = np.nan_to_num(rig.camera.project(in_camera.reshape(-1, 3)), nan=-1e9)
+    k = rig.camera.intrinsics
+    margin = np.broadcast_to(np.asarray(margin_px, dtype=float), (2,))
+    size = np.array([k.width_px, k.height_px], dtype=float)
+    inside = np.all((pixels >= -0.5 + margin) & (pixels <= size - 0.5 - margin), axis=1)
+    return inside.reshape(in_camera.shape[:2]) & (in_camera[:, :, 2] > 0)
+
+
+def lights_in_view(model: RobotModel, rig: Rig, joints: FloatArray, reference: str,
+                   margin_px: float | tuple[float, float]) -> tuple[str, ...]:
+    """The lights of `reference` the nominal camera sees at `joints`, `margin_px` inside."""
+    seen = visible(model, rig, joints[None, :], reference, margin_px)[0]
+    return tuple(t.id for t, ok in zip(rig.reference(reference).targets, seen, strict=True) if ok)
+
+
+def _at_least_one(ids: tuple[str, ...]) -> int:
+    """A picture with neighbours is kept when it shows at least one of its lights (each adds
+    to a mean); one with its centred light alone needs that light (Step.min_targets 0)."""
+    return 1 if len(ids) > 1 else 0
+
+
+def _neighbours_text(ids: tuple[str, ...]) -> str:
+    if len(ids) == 1:
+        return ""
+    return (f" and {', '.join(ids[1:])}, also in view (the solver takes the mean of the lights "
+            "seen, which averages their pixel noise)")
+
+
 def _check_in_view(model: RobotModel, rig: Rig, joints: np.ndarray, ids: tuple[str, ...],
                    what: str) -> None:
     for target_id in ids:
@@ -301,15 +474,37 @@ def make_plan(model: RobotModel, rig: Rig, options: PlanOptions | None = None) -
             raise PlanError(str(error.args[0])) from None
     builder = _PlanBuilder(model, rig, options)
     builder.body()
-    builder.horizontal("shoulder", joint=1, solve_skew=False)
-    builder.horizontal("elbow", joint=2, solve_skew=True)
-    if options.include_wrist:
-        builder.horizontal("wrist", joint=3, solve_skew=False)
+    builder.horizontals([("shoulder", 1, False), ("elbow", 2, True)]
+                        + ([("wrist", 3, False)] if options.include_wrist else []))
     return Plan(model.name, rig.camera.name, tuple(builder.steps),
                 {"frames_per_picture": options.frames_per_picture,
-                 "include_wrist": options.include_wrist,
+                 "include_wrist": options.include_wrist, "neighbours": options.neighbours,
                  "body_reference": options.body_reference,
                  "skew_reference": options.skew_reference})
+
+
+# The lights recorded by a horizontal equation's PY, first and second pictures.
+_LightSets = tuple[tuple[str, ...], tuple[str, ...], tuple[str, ...]]
+
+
+@dataclass(frozen=True)
+class _Equation:
+    """A horizontal axis's equation before its pictures are made: the PY, first and second
+    poses (each centring its primary light; decoupled for those lights alone) and the lights
+    each could record besides (`_PlanBuilder.with_neighbours`)."""
+
+    axis: str
+    kind: str
+    joint: int
+    untilted: np.ndarray
+    why: str
+    primaries: tuple[str, str, str]
+    poses: tuple[np.ndarray, np.ndarray, np.ndarray]
+    neighbours: _LightSets
+
+    @property
+    def alone(self) -> _LightSets:
+        return (self.primaries[0],), (self.primaries[1],), (self.primaries[2],)
 
 
 class _PlanBuilder:
@@ -428,8 +623,28 @@ class _PlanBuilder:
         return [_solve_joint(self.model, self.rig, base, joint, target_id, up, (size - 1) / 2,
                              base[joint]) for target_id in ids]
 
+    def with_neighbours(self, poses: Sequence[np.ndarray], reference: str,
+                        primaries: Sequence[str]) -> _LightSets:
+        """The lights a horizontal equation's PY, first and second pictures record: each its
+        centred light and the line's other lights in view well inside the image (nominal
+        model). All hang on one vertical, so each one seen adds to the solver's mean and
+        averages pixel noise. The first picture leaves out the second's centred light and
+        any above it, the second the first's and any below it: they would pull the two
+        pictures' mean lights together and shorten the lever."""
+        k = self.rig.camera.intrinsics
+        margin = (_NEIGHBOUR_MARGIN_FRACTION * k.width_px, _NEIGHBOUR_MARGIN_FRACTION * k.height_px)
+        height = {t.id: t.position_mm[2] for t in self.rig.reference(reference).targets}
+        _, lower, upper = primaries
+        allowed = (lambda i: True, lambda i: height[i] < height[upper],
+                   lambda i: height[i] > height[lower])
+        py, first, second = (
+            (primary, *(i for i in lights_in_view(self.model, self.rig, joints, reference,
+                                                  margin) if i != primary and keep(i)))
+            for joints, primary, keep in zip(poses, primaries, allowed, strict=True))
+        return py, first, second
+
     def decoupled(self, axis: str, kind: str, joint: int, base: np.ndarray, reference: str,
-                  ids: tuple[str, str, str]) -> tuple[np.ndarray, float, float]:
+                  lights: tuple[tuple[str, ...], ...]) -> tuple[np.ndarray, float, float]:
         """The pose for one of an axis's two equations with the joint inboard of the axis
         turned by the small angle at which that equation no longer sees the other unknown.
 
@@ -443,8 +658,9 @@ class _PlanBuilder:
         (about 5 %). Tilting the inboard link by a small angle tilts the other unknown's axis
         off the vertical, adding a roll of the opposite sign; at the tilt found here (from the
         model's own sensitivities, `horizontal_sensitivity`) the two cancel and the equation
-        is sensitive only to its own unknown. Returns (base, tilt rad, the other unknown's
-        share in the equation without the tilt)."""
+        is sensitive only to its own unknown. `lights` are the PY, first and second pictures'
+        lights, each centred on its first. Returns (base, tilt rad, the other unknown's share in
+        the equation without the tilt)."""
         twist_name, skew_name = axis_parameters(self.model)[axis]
         own, other = (twist_name, skew_name) if kind == "twist" else (skew_name, twist_name)
         inboard = joint - 1
@@ -455,8 +671,8 @@ class _PlanBuilder:
             return _facing(self.model, self.rig, reference, trial)
 
         def leak(tilt: float) -> float:
-            poses = self.centred(pose(tilt), joint, ids)
-            pictures = tuple(zip(poses, ids, strict=True))
+            poses = self.centred(pose(tilt), joint, tuple(ids[0] for ids in lights))
+            pictures = tuple(zip(poses, lights, strict=True))
             value = (horizontal_sensitivity(self.model, self.rig, pictures, other)
                      / horizontal_sensitivity(self.model, self.rig, pictures, own))
             if not math.isfinite(value):
@@ -495,48 +711,139 @@ class _PlanBuilder:
                 f"sensitive to its own unknown only; untilted it would read "
                 f"{100 * leak:+.1f} % of it)")
 
-    def horizontal(self, axis: str, joint: int, solve_skew: bool) -> None:
+    def equations(self, axis: str, joint: int, solve_skew: bool) -> list[_Equation]:
+        """An axis's twist equation (and skew equation with `solve_skew`) at the chapter-3
+        poses."""
         rig, model = self.rig, self.model
         reference = self.options.body_reference
-        line = rig.reference(reference)
-        vertical = line.vertical_targets
-        depends: list[str] = []
-        configurations: list[tuple[str, np.ndarray, str]] = []
-        start = _facing(model, rig, reference, np.zeros(model.dof))
-        configurations.append(("twist", start, "near 0 deg with the outboard links stretched out"))
+        vertical = rig.reference(reference).vertical_targets
+        # The camera turned about its axis so that the line crosses the image rows: lights on
+        # one row share its noise (the thesis camera thresholds a row at one instant) and its
+        # pixel phase, and would not average.
+        start = np.zeros(model.dof)
+        if self.options.neighbours and model.dof > WRIST_PITCH + 1:  # turns the camera
+            start[-1] = math.radians(self.options.line_tilt_deg)
+            if model.limit_violations(start):
+                start[-1] = 0.0
+        configurations = [("twist", _facing(model, rig, reference, start),
+                           "near 0 deg with the outboard links stretched out")]
         if solve_skew:
-            raised = np.zeros(model.dof)
+            raised = start.copy()
             raised[joint - 1] = math.radians(90.0)  # the link before the axis vertical
             raised[joint] = math.radians(-90.0)  # the rotated link back to horizontal
-            raised = _facing(model, rig, reference, raised)
-            configurations.append(("skew", raised,
+            configurations.append(("skew", _facing(model, rig, reference, raised),
                                    f"near -90 deg with the {model.joint_names[joint - 1]} at "
                                    "+90 deg (Fig. 4-4)"))
-        for kind, base, why in configurations:
-            prefix = f"{axis}.{kind}"
-            lower, upper = self.light_pair(base, reference)
-            middle = vertical[len(vertical) // 2].id
+        equations = []
+        for kind, untilted, why in configurations:
+            lower, upper = self.light_pair(untilted, reference)
+            primaries = (vertical[len(vertical) // 2].id, lower, upper)
+            base = untilted
             if solve_skew:
-                base, tilt, leak = self.decoupled(axis, kind, joint, base, reference,
-                                                  (middle, lower, upper))
+                base = self.decoupled(axis, kind, joint, untilted, reference,
+                                      tuple((i,) for i in primaries))[0]
+            poses = self.centred(base, joint, primaries)
+            equations.append(_Equation(axis, kind, joint, untilted, why, primaries,
+                                       (poses[0], poses[1], poses[2]),
+                                       self.with_neighbours(poses, reference, primaries)))
+        return equations
+
+    def choose_neighbours(self, equations: Sequence[_Equation]) -> tuple[bool, ...]:
+        """For each equation, whether its pictures also record their neighbours. A neighbour
+        averages pixel noise, but it also changes what the taped positions and the camera's
+        roll do to the equation, and equations with like lights share taped errors that
+        cancel in the outboard axes' relative misalignments; so neighbours help a camera whose
+        pixel noise dominates (the thesis's) and can hurt one whose taped positions do (hd).
+        The choice is made on `horizontal_covariance`'s model for all equations together: the
+        one whose worst misalignment, relative to its variance with centred lights alone (the
+        thesis's pictures), improves most, so that none is predicted worse than with the
+        thesis's pictures (by more than a near tie)."""
+        unknowns = [axis_parameters(self.model)[e.axis][0 if e.kind == "twist" else 1]
+                    for e in equations]
+        sigma = self.options.centroid_sigma_px / math.sqrt(self.options.frames_per_picture)
+        tape = _tape_errors(self.rig, sorted({i for e in equations for ids in e.neighbours
+                                               for i in ids}))
+        terms = [[_equation_terms(self.model, self.rig, tuple(zip(e.poses, lights, strict=True)),
+                                  unknowns, sigma, tape) for lights in (e.alone, e.neighbours)]
+                 for e in equations]
+        alone = np.diag(_covariance_of([t[0] for t in terms]))
+
+        def worst(choice: tuple[bool, ...]) -> float:
+            variances = np.diag(_covariance_of([t[int(c)] for t, c in
+                                                zip(terms, choice, strict=True)]))
+            return float(np.max(variances / alone))
+
+        # Skew equations keep their centred lights: at the skew pose (the camera high above
+        # the lower lights) neighbours did not help the thesis camera in simulated
+        # calibrations and hurt the hd camera's elbow skew, which the model does not predict.
+        choices = list(itertools.product(*((False, True) if e.kind == "twist" else (False,)
+                                           for e in equations)))
+        scores = [worst(choice) for choice in choices]
+        # Near-ties go to more lights: the model leaves out centroid errors that averaging
+        # frames does not remove (a binary camera's pixel phase), which more lights average.
+        best = min(scores)
+        return max((c for c, v in zip(choices, scores, strict=True)
+                    if v <= best * (1 + _NEAR_TIE)), key=sum)
+
+    def horizontals(self, axes: Sequence[tuple[str, int, bool]]) -> None:
+        """The horizontal axes' pictures; which equations record neighbours is chosen for
+        all of them together (`choose_neighbours`)."""
+        equations = [e for axis, joint, skew in axes for e in self.equations(axis, joint, skew)]
+        chosen = (self.choose_neighbours(equations) if self.options.neighbours
+                  else tuple(False for _ in equations))
+        for axis, _, solve_skew in axes:
+            self.horizontal([(e, c) for e, c in zip(equations, chosen, strict=True)
+                             if e.axis == axis], axis, solve_skew)
+
+    def horizontal(self, equations: Sequence[tuple[_Equation, bool]], axis: str,
+                   solve_skew: bool) -> None:
+        reference = self.options.body_reference
+        depends: list[str] = []
+        for planned, with_neighbours in equations:
+            kind, why, joint = planned.kind, planned.why, planned.joint
+            middle, lower, upper = planned.primaries
+            prefix = f"{axis}.{kind}"
+            poses = planned.poses
+            lights = planned.neighbours if with_neighbours else planned.alone
+            if solve_skew:
+                # Decoupled for the lights recorded; the tilt moves them a little, so they are
+                # chosen again at the new poses (and decoupled again if that changed them).
+                for _ in range(2):
+                    base, tilt, leak = self.decoupled(axis, kind, joint, planned.untilted,
+                                                      reference, lights)
+                    centred = self.centred(base, joint, planned.primaries)
+                    poses = (centred[0], centred[1], centred[2])
+                    chosen = (self.with_neighbours(poses, reference, planned.primaries)
+                              if with_neighbours else lights)
+                    if chosen == lights:
+                        break
+                    lights = chosen
                 why += self._tilt_text(axis, kind, joint, tilt, leak)
-            py_pose, low, high = self.centred(base, joint, (middle, lower, upper))
+            py_pose, low, high = poses
+            py_ids, first_ids, second_ids = lights
             py = self.picture(
-                f"{prefix}.py", py_pose, (middle,), axis=axis, role="py", reference=reference,
+                f"{prefix}.py", py_pose, py_ids, axis=axis, role="py", reference=reference,
                 why_move=f"Set the {axis} {why}; other joints as before.",
-                why_capture=f"Light {middle} at this known configuration gives the camera's pitch "
-                            "and yaw (PY), absorbing the mount error and the misalignments found "
-                            "so far.")
+                why_capture=f"Light {middle}{_neighbours_text(py_ids)} at this known "
+                            "configuration gives the camera's pitch and yaw (PY), absorbing the "
+                            "mount error and the misalignments found so far.",
+                min_targets=_at_least_one(py_ids))
             first = self.picture(
-                f"{prefix}.first", low, (lower,), axis=axis, role="first", reference=reference,
+                f"{prefix}.first", low, first_ids, axis=axis, role="first", reference=reference,
                 why_move=f"Turn the {axis} until the lower light {lower} is centred.",
-                why_capture=f"Record light {lower}.")
+                why_capture=f"Record light {lower}{_neighbours_text(first_ids)}.",
+                min_targets=_at_least_one(first_ids))
             second = self.picture(
-                f"{prefix}.second", high, (upper,), axis=axis, role="second",
+                f"{prefix}.second", high, second_ids, axis=axis, role="second",
                 reference=reference,
                 why_move=f"Turn only the {axis} until the upper light {upper} is centred.",
-                why_capture=f"Record light {upper}: both lights hang on one vertical, so they "
-                            "share the base y coordinate (eq. 4-13 / 4-19).")
+                why_capture=(f"Record light {upper}: both lights hang on one vertical, so "
+                             "they share the base y coordinate (eq. 4-13 / 4-19)."
+                             if len(second_ids) == 1 else
+                             f"Record light {upper}{_neighbours_text(second_ids)}: all lights "
+                             "hang on one vertical, so they share the base y coordinate (eq. "
+                             "4-13 / 4-19; the thesis used one light per picture)."),
+                min_targets=_at_least_one(second_ids))
             self.steps.append(Step(
                 f"{prefix}.pitch_yaw", "solve_pitch_yaw",
                 "Solve the camera's pitch and yaw from the PY picture.",

@@ -44,6 +44,8 @@ RELAXATION: Final = 0.9  # under-relaxation of the Gauss-Seidel updates
 MAX_ITERATIONS: Final = 50
 TOLERANCE_RAD: Final = 1e-9
 MAX_SWEEPS: Final = 10
+_MAX_EXTRAPOLATED_RATIO: Final = 0.95  # sweeps converging more slowly are not extrapolated
+_MIN_ALTERNATION: Final = 0.2  # sweeps alternating less than this are left alone
 SWEEP_TOLERANCE_RAD: Final = 2e-6  # 1e-4 deg: a hundredth of the best accuracy claimed (hd)
 FIRST_SWEEP_TOLERANCE_RAD: Final = 1e-6
 SHOULDER_SKEW_REASON: Final = (
@@ -137,24 +139,32 @@ class _Geometry:
         return self.camera.project(world_to_camera(pose, points))
 
     def solve_pitch_yaw(self, model: RobotModel, mount: CameraMount, step_id: str,
-                        target_id: str) -> CameraMount:
+                        target_ids: str | tuple[str, ...]) -> CameraMount:
         """PY in closed form: the pitch and yaw that turn the measured ray onto the light.
 
         The camera is F0 Rot(x, pitch) Rot(y, yaw) with F0 = tool Trans(offset) Rot(z, roll);
         with u the light's direction in F0 and r the measured ray, Rot(x, -pitch) u =
         Rot(y, yaw) r. Its y row, cos(pitch) u_y + sin(pitch) u_z = r_y, gives the pitch (the
-        root nearest the current one); the x-z rows then give the yaw.
+        root nearest the current one); the x-z rows then give the yaw. With several lights
+        (the thesis used one) u and r are their mean directions: a rotation maps the mean of
+        the u onto the mean of the r, so the closed form holds and their pixel noise averages.
         """
+        ids = (target_ids,) if isinstance(target_ids, str) else target_ids
         before = self.tool(model, step_id) @ CameraMount(mount.offset_mm, mount.roll).transform()
-        direction = world_to_camera(before, self.taped[target_id])[0]
-        u = direction / np.linalg.norm(direction)
-        r = self.ray(step_id, target_id)
+        directions = world_to_camera(before, [self.taped[i] for i in ids])
+        if len(ids) == 1:  # the thesis's case, without the averaging's cost
+            u, r = directions[0] / np.linalg.norm(directions[0]), self.ray(step_id, ids[0])
+        else:
+            u = np.mean(directions / np.linalg.norm(directions, axis=1, keepdims=True), axis=0)
+            u /= np.linalg.norm(u)
+            r = np.mean([self.ray(step_id, i) for i in ids], axis=0)
+            r /= np.linalg.norm(r)
         amplitude = math.hypot(u[1], u[2])
         phase = math.atan2(u[2], u[1])
         cosine = r[1] / amplitude
         if abs(cosine) > 1.0:
             raise ArithmeticError(
-                f"picture {step_id}: no pitch puts light {target_id} where it was seen "
+                f"picture {step_id}: no pitch puts light {', '.join(ids)} where it was seen "
                 f"(arccos of {cosine:.4f}); the nominal model or the taped position is far off")
         spread = math.acos(cosine)
         candidates = (phase + spread, phase - spread)
@@ -257,6 +267,7 @@ class ThesisSolver:
         self.geometry = _Geometry(rig, observations)
         self.mount = rig.mount
         self._last_roll: dict[str, float] = {}
+        self._seen_lights: dict[str, tuple[str, ...]] = {}
         self._slopes: dict[str, tuple[float, float]] = {}
 
     def _with(self, model: RobotModel, axis: str, twist: float, skew: float) -> RobotModel:
@@ -296,15 +307,30 @@ class ThesisSolver:
     # --- horizontal axes: y-equations with PY ----------------------------------------
     def _horizontal_residual(self, model: RobotModel, axis: str, kind: str) -> float:
         prefix = f"{axis}.{kind}"
-        py_light = self._targets(f"{prefix}.py")[0]
-        mount = self.geometry.solve_pitch_yaw(model, self.mount, f"{prefix}.py", py_light)
-        lower = self.geometry.reconstruct(model, mount, f"{prefix}.first",
-                                          self._targets(f"{prefix}.first")[0])
-        upper = self.geometry.reconstruct(model, mount, f"{prefix}.second",
-                                          self._targets(f"{prefix}.second")[0])
+        mount = self.geometry.solve_pitch_yaw(model, self.mount, f"{prefix}.py",
+                                              self._seen(f"{prefix}.py"))
+        # The thesis records one light per picture; every light of the line seen adds to the
+        # mean (all hang on one vertical).
+        lower, upper = (self._mean_reconstruction(model, mount, f"{prefix}.{role}")
+                        for role in ("first", "second"))
         # Base y for a line facing base x; in general the horizontal across the view.
         across = self._across_direction(model, mount, f"{prefix}.py")
         return float(np.dot(lower - upper, across))
+
+    def _seen(self, step_id: str) -> tuple[str, ...]:
+        """The step's lights the picture shows (remembered: the pictures do not change)."""
+        if step_id not in self._seen_lights:
+            self._seen_lights[step_id] = tuple(self.geometry.seen(step_id,
+                                                                  self._targets(step_id)))
+        return self._seen_lights[step_id]
+
+    def _mean_reconstruction(self, model: RobotModel, mount: CameraMount,
+                             step_id: str) -> FloatArray:
+        lights = self._seen(step_id)
+        if len(lights) == 1:
+            return self.geometry.reconstruct(model, mount, step_id, lights[0])
+        return np.mean([self.geometry.reconstruct(model, mount, step_id, light)
+                        for light in lights], axis=0)
 
     def _horizontal_equation(self, axis: str, kind: str) -> Callable[[RobotModel], float]:
         def equation(model: RobotModel) -> float:
@@ -405,6 +431,8 @@ class ThesisSolver:
         model = self.nominal
         axes: dict[str, AxisSolution] = {}
         self.sweeps = 0
+        history: list[FloatArray] = []
+        ratio: float | None = None
         try:
             tolerance = FIRST_SWEEP_TOLERANCE_RAD
             for self.sweeps in range(1, MAX_SWEEPS + 1):
@@ -423,6 +451,8 @@ class ThesisSolver:
                                        solution.skew_rad or 0.0)
                 if change < SWEEP_TOLERANCE_RAD:
                     break
+                history.append(_estimates(axes))
+                model, ratio = self._relaxed(model, axes, history, ratio)
                 # Each axis need only be solved a little more finely than the sweeps still
                 # move it.
                 tolerance = max(TOLERANCE_RAD, 0.05 * change)
@@ -442,17 +472,54 @@ class ThesisSolver:
             residual_rms_px=self._rms(model),
             unobservable={"shoulder.skew": SHOULDER_SKEW_REASON}, sweeps=self.sweeps)
 
+    def _relaxed(self, model: RobotModel, axes: dict[str, AxisSolution],
+                 history: list[FloatArray], ratio: float | None
+                 ) -> tuple[RobotModel, float | None]:
+        """The horizontal axes' twists see each other when their pictures show lights off the
+        image centre (those see the roll an outboard twist gives the camera), and sweeping
+        the axes one by one then converges slowly, alternating: each sweep moves them by
+        about `ratio` (negative) times the sweep before. Once three sweeps give the ratio,
+        every later sweep's move of the twists is stretched by 1 / (1 - ratio), the sum of
+        the geometric series, so that it lands where the sweeps are going. The other
+        estimates converge on their own and are left as swept. Updates `axes` and
+        `history[-1]` in place; returns the model to sweep from and the ratio."""
+        twists = np.array([axis != "body" for axis in axes for kind in (0, 1)])
+        if ratio is None and len(history) >= 3:
+            last, before = (history[-1] - history[-2])[twists], (history[-2] - history[-3])[twists]
+            if before @ before > 0:
+                estimate = float(last @ before / (before @ before))
+                ratio = (estimate if -_MAX_EXTRAPOLATED_RATIO < estimate < -_MIN_ALTERNATION
+                         else 0.0)
+        if not ratio or len(history) < 2:
+            return model, ratio
+        target = history[-1].copy()
+        target[twists] = history[-2][twists] + (history[-1] - history[-2])[twists] / (1.0 - ratio)
+        history[-1] = target
+        for index, (axis, solution) in enumerate(list(axes.items())):
+            twist, skew = float(target[2 * index]), float(target[2 * index + 1])
+            axes[axis] = replace(solution,
+                                 twist_rad=None if solution.twist_rad is None else twist,
+                                 skew_rad=None if solution.skew_rad is None else skew)
+            model = self._with(model, axis, twist, skew)
+        return model, ratio
+
     def _rms(self, model: RobotModel) -> float:
         """RMS of measured minus predicted pixels of the PY pictures with the final model."""
         errors = []
         for step in self.plan.captures():
             if step.role != "py" or step.id not in self.geometry.observations:
                 continue
-            mount = self.geometry.solve_pitch_yaw(model, self.mount, step.id, step.targets[0])
-            predicted = self.geometry.predicted(model, mount, step.id, list(step.targets))
-            for target_id, pixel in zip(step.targets, predicted, strict=True):
+            seen = self.geometry.seen(step.id, list(step.targets))
+            mount = self.geometry.solve_pitch_yaw(model, self.mount, step.id, tuple(seen))
+            predicted = self.geometry.predicted(model, mount, step.id, seen)
+            for target_id, pixel in zip(seen, predicted, strict=True):
                 errors.append(pixel - self.geometry.measured(step.id, target_id))
         return float(np.sqrt(np.mean(np.square(errors)))) if errors else 0.0
+
+
+def _estimates(axes: Mapping[str, AxisSolution]) -> FloatArray:
+    """Every axis's (twist, skew) in radians, in order (an unobservable one as 0)."""
+    return np.array([v or 0.0 for a in axes.values() for v in (a.twist_rad, a.skew_rad)])
 
 
 def result_document(result: ThesisResult, nominal: RobotModel) -> dict[str, object]:

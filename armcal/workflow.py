@@ -72,9 +72,12 @@ def load_setup(robot: str | Path | None, rig: str | Path | None, camera: str | N
                  str(rig))
 
 
-def plan_for(setup: Setup) -> Plan:
+def plan_for(setup: Setup, *, neighbours: bool = False) -> Plan:
+    """The thesis plan for the setup; `neighbours`: its horizontal pictures may also record
+    the line's other lights in view (PlanOptions.neighbours)."""
     sigma = CENTROID_SIGMA_PX.get(setup.camera, 0.25)
-    return make_plan(setup.nominal, setup.rig, PlanOptions(centroid_sigma_px=sigma))
+    return make_plan(setup.nominal, setup.rig,
+                     PlanOptions(centroid_sigma_px=sigma, neighbours=neighbours))
 
 
 def make_world(truth: RobotModel, rig: Rig, seed: int, options: dict[str, Any]) -> SimWorld:

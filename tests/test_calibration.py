@@ -218,6 +218,59 @@ def test_plan_command_prints_and_writes(tmp_path: Path, capsys: pytest.CaptureFi
     assert all(step["explanation"] for step in document["steps"])
 
 
+def _twist_and_skew_errors(plan_options: PlanOptions, seeds: range) -> np.ndarray:
+    """(seeds, 3) errors (deg) of the shoulder twist, elbow twist and elbow skew, thesis camera,
+    the fast picture path; the same arms, rigs and noise draws for any plan."""
+    nominal = RobotModel.load(ROBOT_FILES["rm101"])
+    rig = Rig.load(RIGS["thesis"])
+    plan = make_plan(nominal, rig, plan_options)
+    rows = []
+    for seed in seeds:
+        rng = np.random.default_rng(2000 + seed)
+        truth = random_truth(nominal, rng)
+        world = SimWorld(truth, perturbed_rig(rig, rng), seed=seed)
+        observations = acquire_synthetic(world, plan, nominal, rig, PIXEL_SIGMA["thesis"])
+        result = ThesisSolver(nominal, rig, plan, observations).solve()
+        assert result.ok, result.reason
+        errors = errors_deg(result_document(result, nominal), truth, nominal)
+        rows.append([errors["shoulder.twist"], errors["elbow.twist"], errors["elbow.skew"]])
+    return np.array(rows)
+
+
+def test_recording_the_neighbours_lowers_the_twist_errors() -> None:
+    """`neighbours`: the twist pictures also record the line's other lights in view; over the
+    same twenty arms the shoulder and elbow twists' RMS error falls, and the sweeps converge."""
+    sigma = CENTROID_SIGMA_PX["thesis"]
+    alone = _twist_and_skew_errors(PlanOptions(centroid_sigma_px=sigma), range(20))
+    more = _twist_and_skew_errors(PlanOptions(centroid_sigma_px=sigma, neighbours=True),
+                                  range(20))
+    rms_alone, rms_more = (np.sqrt(np.mean(np.square(e[:, :2]))) for e in (alone, more))
+    assert rms_more < 0.9 * rms_alone
+    assert np.max(np.abs(more)) < TOLERANCE_DEG["thesis"]["shoulder"]
+
+
+def test_calibrate_with_neighbours_end_to_end(tmp_path: Path) -> None:
+    """`plan --neighbours` records them; `calibrate --neighbours` runs that plan with rendered
+    pictures and the real detector, and the solver converges to the thesis's accuracy."""
+    plan_file = tmp_path / "plan.json"
+    assert main(["plan", "--neighbours", "--json", str(plan_file)]) == 0
+    steps = {s["id"]: s for s in json.loads(plan_file.read_text())["steps"]}
+    assert len(steps["shoulder.twist.first"]["targets"]) > 1
+    assert len(steps["elbow.skew.first"]["targets"]) == 1  # the skews keep their centred light
+    nominal = RobotModel.load(ROBOT_FILES["rm101"])
+    truth = random_truth(nominal, np.random.default_rng(11))
+    truth_file = tmp_path / "truth.json"
+    truth.save(truth_file)
+    result_file = tmp_path / "result.json"
+    assert main(["calibrate", "--sim", "--truth", str(truth_file), "--neighbours", "--seed", "2",
+                 "--session", str(tmp_path / "session"), "--json", str(result_file)]) == 0
+    document = json.loads(result_file.read_text())
+    assert all(entry["converged"] for entry in document["solver"].values())
+    check_errors(errors_deg(document, truth, nominal), "thesis", "neighbours")
+    session = Session.open(tmp_path / "session")
+    assert len(session.plan.step("shoulder.twist.first").targets) > 1
+
+
 def test_calibrate_refuses_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["calibrate", "--sim", "--json", str(tmp_path / "r.json")]) == 2
     assert "--truth" in capsys.readouterr().err

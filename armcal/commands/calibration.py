@@ -43,7 +43,7 @@ __all__ = ["CAMERA_NOISE_PX", "CENTROID_SIGMA_PX", "RIGS", "Setup", "load_setup"
 
 def command_plan(args: argparse.Namespace) -> int:
     setup = load_setup(args.robot, args.rig, args.camera)
-    plan = plan_for(setup)
+    plan = plan_for(setup, neighbours=args.neighbours)
     print(plan.summary())
     if args.json:
         write_json(args.json, plan.to_dict())
@@ -114,7 +114,8 @@ def command_calibrate(args: argparse.Namespace) -> int:
             raise CommandError("name the devices with --robot-driver DRIVER[:ADDRESS] and "
                                "--camera-driver DRIVER[:ADDRESS] (see armcal devices), or use "
                                "--sim for the simulated rig")
-        plan = load_plan(args.plan) if args.plan else plan_for(setup)
+        plan = (load_plan(args.plan) if args.plan
+                else plan_for(setup, neighbours=args.neighbours))
         options = {"camera": setup.camera, "seed": args.seed, "method": args.method,
                    "backlash_deg": args.backlash_deg, "steps_per_deg": args.steps_per_deg,
                    "robot_driver": args.robot_driver or "sim",
@@ -250,7 +251,7 @@ def command_demo(args: argparse.Namespace) -> int:
     code = command_calibrate(argparse.Namespace(
         sim=True, truth=str(TRUTH_EXAMPLE), robot=None, rig=None, camera=args.camera,
         method="thesis", seed=0, backlash_deg=0.0, steps_per_deg=None, session=str(folder),
-        robot_driver=None, camera_driver=None, plan=None,
+        robot_driver=None, camera_driver=None, plan=None, neighbours=False,
         resume=False, json=str(result_file)))
     if code != 0:
         return code
@@ -282,6 +283,11 @@ def register(commands: Any) -> None:
     plan.add_argument("--rig", help="rig file (camera, mount, references)")
     plan.add_argument("--camera", choices=sorted(RIGS), help="camera preset (and default rig)")
     plan.add_argument("--json", metavar="OUT", help="write the plan as JSON")
+    plan.add_argument("--neighbours", action="store_true",
+                        help="beyond the thesis: the horizontal axes' pictures also record the "
+                             "other lights of the line in view where the plan predicts that "
+                             "lowers the errors (the thesis camera: about 25 %% lower shoulder "
+                             "and elbow twist errors; the solve takes longer)")
     plan.set_defaults(handler=command_plan)
 
     calibrate = commands.add_parser("calibrate", help="run a calibration and solve it")
@@ -298,6 +304,11 @@ def register(commands: Any) -> None:
     calibrate.add_argument("--camera", choices=sorted(RIGS), help="camera preset")
     calibrate.add_argument("--plan", help="plan file to run (default: the thesis plan for the "
                                           "robot and rig; a designed or cross plan also)")
+    calibrate.add_argument("--neighbours", action="store_true",
+                        help="beyond the thesis: the horizontal axes' pictures also record the "
+                             "other lights of the line in view where the plan predicts that "
+                             "lowers the errors (the thesis camera: about 25 %% lower shoulder "
+                             "and elbow twist errors; the solve takes longer)")
     calibrate.add_argument("--method", default="thesis", choices=list(METHODS),
                            help="solver: thesis (the thesis's equations) or lsq (least squares "
                                 "over every picture, with sigmas)")
