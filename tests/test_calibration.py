@@ -52,10 +52,11 @@ def check_errors(errors: dict[str, float], camera: str, what: str,
         assert abs(error) <= limit, f"{what}: {key} off by {error:+.4f} deg (limit {limit})"
 
 
-# One rendered run is one draw: with the thesis camera the shoulder and elbow errors spread
-# with a sigma of about 0.022 deg (they include the body's error), so one case in thirty-odd
-# lands a little beyond 0.06 deg (this truth gives 0.067). A single run is held to three
-# sigma; the thesis's bounds are checked over many runs above.
+# One rendered run is one draw: with the thesis camera's pictures the shoulder and elbow
+# errors spread with an RMS of 0.025-0.028 deg (they include the errors inboard), so about one
+# arm in ten has an axis beyond 0.06 deg (10 of 100 rendered arms; README), this truth among
+# them (shoulder 0.067). A single run is held to about three sigma; the thesis's bounds are
+# checked over many runs above.
 SINGLE_RUN_DEG = {"thesis": {"body": 0.1, "shoulder": 0.075, "elbow": 0.075},
                   "hd": TOLERANCE_DEG["hd"]}
 
