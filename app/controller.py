@@ -75,7 +75,7 @@ class Controller(QObject):
             truth_model = RobotModel.load(truth) if truth else (
                 self.state.truth if self.state.truth.dof == setup.nominal.dof
                 else setup.nominal)
-            plan = plan_for(setup)
+            plan = plan_for(setup, neighbours=self.state.neighbours)
         except (InputError, OSError, ValueError) as error:
             self.error_raised.emit(str(error))
             return False
@@ -88,6 +88,21 @@ class Controller(QObject):
     def set_method(self, method: str) -> None:
         self.state.set_method(method)
 
+    def set_neighbours(self, on: bool) -> bool:
+        """Make the plan again with (or without) the horizontal pictures recording the line's
+        other lights in view (PlanOptions.neighbours); False (and the reason reported) when
+        it cannot be made. Not while a run holds the devices."""
+        if self.running:
+            self.error_raised.emit("stop the run before changing the plan")
+            return False
+        try:
+            plan = plan_for(self.state.setup, neighbours=on)
+        except InputError as error:
+            self.error_raised.emit(f"no plan with neighbours {'on' if on else 'off'}: {error}")
+            return False
+        self.state.set_setup(self.state.setup, plan)
+        return True
+
     def change_rig(self, rig: Rig) -> bool:
         """Use a rig given as an object (the set-up panel's editor) with the robot and truth
         in use; False (and the reason reported) when no plan can be made for it. Not while a
@@ -98,7 +113,7 @@ class Controller(QObject):
         old = self.state.setup
         setup = Setup(old.nominal, rig, rig.camera_preset or rig.camera.name, old.robot_file)
         try:
-            plan = plan_for(setup)
+            plan = plan_for(setup, neighbours=self.state.neighbours)
         except InputError as error:
             self.error_raised.emit(f"the edited rig cannot be used: {error}")
             return False

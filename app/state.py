@@ -62,6 +62,7 @@ class AppState(QObject):
         self.plan = plan
         self.truth = truth  # the simulated arm's true geometry
         self.method = "thesis"
+        self.neighbours = plan.options.get("neighbours", False)  # the plan's PlanOptions
         self.steps: dict[str, StepRecord] = {s.id: StepRecord() for s in plan.steps}
         self.selected_step = ""
         self.frame: LiveFrame | None = None
@@ -77,6 +78,7 @@ class AppState(QObject):
     # --- set-up ---------------------------------------------------------------------
     def set_setup(self, setup: Setup, plan: Plan, truth: RobotModel | None = None) -> None:
         self.setup, self.plan = setup, plan
+        self.neighbours = plan.options.get("neighbours", False)
         if truth is not None:
             self.truth = truth
         self.steps = {s.id: StepRecord() for s in plan.steps}

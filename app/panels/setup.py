@@ -9,8 +9,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Final
 
-from PySide6.QtCore import Qt
+from PySide6.QtCore import QSignalBlocker, Qt
 from PySide6.QtWidgets import (
+    QCheckBox,
     QComboBox,
     QFileDialog,
     QFormLayout,
@@ -78,6 +79,13 @@ class SetupPanel(QWidget):
         self.method.setToolTip("thesis: the thesis's equations, axis by axis; lsq: least "
                                "squares over all pictures at once")
         self.method.activated.connect(lambda _: controller.set_method(self.method.currentText()))
+        self.neighbours = QCheckBox("Record the line's other lights in view (beyond the thesis)")
+        self.neighbours.setToolTip(
+            "the shoulder and elbow twist pictures also record the other lights of the line "
+            "in view, where the plan predicts that lowers the errors (thesis camera: about "
+            "25 % lower twist errors; the solve takes longer); off: the thesis's one light "
+            "per picture")
+        self.neighbours.toggled.connect(self.choose_neighbours)
         self.robot_file = QLabel("")
         self.rig_file = QLabel("")
         self.truth_file = QLabel("")
@@ -119,6 +127,7 @@ class SetupPanel(QWidget):
         file_form = QFormLayout(files)
         file_form.addRow("Camera preset", self.preset)
         file_form.addRow("Solver", self.method)
+        file_form.addRow("Plan", self.neighbours)
         for title, label, row_buttons in (
                 ("Robot", self.robot_file, (self.open_robot_button,)),
                 ("Rig", self.rig_file, (self.open_rig_button, self.save_rig_button)),
@@ -180,6 +189,8 @@ class SetupPanel(QWidget):
         self.preset.setCurrentIndex(list(RIGS).index(setup.camera) if setup.camera in RIGS
                                     else -1)
         self.method.setCurrentText(self.state.method)
+        with QSignalBlocker(self.neighbours):
+            self.neighbours.setChecked(self.state.neighbours)
         robot_file = Path(setup.robot_file).name if setup.robot_file else "not from a file"
         self.robot_file.setText(f"{setup.nominal.name} ({robot_file})")
         self.robot_file.setToolTip(setup.robot_file)
@@ -187,6 +198,13 @@ class SetupPanel(QWidget):
                               "edited here or from a session, not a file")
         self.rig_file.setToolTip(setup.rig_file)
         self.truth_file.setText(f"{self.state.truth.name} (the simulated arm)")
+
+    def choose_neighbours(self, on: bool) -> bool:
+        """The plan again with or without the neighbours; the box follows the plan in use."""
+        done = self._reporting(lambda: self.controller.set_neighbours(on))
+        with QSignalBlocker(self.neighbours):
+            self.neighbours.setChecked(self.state.neighbours)
+        return done
 
     def choose_preset(self, name: str) -> bool:
         """The preset's camera with its own rig; the robot stays."""
@@ -344,6 +362,7 @@ class SetupPanel(QWidget):
     def _run_state(self, run_state: str) -> None:
         idle = run_state not in ("running", "paused")
         for widget in (self.robot_driver, self.camera_driver, self.preset, self.method,
-                       self.open_robot_button, self.open_rig_button, self.open_truth_button,
+                       self.neighbours, self.open_robot_button, self.open_rig_button,
+                       self.open_truth_button,
                        self.apply_button, self.revert_button, self.references, self.lights):
             widget.setEnabled(idle)
