@@ -475,17 +475,18 @@ class ThesisSolver:
     def _relaxed(self, model: RobotModel, axes: dict[str, AxisSolution],
                  history: list[FloatArray], ratio: float | None
                  ) -> tuple[RobotModel, float | None]:
-        """The horizontal axes' twists see each other when their pictures show lights off the
-        image centre (those see the roll an outboard twist gives the camera), and sweeping
-        the axes one by one then converges slowly, alternating: each sweep moves them by
-        about `ratio` (negative) times the sweep before. Once three sweeps give the ratio,
-        every later sweep's move of the twists is stretched by 1 / (1 - ratio), the sum of
-        the geometric series, so that it lands where the sweeps are going. The other
+        """The horizontal axes' equations see each other when their pictures show lights off
+        the image centre (those see the roll an outboard twist gives the camera), and
+        sweeping the axes one by one then converges slowly, alternating: each sweep moves
+        their estimates by about `ratio` (negative) times the sweep before. Once three sweeps
+        give the ratio, every later sweep's move of them is stretched by 1 / (1 - ratio), the
+        sum of the geometric series, so that it lands where the sweeps are going. The body's
         estimates converge on their own and are left as swept. Updates `axes` and
-        `history[-1]` in place; returns the model to sweep from and the ratio."""
-        twists = np.array([axis != "body" for axis in axes for kind in (0, 1)])
+        `history[-1]` in place; returns the model to sweep from and the ratio (0: none)."""
+        outboard = np.array([axis != "body" for axis in axes for _ in ("twist", "skew")])
         if ratio is None and len(history) >= 3:
-            last, before = (history[-1] - history[-2])[twists], (history[-2] - history[-3])[twists]
+            last = (history[-1] - history[-2])[outboard]
+            before = (history[-2] - history[-3])[outboard]
             if before @ before > 0:
                 estimate = float(last @ before / (before @ before))
                 ratio = (estimate if -_MAX_EXTRAPOLATED_RATIO < estimate < -_MIN_ALTERNATION
@@ -493,7 +494,8 @@ class ThesisSolver:
         if not ratio or len(history) < 2:
             return model, ratio
         target = history[-1].copy()
-        target[twists] = history[-2][twists] + (history[-1] - history[-2])[twists] / (1.0 - ratio)
+        target[outboard] = (history[-2][outboard]
+                            + (history[-1] - history[-2])[outboard] / (1.0 - ratio))
         history[-1] = target
         for index, (axis, solution) in enumerate(list(axes.items())):
             twist, skew = float(target[2 * index]), float(target[2 * index + 1])

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from armcal import thesis_solver
 from armcal.cli import main
 from armcal.commands.calibration import CENTROID_SIGMA_PX, RIGS, make_world
 from armcal.plan import PlanOptions, make_plan
@@ -248,6 +249,28 @@ def test_recording_the_neighbours_lowers_the_twist_errors() -> None:
     rms_alone, rms_more = (np.sqrt(np.mean(np.square(e[:, :2]))) for e in (alone, more))
     assert rms_more < 0.9 * rms_alone
     assert np.max(np.abs(more)) < TOLERANCE_DEG["thesis"]["shoulder"]
+
+
+def test_stretched_sweeps_land_where_plain_sweeps_go(monkeypatch: pytest.MonkeyPatch) -> None:
+    """With neighbours the sweeps alternate and are stretched (ThesisSolver._relaxed); plain
+    sweeps, run long enough, reach the same misalignments."""
+    nominal = RobotModel.load(ROBOT_FILES["rm101"])
+    rig = Rig.load(RIGS["thesis"])
+    plan = make_plan(nominal, rig, PlanOptions(centroid_sigma_px=CENTROID_SIGMA_PX["thesis"],
+                                               neighbours=True))
+    rng = np.random.default_rng(2003)
+    truth = random_truth(nominal, rng)
+    observations = acquire_synthetic(SimWorld(truth, perturbed_rig(rig, rng), seed=3), plan,
+                                     nominal, rig, PIXEL_SIGMA["thesis"])
+    stretched = ThesisSolver(nominal, rig, plan, observations).solve()
+    monkeypatch.setattr(thesis_solver, "_MIN_ALTERNATION", 1.0)  # never stretch
+    monkeypatch.setattr(thesis_solver, "MAX_SWEEPS", 60)
+    plain = ThesisSolver(nominal, rig, plan, observations).solve()
+    assert stretched.ok and plain.ok, (stretched.reason, plain.reason)
+    assert stretched.sweeps < plain.sweeps
+    for name in ("base.twist", "base.skew", "link1.alpha", "link2.alpha", "link2.gamma"):
+        assert stretched.model.parameter(name) == pytest.approx(plain.model.parameter(name),
+                                                                abs=2e-5)
 
 
 def test_calibrate_with_neighbours_end_to_end(tmp_path: Path) -> None:

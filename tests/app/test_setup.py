@@ -107,6 +107,22 @@ def test_the_solver_and_the_camera_preset(panel: SetupPanel, state: AppState) ->
     assert rig_rows(state.setup.rig)[1][0].z_mm == panel.lights.item(0, 2).text() == "150"
 
 
+def test_the_neighbours_box_makes_the_plan_again(panel: SetupPanel, state: AppState) -> None:
+    """Ticked, the plan's twist pictures record the line's other lights in view, and the plan
+    keeps them across a change of preset; unticked, the thesis's one light per picture."""
+    def lights() -> int:
+        return len(state.plan.step("shoulder.twist.first").targets)
+
+    assert not panel.neighbours.isChecked() and lights() == 1
+    panel.neighbours.setChecked(True)
+    assert state.neighbours and state.plan.options["neighbours"] and lights() > 1
+    panel.preset.setCurrentText("thesis")
+    panel.preset.activated.emit(0)
+    assert panel.neighbours.isChecked() and lights() > 1
+    panel.neighbours.setChecked(False)
+    assert not state.neighbours and lights() == 1
+
+
 def test_a_bad_file_is_reported_and_the_set_up_kept(panel: SetupPanel, state: AppState,
                                                      tmp_path: Path) -> None:
     broken = tmp_path / "broken.json"
@@ -207,6 +223,7 @@ def test_save_rig_writes_the_tables(panel: SetupPanel, state: AppState,
 def test_the_set_up_is_locked_during_a_run(panel: SetupPanel, state: AppState) -> None:
     state.set_run_state("running")
     assert not panel.apply_button.isEnabled() and not panel.preset.isEnabled()
+    assert not panel.neighbours.isEnabled()
     assert not panel.open_truth_button.isEnabled() and not panel.references.isEnabled()
     assert panel.save_rig_button.isEnabled()  # writing a file does not touch the run
     state.set_run_state("finished")
