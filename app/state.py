@@ -62,7 +62,6 @@ class AppState(QObject):
         self.plan = plan
         self.truth = truth  # the simulated arm's true geometry
         self.method = "thesis"
-        self.neighbours = plan.options.get("neighbours", False)  # the plan's PlanOptions
         self.steps: dict[str, StepRecord] = {s.id: StepRecord() for s in plan.steps}
         self.selected_step = ""
         self.frame: LiveFrame | None = None
@@ -76,9 +75,13 @@ class AppState(QObject):
         self.log: list[str] = []
 
     # --- set-up ---------------------------------------------------------------------
+    @property
+    def neighbours(self) -> bool:
+        """Whether the plan in use records the line's other lights (PlanOptions.neighbours)."""
+        return bool(self.plan.options.get("neighbours", False))
+
     def set_setup(self, setup: Setup, plan: Plan, truth: RobotModel | None = None) -> None:
         self.setup, self.plan = setup, plan
-        self.neighbours = plan.options.get("neighbours", False)
         if truth is not None:
             self.truth = truth
         self.steps = {s.id: StepRecord() for s in plan.steps}

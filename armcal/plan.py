@@ -272,6 +272,13 @@ class HorizontalLinearisation:
         """The equation's change (mm) when each picture's lights move by `moves_px[j]`."""
         return float(sum(np.sum(w * m) for w, m in zip(self.weights, moves_px, strict=True)))
 
+    def sensitivity(self, model: RobotModel, rig: Rig, parameter: str,
+                    step: float = 1e-6) -> float:
+        """The equation's change (mm per unit of `parameter`) when the true arm differs from
+        `model` (the one linearised at) in `parameter`."""
+        truth = model.with_parameter_deltas({parameter: step})
+        return self.response(_light_moves(model, truth, rig, self.pictures, step))
+
     def noise_mm(self, pixel_sigma_px: float) -> float:
         """The equation's standard deviation (mm) from independent pixel noise."""
         return pixel_sigma_px * math.sqrt(sum(float(np.sum(w ** 2)) for w in self.weights))
@@ -302,9 +309,8 @@ def horizontal_sensitivity(model: RobotModel, rig: Rig, pictures: HorizontalPict
     `pictures` are (joints, lights) of the PY, first and second pictures; lights are one id or
     several. Linearised, as the thesis's equations are solved near nominal. Checked against
     the solver's own equation in tests/test_plan_decoupling.py."""
-    linear = HorizontalLinearisation.at(model, rig, pictures, step)
-    truth = model.with_parameter_deltas({parameter: step})
-    return linear.response(_light_moves(model, truth, rig, linear.pictures, step))
+    return HorizontalLinearisation.at(model, rig, pictures, step).sensitivity(model, rig,
+                                                                              parameter, step)
 
 
 @dataclass(frozen=True)
@@ -336,9 +342,7 @@ def _equation_terms(model: RobotModel, rig: Rig, pictures: HorizontalPictures,
                     unknowns: Sequence[str], pixel_sigma_px: float,
                     tape: list[dict[str, np.ndarray]], step: float = 1e-6) -> _EquationTerms:
     linear = HorizontalLinearisation.at(model, rig, pictures, step)
-    sensitivities = np.array([linear.response(_light_moves(
-        model, model.with_parameter_deltas({name: step}), rig, linear.pictures, step))
-        for name in unknowns])
+    sensitivities = np.array([linear.sensitivity(model, rig, name, step) for name in unknowns])
     responses = np.array([linear.response(_light_moves(model, model, rig, linear.pictures, step,
                                                        shift)) for shift in tape])
     return _EquationTerms(sensitivities, linear.noise_mm(pixel_sigma_px) ** 2, responses)
@@ -501,6 +505,8 @@ class _Equation:
     primaries: tuple[str, str, str]
     poses: tuple[np.ndarray, np.ndarray, np.ndarray]
     neighbours: _LightSets
+    tilt: float = 0.0  # the inboard link's decoupling tilt (rad) for the centred lights
+    leak: float = 0.0  # the other unknown's share in the equation without it
 
     @property
     def alone(self) -> _LightSets:
@@ -672,9 +678,10 @@ class _PlanBuilder:
 
         def leak(tilt: float) -> float:
             poses = self.centred(pose(tilt), joint, tuple(ids[0] for ids in lights))
-            pictures = tuple(zip(poses, lights, strict=True))
-            value = (horizontal_sensitivity(self.model, self.rig, pictures, other)
-                     / horizontal_sensitivity(self.model, self.rig, pictures, own))
+            linear = HorizontalLinearisation.at(self.model, self.rig,
+                                                tuple(zip(poses, lights, strict=True)))
+            value = linear.sensitivity(self.model, self.rig, other) / linear.sensitivity(
+                self.model, self.rig, own)
             if not math.isfinite(value):
                 raise ArithmeticError(f"no sensitivity of the {axis} {kind} equation")
             return value
@@ -738,14 +745,15 @@ class _PlanBuilder:
         for kind, untilted, why in configurations:
             lower, upper = self.light_pair(untilted, reference)
             primaries = (vertical[len(vertical) // 2].id, lower, upper)
-            base = untilted
+            base, tilt, leak = untilted, 0.0, 0.0
             if solve_skew:
-                base = self.decoupled(axis, kind, joint, untilted, reference,
-                                      tuple((i,) for i in primaries))[0]
+                base, tilt, leak = self.decoupled(axis, kind, joint, untilted, reference,
+                                                  tuple((i,) for i in primaries))
             poses = self.centred(base, joint, primaries)
             equations.append(_Equation(axis, kind, joint, untilted, why, primaries,
                                        (poses[0], poses[1], poses[2]),
-                                       self.with_neighbours(poses, reference, primaries)))
+                                       self.with_neighbours(poses, reference, primaries),
+                                       tilt, leak))
         return equations
 
     def choose_neighbours(self, equations: Sequence[_Equation]) -> tuple[bool, ...]:
@@ -805,19 +813,21 @@ class _PlanBuilder:
             prefix = f"{axis}.{kind}"
             poses = planned.poses
             lights = planned.neighbours if with_neighbours else planned.alone
-            if solve_skew:
-                # Decoupled for the lights recorded; the tilt moves them a little, so they are
-                # chosen again at the new poses (and decoupled again if that changed them).
+            tilt, leak = planned.tilt, planned.leak
+            if solve_skew and with_neighbours:
+                # Decoupled again for the lights recorded; the tilt moves them a little, so
+                # they are chosen again at the new poses (and decoupled again if that changed
+                # them).
                 for _ in range(2):
                     base, tilt, leak = self.decoupled(axis, kind, joint, planned.untilted,
                                                       reference, lights)
                     centred = self.centred(base, joint, planned.primaries)
                     poses = (centred[0], centred[1], centred[2])
-                    chosen = (self.with_neighbours(poses, reference, planned.primaries)
-                              if with_neighbours else lights)
+                    chosen = self.with_neighbours(poses, reference, planned.primaries)
                     if chosen == lights:
                         break
                     lights = chosen
+            if solve_skew:
                 why += self._tilt_text(axis, kind, joint, tilt, leak)
             py_pose, low, high = poses
             py_ids, first_ids, second_ids = lights

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from functools import partial
 from typing import Final
@@ -93,6 +93,7 @@ class _Geometry:
         self.observations = observations
         self.taped = {t.id: t.position for t in rig.targets}
         self._rays: dict[tuple[str, str], FloatArray] = {}
+        self._seen: dict[tuple[str, tuple[str, ...]], tuple[str, ...]] = {}
         self._roll_guess: dict[str, float] = {}
         self._roll_slope: dict[str, float] = {}
         self._cached_model: RobotModel | None = None
@@ -133,7 +134,7 @@ class _Geometry:
         return pose[:3, :3] @ point + pose[:3, 3]
 
     def predicted(self, model: RobotModel, mount: CameraMount, step_id: str,
-                  target_ids: list[str]) -> FloatArray:
+                  target_ids: Sequence[str]) -> FloatArray:
         pose = self.pose(model, mount, step_id)
         points = np.array([self.taped[i] for i in target_ids])
         return self.camera.project(world_to_camera(pose, points))
@@ -175,8 +176,13 @@ class _Geometry:
         return CameraMount(mount.offset_mm, mount.roll, math.remainder(pitch, math.tau),
                            math.remainder(yaw, math.tau))
 
-    def seen(self, step_id: str, target_ids: list[str]) -> list[str]:
-        return [i for i in target_ids if i in self.observations[step_id].targets]
+    def seen(self, step_id: str, target_ids: Sequence[str]) -> tuple[str, ...]:
+        """The lights of `target_ids` the picture shows (remembered: pictures do not change)."""
+        key = (step_id, tuple(target_ids))
+        if key not in self._seen:
+            self._seen[key] = tuple(i for i in target_ids
+                                    if i in self.observations[step_id].targets)
+        return self._seen[key]
 
     def solve_roll_pitch_yaw(self, model: RobotModel, mount: CameraMount, step_id: str,
                              line_ids: list[str], py_id: str,
@@ -267,7 +273,6 @@ class ThesisSolver:
         self.geometry = _Geometry(rig, observations)
         self.mount = rig.mount
         self._last_roll: dict[str, float] = {}
-        self._seen_lights: dict[str, tuple[str, ...]] = {}
         self._slopes: dict[str, tuple[float, float]] = {}
 
     def _with(self, model: RobotModel, axis: str, twist: float, skew: float) -> RobotModel:
@@ -308,7 +313,7 @@ class ThesisSolver:
     def _horizontal_residual(self, model: RobotModel, axis: str, kind: str) -> float:
         prefix = f"{axis}.{kind}"
         mount = self.geometry.solve_pitch_yaw(model, self.mount, f"{prefix}.py",
-                                              self._seen(f"{prefix}.py"))
+                                              self._lights_seen(f"{prefix}.py"))
         # The thesis records one light per picture; every light of the line seen adds to the
         # mean (all hang on one vertical).
         lower, upper = (self._mean_reconstruction(model, mount, f"{prefix}.{role}")
@@ -317,16 +322,12 @@ class ThesisSolver:
         across = self._across_direction(model, mount, f"{prefix}.py")
         return float(np.dot(lower - upper, across))
 
-    def _seen(self, step_id: str) -> tuple[str, ...]:
-        """The step's lights the picture shows (remembered: the pictures do not change)."""
-        if step_id not in self._seen_lights:
-            self._seen_lights[step_id] = tuple(self.geometry.seen(step_id,
-                                                                  self._targets(step_id)))
-        return self._seen_lights[step_id]
+    def _lights_seen(self, step_id: str) -> tuple[str, ...]:
+        return self.geometry.seen(step_id, self._targets(step_id))
 
     def _mean_reconstruction(self, model: RobotModel, mount: CameraMount,
                              step_id: str) -> FloatArray:
-        lights = self._seen(step_id)
+        lights = self._lights_seen(step_id)
         if len(lights) == 1:
             return self.geometry.reconstruct(model, mount, step_id, lights[0])
         return np.mean([self.geometry.reconstruct(model, mount, step_id, light)
@@ -511,8 +512,8 @@ class ThesisSolver:
         for step in self.plan.captures():
             if step.role != "py" or step.id not in self.geometry.observations:
                 continue
-            seen = self.geometry.seen(step.id, list(step.targets))
-            mount = self.geometry.solve_pitch_yaw(model, self.mount, step.id, tuple(seen))
+            seen = self.geometry.seen(step.id, step.targets)
+            mount = self.geometry.solve_pitch_yaw(model, self.mount, step.id, seen)
             predicted = self.geometry.predicted(model, mount, step.id, seen)
             for target_id, pixel in zip(seen, predicted, strict=True):
                 errors.append(pixel - self.geometry.measured(step.id, target_id))
