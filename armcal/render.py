@@ -55,7 +55,7 @@ def psf_sigmas_px(camera: CameraModel) -> tuple[float, float]:
     return sigma_x, sigma_x * camera.intrinsics.fy / camera.intrinsics.fx
 
 
-def _pixel_fractions(centre_px: float, first: int, last: int, sigma_px: float) -> np.ndarray:
+def pixel_fractions(centre_px: float, first: int, last: int, sigma_px: float) -> np.ndarray:
     """Fraction of a 1-D Gaussian falling on pixels first..last (inclusive), exactly."""
     edges = np.arange(first, last + 2, dtype=float) - 0.5
     cumulative = erf((edges - centre_px) / (math.sqrt(2.0) * sigma_px))
@@ -65,7 +65,7 @@ def _pixel_fractions(centre_px: float, first: int, last: int, sigma_px: float) -
 def peak_fraction(camera: CameraModel) -> float:
     """Fraction of a light's flux on the brightest pixel when the light is centred on it."""
     sigma_x, sigma_y = psf_sigmas_px(camera)
-    return float(_pixel_fractions(0.0, 0, 0, sigma_x)[0] * _pixel_fractions(0.0, 0, 0, sigma_y)[0])
+    return float(pixel_fractions(0.0, 0, 0, sigma_x)[0] * pixel_fractions(0.0, 0, 0, sigma_y)[0])
 
 
 def nominal_flux_e_per_ms(camera: CameraModel) -> float:
@@ -123,8 +123,8 @@ def _electrons(camera: CameraModel, lights: Sequence[LightImage], exposure_ms: f
         y1 = min(math.ceil(light.y_px + PSF_WINDOW_SIGMAS * sigma_y), height - 1)
         if x0 > x1 or y0 > y1:
             continue  # wholly outside the image
-        along_x = _pixel_fractions(light.x_px, x0, x1, sigma_x)
-        along_y = _pixel_fractions(light.y_px, y0, y1, sigma_y)
+        along_x = pixel_fractions(light.x_px, x0, x1, sigma_x)
+        along_y = pixel_fractions(light.y_px, y0, y1, sigma_y)
         image[y0:y1 + 1, x0:x1 + 1] += (light.flux_e_per_ms * exposure_ms) * np.outer(along_y,
                                                                                       along_x)
     return image

@@ -21,8 +21,9 @@ from typing import Any, Final
 
 import numpy as np
 
+from armcal.binary_spots import measure_picture
 from armcal.centring import MAX_ATTEMPTS, Centring, approach_pose, group_of
-from armcal.detection import AveragedSpot, associate, average_detections, detect_spots
+from armcal.detection import AveragedSpot, associate
 from armcal.device_interfaces import Camera, MoveState, Robot
 from armcal.observation import Observation, TargetMeasurement
 from armcal.plan import Plan, Step
@@ -372,7 +373,7 @@ class Runner:
         reading = self.robot.read_joints()
         if not reading.ok or reading.joints_rad is None:
             raise StepFailedError(f"{step.id}: cannot read the joints: {reading.reason}")
-        detections, images = [], []
+        frames, images = [], []
         for frame_index in range(step.frames):
             if self.control.aborted:
                 raise _AbortedError
@@ -382,12 +383,12 @@ class Runner:
                 if not frame.ok or frame.image is None:
                     raise StepFailedError(f"{step.id}: no picture from the camera: {frame.reason}")
             images.append(self.session.save_image(step.id, frame_index, frame.image))
-            detections.append(detect_spots(frame.image))
-        averaged = average_detections(detections)
+            frames.append(frame.image)
+        settings = self.camera.settings()
+        averaged = measure_picture(self.rig.camera, frames, settings.exposure_ms)
         matched, guesses = self.labeller.label(step, commanded, list(averaged.targets))
         targets = {target_id: TargetMeasurement.from_spot(spot)
                    for target_id, spot in matched.items() if target_id in step.targets}
-        settings = self.camera.settings()
         self._emit("picture", step.id, f"{len(targets)} of {len(step.targets)} light(s) seen",
                    detections=averaged, matched=matched, images=tuple(images))
         observation = Observation(

@@ -26,9 +26,10 @@ from typing import Final
 import numpy as np
 from numpy.typing import ArrayLike
 
+from armcal.binary_spots import measure_picture
 from armcal.camera import CameraModel, CameraMount, world_to_camera
 from armcal.centring import Centring, approach_pose
-from armcal.detection import associate, average_detections, detect_spots
+from armcal.detection import associate
 from armcal.kinematics import forward
 from armcal.observation import Observation, TargetMeasurement
 from armcal.plan import Plan
@@ -239,14 +240,13 @@ def rendered_observation(world: SimWorld, step_id: str, joints_rad: ArrayLike,
                          target_ids: tuple[str, ...], frames: int = 1,
                          gate_px: float = NAMING_GATE_PX) -> Observation:
     """A picture step with rendered pictures: move, render `frames` pictures and measure them
-    with the runner's detector (detect_spots, average_detections). Each averaged spot is named
+    with the runner's detector (binary_spots.measure_picture). Each averaged spot is named
     by the light whose true centre it lies on, as the thesis's operator told the lights apart
     by looking at the plumb line; the runner instead names them from the nominal model's
     expectation (associate_with_offset), which a pattern shifted by a whole light spacing can
     fool. Lights not found are missing from the observation."""
     world.command(joints_rad)
-    detections = [detect_spots(simulated_picture(world)) for _ in range(frames)]
-    averaged = average_detections(detections)
+    averaged = measure_picture(world.camera, [simulated_picture(world) for _ in range(frames)])
     truth = {light.target_id: (light.x_px, light.y_px) for light in world.project_lights()
              if light.target_id in target_ids and light.in_view}
     named = associate(list(averaged.targets), truth, gate_px=gate_px).by_id()
