@@ -33,11 +33,10 @@ from scipy.optimize import root_scalar
 
 from armcal import __version__
 from armcal.camera import CameraMount, world_to_camera
-from armcal.kinematics import forward
 from armcal.observation import Observation
 from armcal.plan import Plan
 from armcal.rig import Rig
-from armcal.robot import RobotModel, axis_parameters, is_angular
+from armcal.robot import Link, RobotModel, Tool, axis_parameters, is_angular
 from armcal.transforms import FloatArray
 
 RELAXATION: Final = 0.9  # under-relaxation of the Gauss-Seidel updates
@@ -48,6 +47,8 @@ _MAX_EXTRAPOLATED_RATIO: Final = 0.95  # sweeps converging more slowly are not e
 _MIN_ALTERNATION: Final = 0.2  # sweeps alternating less than this are left alone
 SWEEP_TOLERANCE_RAD: Final = 2e-6  # 1e-4 deg: a hundredth of the best accuracy claimed (hd)
 FIRST_SWEEP_TOLERANCE_RAD: Final = 1e-6
+ROLL_TOLERANCE_RAD: Final = 1e-9  # the line fit's roll: a thousandth of the solver's steps
+_ROLL_GAIN_STEP_RAD: Final = 1e-6
 SHOULDER_SKEW_REASON: Final = (
     "not observable with vertical references: a shoulder skew is indistinguishable from an "
     "offset of the body joint variable")
@@ -84,6 +85,18 @@ def _parameter_names(model: RobotModel, axis: str) -> tuple[str, str]:
     return axis_parameters(model)[axis]
 
 
+@dataclass(frozen=True)
+class _Chain:
+    """A picture's links D_1..D_n and tool at its joints, as products: `before[k]` is
+    D_1..D_k (before[0] the identity), `after[k]` is D_(k+1)..D_n times the tool (after[n] the
+    tool), for the link and tool objects they were computed from."""
+
+    links: tuple[Link, ...]
+    tool: Tool
+    before: list[FloatArray]
+    after: list[FloatArray]
+
+
 class _Geometry:
     """Pictures to base-frame points for a trial model and mount."""
 
@@ -93,20 +106,53 @@ class _Geometry:
         self.observations = observations
         self.taped = {t.id: t.position for t in rig.targets}
         self._rays: dict[tuple[str, str], FloatArray] = {}
+        self._scaled_rays: dict[tuple[str, tuple[str, ...]], tuple[FloatArray, FloatArray]] = {}
+        self._mean_rays: dict[tuple[str, tuple[str, ...]], tuple[FloatArray, FloatArray]] = {}
         self._seen: dict[tuple[str, tuple[str, ...]], tuple[str, ...]] = {}
         self._roll_guess: dict[str, float] = {}
         self._roll_slope: dict[str, float] = {}
         self._cached_model: RobotModel | None = None
         self._cached_tools: dict[str, FloatArray] = {}
+        # Per picture, the base-to-tool chain of the last model computed in full (`_Chain`):
+        # trial models share the objects of the parts they do not change.
+        self._chains: dict[str, _Chain] = {}
 
     def tool(self, model: RobotModel, step_id: str) -> FloatArray:
         """Tool pose of a picture for a trial model (remembered while the model is the same:
-        the roll and PY solutions evaluate one model many times)."""
+        the roll and PY solutions evaluate one model many times), forward kinematics with
+        the parts of the arm the trial did not change reused."""
         if model is not self._cached_model:
             self._cached_model, self._cached_tools = model, {}
         if step_id not in self._cached_tools:
-            self._cached_tools[step_id] = forward(model, self.observations[step_id].joints)
+            self._cached_tools[step_id] = model.base.transform() @ self._chain(model, step_id)
         return self._cached_tools[step_id]
+
+    def _chain(self, model: RobotModel, step_id: str) -> FloatArray:
+        """Base frame to tool of a picture. A trial that changes no link (a body trial) reuses
+        the last chain, one that changes one link its products before and after that link."""
+        joints = self.observations[step_id].joints
+        known = self._chains.get(step_id)
+        if known is not None and known.tool is model.tool:
+            changed = [i for i, (a, b) in enumerate(zip(known.links, model.links, strict=True))
+                       if a is not b]
+            if not changed:
+                return known.before[-1] @ known.after[-1]
+            if len(changed) == 1:
+                k = changed[0]
+                return (known.before[k] @ model.links[k].transform(float(joints[k]))
+                        @ known.after[k + 1])
+        matrices = [link.transform(float(q)) for link, q in zip(model.links, joints,
+                                                                 strict=True)]
+        before = [np.eye(4)]
+        for matrix in matrices:
+            before.append(before[-1] @ matrix)
+        after = [model.tool.transform()]
+        for matrix in reversed(matrices):
+            after.append(matrix @ after[-1])
+        after.reverse()
+        chain = _Chain(model.links, model.tool, before, after)
+        self._chains[step_id] = chain
+        return before[-1] @ after[-1]
 
     def pose(self, model: RobotModel, mount: CameraMount, step_id: str) -> FloatArray:
         return self.tool(model, step_id) @ mount.transform()
@@ -125,13 +171,18 @@ class _Geometry:
         return self._rays[key]
 
     def reconstruct(self, model: RobotModel, mount: CameraMount, step_id: str,
-                    target_id: str) -> FloatArray:
-        """The light's base-frame position from its pixel and its taped distance c_z."""
+                    target_ids: Sequence[str]) -> FloatArray:
+        """The lights' base-frame positions (N, 3) from their pixels and their taped
+        distances c_z."""
         pose = self.pose(model, mount, step_id)
-        ray = self.ray(step_id, target_id)
-        depth = float(pose[:3, 2] @ (self.taped[target_id] - pose[:3, 3]))  # c_z
-        point = ray / ray[2] * depth
-        return pose[:3, :3] @ point + pose[:3, 3]
+        key = (step_id, tuple(target_ids))
+        if key not in self._scaled_rays:  # rays over their z, and the taped positions
+            rays = np.array([self.ray(step_id, i) for i in target_ids])
+            self._scaled_rays[key] = (rays / rays[:, 2:], np.array([self.taped[i]
+                                                                    for i in target_ids]))
+        scaled, taped = self._scaled_rays[key]
+        depths = (taped - pose[:3, 3]) @ pose[:3, 2]  # c_z
+        return np.asarray((scaled * depths[:, None]) @ pose[:3, :3].T + pose[:3, 3])
 
     def predicted(self, model: RobotModel, mount: CameraMount, step_id: str,
                   target_ids: Sequence[str]) -> FloatArray:
@@ -150,16 +201,19 @@ class _Geometry:
         (the thesis used one) u and r are their mean directions: a rotation maps the mean of
         the u onto the mean of the r, so the closed form holds and their pixel noise averages.
         """
-        ids = (target_ids,) if isinstance(target_ids, str) else target_ids
+        ids = (target_ids,) if isinstance(target_ids, str) else tuple(target_ids)
+        key = (step_id, ids)
+        if key not in self._mean_rays:  # the measured mean direction, and the taped lights
+            rays = np.array([self.ray(step_id, i) for i in ids])
+            mean = rays.mean(axis=0)
+            self._mean_rays[key] = (mean / np.linalg.norm(mean),
+                                    np.array([self.taped[i] for i in ids]))
+        r, taped = self._mean_rays[key]
         before = self.tool(model, step_id) @ CameraMount(mount.offset_mm, mount.roll).transform()
-        directions = world_to_camera(before, [self.taped[i] for i in ids])
-        if len(ids) == 1:  # the thesis's case, without the averaging's cost
-            u, r = directions[0] / np.linalg.norm(directions[0]), self.ray(step_id, ids[0])
-        else:
-            u = np.mean(directions / np.linalg.norm(directions, axis=1, keepdims=True), axis=0)
-            u /= np.linalg.norm(u)
-            r = np.mean([self.ray(step_id, i) for i in ids], axis=0)
-            r /= np.linalg.norm(r)
+        directions = (taped - before[:3, 3]) @ before[:3, :3]
+        directions /= np.sqrt(np.einsum("ij,ij->i", directions, directions))[:, None]
+        u = directions.mean(axis=0) if len(ids) > 1 else directions[0]
+        u /= math.sqrt(u @ u)
         amplitude = math.hypot(u[1], u[2])
         phase = math.atan2(u[2], u[1])
         cosine = r[1] / amplitude
@@ -198,15 +252,22 @@ class _Geometry:
                     if len(ids) >= (2 if picture == step_id else 3)]
         seen_angles = [_line_angle(np.array([self.measured(picture, i) for i in ids]))
                        for picture, ids in pictures]
+        taped = [np.array([self.taped[i] for i in ids]) for _, ids in pictures]
+        splits = np.cumsum([len(ids) for _, ids in pictures])[:-1]
 
         def angle_error(roll: float) -> float:
             trial = self.solve_pitch_yaw(model, CameraMount(mount.offset_mm, roll), step_id,
-                                         py_id)
+                                         py_id).transform()
+            # Every picture's lights projected at once (predicted, batched).
+            in_camera = []
+            for (picture, _), points in zip(pictures, taped, strict=True):
+                pose = self.tool(model, picture) @ trial
+                in_camera.append((points - pose[:3, 3]) @ pose[:3, :3])
+            pixels = np.split(self.camera.project(np.vstack(in_camera)), splits)
             # Line directions are defined modulo 180 deg (a portrait camera sees the vertical
             # near +-90 deg from the image's y axis).
-            errors = [math.remainder(_line_angle(self.predicted(model, trial, picture, ids))
-                                     - seen, math.pi)
-                      for (picture, ids), seen in zip(pictures, seen_angles, strict=True)]
+            errors = [math.remainder(_line_angle(predicted) - seen, math.pi)
+                      for predicted, seen in zip(pixels, seen_angles, strict=True)]
             return float(sum(errors) / len(errors))
 
         # The line's angle follows the roll almost one to one: chord steps with a slope taken
@@ -217,7 +278,7 @@ class _Geometry:
         for _ in range(20):
             step = angle_error(roll) / self._roll_slope[step_id]
             roll -= step
-            if abs(step) < 1e-11:
+            if abs(step) < ROLL_TOLERANCE_RAD:
                 break
         self._roll_guess[step_id] = roll
         return self.solve_pitch_yaw(model, replace(mount, roll=roll), step_id, py_id)
@@ -262,6 +323,40 @@ def _relaxed_step(function: Callable[[float], float], value: float,
     return value - RELAXATION * here / slope, here
 
 
+@dataclass
+class _RollCoupling:
+    """The camera's roll as the body's line fit gives it, linear in the horizontal axes'
+    misalignments: `roll_rad + gain @ (x - x_rad)` for the values x of `names`.
+
+    Why: the horizontal axes take the camera's roll from the body's line fit, and that fit
+    depends on them (an outboard twist turns the camera in the body's pictures too). A light
+    on the image centre hardly sees the roll, but lights across the view (neighbours) do, and
+    then sweeping body and horizontals in turn converges slowly, alternating. With the roll
+    following the trial misalignments inside the horizontal equations, each sweep lands
+    close to where the sweeps are going; at convergence x is the body's own, so the solution
+    is the same. The gain is taken by finite differences once, then corrected by each sweep's
+    body solve (Broyden's rank-one update)."""
+
+    names: tuple[str, ...]
+    x_rad: FloatArray
+    roll_rad: float
+    gain: FloatArray
+
+    def values(self, model: RobotModel) -> FloatArray:
+        return np.array([model.parameter(name) for name in self.names])
+
+    def roll_at(self, model: RobotModel) -> float:
+        return self.roll_rad + float(self.gain @ (self.values(model) - self.x_rad))
+
+    def update(self, model: RobotModel, roll_rad: float) -> None:
+        """The body's new solution: the gain made to explain the roll's change, re-centred."""
+        x = self.values(model)
+        moved = x - self.x_rad
+        if moved @ moved > 0.0:
+            self.gain = self.gain + (roll_rad - self.roll_at(model)) / (moved @ moved) * moved
+        self.x_rad, self.roll_rad = x, roll_rad
+
+
 class ThesisSolver:
     """Sequential, base-out solution of the thesis's equations for one session."""
 
@@ -274,6 +369,7 @@ class ThesisSolver:
         self.mount = rig.mount
         self._last_roll: dict[str, float] = {}
         self._slopes: dict[str, tuple[float, float]] = {}
+        self._roll_coupling: _RollCoupling | None = None
 
     def _with(self, model: RobotModel, axis: str, twist: float, skew: float) -> RobotModel:
         twist_name, skew_name = _parameter_names(model, axis)
@@ -297,22 +393,52 @@ class ThesisSolver:
         if not lights:
             raise KeyError(f"no light of line {line_ids[0][:-1]} was seen in both {first_id} and "
                            f"{second_id}")
+        mount = self._body_mount(model, kind)
+        self._last_roll[kind] = mount.roll
+        differences = (self.geometry.reconstruct(model, mount, first_id, lights)[:, 2]
+                       - self.geometry.reconstruct(model, mount, second_id, lights)[:, 2])
+        return float(np.mean(differences))
+
+    def _body_mount(self, model: RobotModel, kind: str) -> CameraMount:
+        """The camera's roll, pitch and yaw from a body equation's line fit and PY."""
+        prefix = f"body.{kind}"
+        line_ids = self._targets(f"{prefix}.vertical")
+        first_id, second_id = f"{prefix}.first", f"{prefix}.second"
         py_light = self._targets(first_id)[len(self._targets(first_id)) // 2]
         if py_light not in self.geometry.observations[f"{prefix}.vertical"].targets:
             py_light = self.geometry.seen(f"{prefix}.vertical", line_ids)[0]
-        mount = self.geometry.solve_roll_pitch_yaw(
+        return self.geometry.solve_roll_pitch_yaw(
             model, self.mount, f"{prefix}.vertical", line_ids, py_light,
             ((first_id, line_ids), (second_id, line_ids)))
-        self._last_roll[kind] = mount.roll
-        differences = [self.geometry.reconstruct(model, mount, first_id, light)[2]
-                       - self.geometry.reconstruct(model, mount, second_id, light)[2]
-                       for light in lights]
-        return float(sum(differences) / len(differences))
+
+    def _couple_roll(self, model: RobotModel) -> None:
+        """After a body solve (the roll in self.mount): start or correct the roll coupling,
+        when any horizontal picture records several lights (see _RollCoupling)."""
+        if self._roll_coupling is not None:
+            self._roll_coupling.update(model, self.mount.roll)
+            return
+        horizontal = [s for s in self.plan.captures() if s.axis not in ("body", "")]
+        if not any(len(s.targets) > 1 for s in horizontal):
+            return  # the thesis's pictures: centred lights, no coupling worth three fits
+        names = tuple(name for axis in self._axes_in_plan() if axis != "body"
+                      for name, kind in zip(_parameter_names(model, axis), ("twist", "skew"),
+                                            strict=True)
+                      if kind == "twist" or any(s.id == f"{axis}.skew.py"
+                                                for s in self.plan.steps))
+        gain = np.array([
+            (self._body_mount(model.with_parameter_deltas({name: _ROLL_GAIN_STEP_RAD}),
+                              "twist").roll - self.mount.roll) / _ROLL_GAIN_STEP_RAD
+            for name in names])
+        self._roll_coupling = _RollCoupling(names, np.array([model.parameter(n) for n in names]),
+                                            self.mount.roll, gain)
 
     # --- horizontal axes: y-equations with PY ----------------------------------------
     def _horizontal_residual(self, model: RobotModel, axis: str, kind: str) -> float:
         prefix = f"{axis}.{kind}"
-        mount = self.geometry.solve_pitch_yaw(model, self.mount, f"{prefix}.py",
+        coupling = self._roll_coupling
+        mount = (self.mount if coupling is None
+                 else replace(self.mount, roll=coupling.roll_at(model)))
+        mount = self.geometry.solve_pitch_yaw(model, mount, f"{prefix}.py",
                                               self._lights_seen(f"{prefix}.py"))
         # The thesis records one light per picture; every light of the line seen adds to the
         # mean (all hang on one vertical).
@@ -327,11 +453,8 @@ class ThesisSolver:
 
     def _mean_reconstruction(self, model: RobotModel, mount: CameraMount,
                              step_id: str) -> FloatArray:
-        lights = self._lights_seen(step_id)
-        if len(lights) == 1:
-            return self.geometry.reconstruct(model, mount, step_id, lights[0])
-        return np.mean([self.geometry.reconstruct(model, mount, step_id, light)
-                        for light in lights], axis=0)
+        return np.asarray(self.geometry.reconstruct(model, mount, step_id,
+                                                    self._lights_seen(step_id)).mean(axis=0))
 
     def _horizontal_equation(self, axis: str, kind: str) -> Callable[[RobotModel], float]:
         def equation(model: RobotModel) -> float:
@@ -401,10 +524,11 @@ class ThesisSolver:
         single-axis procedure; `solve` runs it for every axis from the base out)."""
         return self._solve_axis(axis, model)
 
-    def _solve_axis(self, axis: str, model: RobotModel,
-                    tolerance_rad: float = TOLERANCE_RAD) -> AxisSolution:
+    def _solve_axis(self, axis: str, model: RobotModel, tolerance_rad: float = TOLERANCE_RAD,
+                    couple_roll: bool = False) -> AxisSolution:
         """One axis with every other axis held at its current estimate in `model`, starting
-        from this axis's estimate in `model`."""
+        from this axis's estimate in `model`; `couple_roll` (the sweeps of `solve`): the body's
+        solution also starts or corrects the roll coupling (_RollCoupling)."""
         twist_name, skew_name = _parameter_names(model, axis)
         start = (model.parameter(twist_name) - self.nominal.parameter(twist_name),
                  model.parameter(skew_name) - self.nominal.parameter(skew_name))
@@ -416,6 +540,9 @@ class ThesisSolver:
             # The roll of the last evaluation, at the converged misalignment: the camera's
             # roll for the horizontal axes, which face the same reference.
             self.mount = replace(self.mount, roll=self._last_roll["twist"])
+            if couple_roll:
+                self._couple_roll(self._with(held, "body", solution.twist_rad or 0.0,
+                                             solution.skew_rad or 0.0))
             return solution
         has_skew = any(s.id == f"{axis}.skew.py" for s in self.plan.steps)
         return self._gauss_seidel(
@@ -429,6 +556,7 @@ class ThesisSolver:
         pictures (a block Gauss-Seidel over the axes, until no estimate changes)."""
         start = time.perf_counter()
         self._last_roll = {}
+        self._roll_coupling = None
         model = self.nominal
         axes: dict[str, AxisSolution] = {}
         self.sweeps = 0
@@ -439,7 +567,7 @@ class ThesisSolver:
             for self.sweeps in range(1, MAX_SWEEPS + 1):
                 change = 0.0
                 for axis in self._axes_in_plan():
-                    solution = self._solve_axis(axis, model, tolerance)
+                    solution = self._solve_axis(axis, model, tolerance, couple_roll=True)
                     previous = axes.get(axis)
                     if previous is not None:
                         change = max(change, abs((solution.twist_rad or 0.0)
@@ -461,6 +589,8 @@ class ThesisSolver:
             return ThesisResult(False, f"the thesis solver failed: {error}", model, axes,
                                 self.mount.roll, time.perf_counter() - start,
                                 len(self.geometry.observations), float("nan"))
+        finally:
+            self._roll_coupling = None  # solve_axis alone, the thesis's procedure, never couples
         not_converged = [a.axis for a in axes.values() if not a.converged]
         if change >= SWEEP_TOLERANCE_RAD:
             not_converged.append(f"the sweeps over the axes (last change {change:.1e} rad)")

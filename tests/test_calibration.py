@@ -252,8 +252,9 @@ def test_recording_the_neighbours_lowers_the_twist_errors() -> None:
 
 
 def test_stretched_sweeps_land_where_plain_sweeps_go(monkeypatch: pytest.MonkeyPatch) -> None:
-    """With neighbours the sweeps alternate and are stretched (ThesisSolver._relaxed); plain
-    sweeps, run long enough, reach the same misalignments."""
+    """With neighbours the plain sweeps alternate; the solver lets the roll follow the trial
+    misalignments (thesis_solver._RollCoupling) and stretches alternating sweeps
+    (ThesisSolver._relaxed). Plain sweeps, run long enough, reach the same misalignments."""
     nominal = RobotModel.load(ROBOT_FILES["rm101"])
     rig = Rig.load(RIGS["thesis"])
     plan = make_plan(nominal, rig, PlanOptions(centroid_sigma_px=CENTROID_SIGMA_PX["thesis"],
@@ -264,6 +265,8 @@ def test_stretched_sweeps_land_where_plain_sweeps_go(monkeypatch: pytest.MonkeyP
                                      nominal, rig, PIXEL_SIGMA["thesis"])
     stretched = ThesisSolver(nominal, rig, plan, observations).solve()
     monkeypatch.setattr(thesis_solver, "_MIN_ALTERNATION", 1.0)  # never stretch
+    monkeypatch.setattr(thesis_solver.ThesisSolver, "_couple_roll",
+                        lambda self, model: None)  # the roll as the last body solve left it
     monkeypatch.setattr(thesis_solver, "MAX_SWEEPS", 60)
     plain = ThesisSolver(nominal, rig, plan, observations).solve()
     assert stretched.ok and plain.ok, (stretched.reason, plain.reason)
@@ -301,3 +304,25 @@ def test_calibrate_refuses_bad_input(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert main(["calibrate", "--truth", "x.json", "--json", str(tmp_path / "r.json")]) == 2
     assert "--sim" in capsys.readouterr().err
     assert main(["solve", str(tmp_path / "nothing"), "--json", str(tmp_path / "r.json")]) == 2
+
+
+def test_the_solvers_remembered_chains_are_forward_kinematics() -> None:
+    """_Geometry.tool reuses the parts of the arm a trial model does not change; for trials
+    that change the base, one link, two links or nothing, it equals armcal.kinematics."""
+    from armcal.kinematics import forward
+
+    nominal = RobotModel.load(ROBOT_FILES["rm101"])
+    rig = Rig.load(RIGS["thesis"])
+    plan = make_plan(nominal, rig, PlanOptions())
+    observations = acquire_synthetic(SimWorld(nominal, rig, seed=0), plan, nominal, rig,
+                                     PIXEL_SIGMA["thesis"])
+    geometry = thesis_solver._Geometry(rig, observations)
+    trials = [nominal,
+              nominal.with_parameter_deltas({"base.twist": 1e-3}),
+              nominal.with_parameter_deltas({"link2.alpha": 2e-3}),
+              nominal.with_parameter_deltas({"link1.alpha": -1e-3, "link2.gamma": 1e-3}),
+              nominal.with_parameter_deltas({"link1.l": 0.2})]
+    for model in trials + trials[::-1]:
+        for step_id, observation in observations.items():
+            np.testing.assert_allclose(geometry.tool(model, step_id),
+                                       forward(model, observation.joints), atol=1e-9)
