@@ -718,9 +718,10 @@ class _PlanBuilder:
                 f"sensitive to its own unknown only; untilted it would read "
                 f"{100 * leak:+.1f} % of it)")
 
-    def equations(self, axis: str, joint: int, solve_skew: bool) -> list[_Equation]:
+    def equations(self, axis: str, joint: int, solve_skew: bool,
+                  tilted: bool) -> list[_Equation]:
         """An axis's twist equation (and skew equation with `solve_skew`) at the chapter-3
-        poses."""
+        poses; `tilted`: with the camera turned for neighbours (PlanOptions.line_tilt_deg)."""
         rig, model = self.rig, self.model
         reference = self.options.body_reference
         vertical = rig.reference(reference).vertical_targets
@@ -728,7 +729,7 @@ class _PlanBuilder:
         # one row share its noise (the thesis camera thresholds a row at one instant) and its
         # pixel phase, and would not average.
         start = np.zeros(model.dof)
-        if self.options.neighbours and model.dof > WRIST_PITCH + 1:  # turns the camera
+        if tilted and model.dof > WRIST_PITCH + 1:  # turns the camera
             start[-1] = math.radians(self.options.line_tilt_deg)
             if model.limit_violations(start):
                 start[-1] = 0.0
@@ -796,9 +797,17 @@ class _PlanBuilder:
     def horizontals(self, axes: Sequence[tuple[str, int, bool]]) -> None:
         """The horizontal axes' pictures; which equations record neighbours is chosen for
         all of them together (`choose_neighbours`)."""
-        equations = [e for axis, joint, skew in axes for e in self.equations(axis, joint, skew)]
+        def all_equations(tilted: bool) -> list[_Equation]:
+            return [e for axis, joint, skew in axes
+                    for e in self.equations(axis, joint, skew, tilted)]
+
+        equations = all_equations(self.options.neighbours)
         chosen = (self.choose_neighbours(equations) if self.options.neighbours
                   else tuple(False for _ in equations))
+        if not any(chosen) and self.options.neighbours:
+            # No equation gains from its neighbours (the hd camera): the thesis's pictures,
+            # the camera not turned.
+            equations = all_equations(False)
         for axis, _, solve_skew in axes:
             self.horizontal([(e, c) for e, c in zip(equations, chosen, strict=True)
                              if e.axis == axis], axis, solve_skew)

@@ -425,12 +425,15 @@ class ThesisSolver:
                                             strict=True)
                       if kind == "twist" or any(s.id == f"{axis}.skew.py"
                                                 for s in self.plan.steps))
+        # The roll of `model` itself: self.mount's is the body's last trial's, up to the
+        # body's tolerance away, which is as large as the step.
+        roll = self._body_mount(model, "twist").roll
         gain = np.array([
             (self._body_mount(model.with_parameter_deltas({name: _ROLL_GAIN_STEP_RAD}),
-                              "twist").roll - self.mount.roll) / _ROLL_GAIN_STEP_RAD
+                              "twist").roll - roll) / _ROLL_GAIN_STEP_RAD
             for name in names])
         self._roll_coupling = _RollCoupling(names, np.array([model.parameter(n) for n in names]),
-                                            self.mount.roll, gain)
+                                            roll, gain)
 
     # --- horizontal axes: y-equations with PY ----------------------------------------
     def _horizontal_residual(self, model: RobotModel, axis: str, kind: str) -> float:

@@ -72,9 +72,10 @@ def load_setup(robot: str | Path | None, rig: str | Path | None, camera: str | N
                  str(rig))
 
 
-def plan_for(setup: Setup, *, neighbours: bool = False) -> Plan:
-    """The thesis plan for the setup; `neighbours`: its horizontal pictures may also record
-    the line's other lights in view (PlanOptions.neighbours)."""
+def plan_for(setup: Setup, *, neighbours: bool = True) -> Plan:
+    """The calibration plan for the setup: the thesis's, whose horizontal pictures also record
+    the line's other lights in view where that lowers the errors (PlanOptions.neighbours;
+    `neighbours=False`: the thesis's own pictures, one light each)."""
     sigma = CENTROID_SIGMA_PX.get(setup.camera, 0.25)
     return make_plan(setup.nominal, setup.rig,
                      PlanOptions(centroid_sigma_px=sigma, neighbours=neighbours))

@@ -1,6 +1,7 @@
 """A full simulated thesis calibration, and its solve alone.
 
 The RM-101 with known misalignments on the simulated rig (thesis camera, rendered pictures,
+with the default plan (neighbours) and with the thesis's own pictures;
 the registry's simulated robot and camera, the Runner, a session in a temporary folder), then
 the thesis solver. Prints:
 
@@ -35,8 +36,14 @@ MISALIGNMENTS_DEG = {"base.twist": 0.30, "base.skew": -0.20, "link1.alpha": 0.25
 
 
 def main() -> None:
+    for neighbours, title in ((True, "the default plan (neighbours)"),
+                              (False, "the thesis's own pictures (--no-neighbours)")):
+        _calibrate(neighbours, title)
+
+
+def _calibrate(neighbours: bool, title: str) -> None:
     setup = load_setup(None, None, "thesis")
-    plan = plan_for(setup)
+    plan = plan_for(setup, neighbours=neighbours)
     truth = setup.nominal.with_parameters({
         name: setup.nominal.parameter(name) + math.radians(value)
         for name, value in MISALIGNMENTS_DEG.items()})
@@ -62,8 +69,9 @@ def main() -> None:
         solves.append(time.perf_counter() - began)
     solve_ms = 1000 * statistics.median(solves)
     frames = sum(step.frames for step in plan.captures())
-    print(f"thesis calibration of the RM-101, {len(plan.captures())} pictures ({frames} rendered "
-          f"frames), solver {'ok' if result.ok else 'FAILED: ' + result.reason}")
+    print(f"thesis calibration of the RM-101, {title}: {len(plan.captures())} pictures "
+          f"({frames} rendered frames), solver {'ok' if result.ok else 'FAILED: ' + result.reason}"
+          f", {result.sweeps} sweeps")
     print(f"{'':<34} {'wall time':>12} {'baseline':>12} {'ratio':>9}  baseline")
     print(f"{'full calibration (run + solve)':<34} {total_s:>10.2f} s {world.time_s:>10.1f} s "
           f"{world.time_s / total_s:>8.1f}x  the real rig's time for the same moves and "
@@ -74,7 +82,7 @@ def main() -> None:
     found = {axis: (None if s.twist_rad is None else round(math.degrees(s.twist_rad), 3),
                     None if s.skew_rad is None else round(math.degrees(s.skew_rad), 3))
              for axis, s in result.axes.items()}
-    print(f"found (twist, skew) deg: {found}; true: {MISALIGNMENTS_DEG}")
+    print(f"found (twist, skew) deg: {found}; true: {MISALIGNMENTS_DEG}\n")
 
 
 if __name__ == "__main__":

@@ -81,8 +81,8 @@ def test_each_procedure_measures_the_base_tilt_when_the_earlier_correction_is_re
     elbow, because they are solved with the body (and shoulder) left nominal; had the body's
     correction been kept, the shoulder would read about zero."""
     setup = load_setup(None, None, "thesis")
-    readings = measure_tilt(setup.nominal, setup.rig, plan_for(setup), math.radians(2.0),
-                            np.random.default_rng(0),
+    readings = measure_tilt(setup.nominal, setup.rig, plan_for(setup, neighbours=False),
+                            math.radians(2.0), np.random.default_rng(0),
                             StudyOptions(fast=fast, sources=PERFECT))
     assert readings["body.twist"] == pytest.approx(2.0, abs=0.06)
     assert readings["shoulder.twist"] == pytest.approx(2.0, abs=0.06)
@@ -102,8 +102,8 @@ def test_perfect_pictures_read_the_largest_tilt_inside_the_thesis_band(
     monkeypatch.setitem(CENTROID_REPEATABILITY_PX, camera, (0.0, 0.0))
     setup = load_setup(None, None, camera)
     for tilt in (-3.0, 3.0):
-        readings = measure_tilt(setup.nominal, setup.rig, plan_for(setup), math.radians(tilt),
-                                np.random.default_rng(0),
+        readings = measure_tilt(setup.nominal, setup.rig, plan_for(setup, neighbours=False),
+                                math.radians(tilt), np.random.default_rng(0),
                                 StudyOptions(camera=camera, fast=True, sources=PERFECT))
         for name, (_, _, sign) in PROCEDURES.items():
             error = readings[name] - sign * tilt

@@ -83,7 +83,7 @@ class SetupPanel(QWidget):
         self.neighbours.setToolTip(
             "the shoulder and elbow twist pictures also record the other lights of the line "
             "in view, where the plan predicts that lowers the errors (thesis camera: about "
-            "25 % lower twist errors; the solve takes longer); off: the thesis's one light "
+            "25 % lower twist errors; the default); off: the thesis's one light "
             "per picture")
         self.neighbours.toggled.connect(self.choose_neighbours)
         self.robot_file = QLabel("")

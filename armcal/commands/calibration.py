@@ -251,7 +251,7 @@ def command_demo(args: argparse.Namespace) -> int:
     code = command_calibrate(argparse.Namespace(
         sim=True, truth=str(TRUTH_EXAMPLE), robot=None, rig=None, camera=args.camera,
         method="thesis", seed=0, backlash_deg=0.0, steps_per_deg=None, session=str(folder),
-        robot_driver=None, camera_driver=None, plan=None, neighbours=False,
+        robot_driver=None, camera_driver=None, plan=None, neighbours=True,
         resume=False, json=str(result_file)))
     if code != 0:
         return code
@@ -283,11 +283,13 @@ def register(commands: Any) -> None:
     plan.add_argument("--rig", help="rig file (camera, mount, references)")
     plan.add_argument("--camera", choices=sorted(RIGS), help="camera preset (and default rig)")
     plan.add_argument("--json", metavar="OUT", help="write the plan as JSON")
-    plan.add_argument("--neighbours", action="store_true",
-                        help="beyond the thesis: the horizontal axes' pictures also record the "
-                             "other lights of the line in view where the plan predicts that "
-                             "lowers the errors (the thesis camera: about 25 %% lower shoulder "
-                             "and elbow twist errors; the solve takes longer)")
+    plan.add_argument("--neighbours", action=argparse.BooleanOptionalAction,
+                        default=True,
+                        help="beyond the thesis (the default): the horizontal axes' pictures "
+                             "also record the other lights of the line in view where the plan "
+                             "predicts that lowers the errors (the thesis camera: about 25 %% "
+                             "lower shoulder and elbow twist errors); --no-neighbours: the "
+                             "thesis's own pictures, one light each")
     plan.set_defaults(handler=command_plan)
 
     calibrate = commands.add_parser("calibrate", help="run a calibration and solve it")
@@ -304,11 +306,13 @@ def register(commands: Any) -> None:
     calibrate.add_argument("--camera", choices=sorted(RIGS), help="camera preset")
     calibrate.add_argument("--plan", help="plan file to run (default: the thesis plan for the "
                                           "robot and rig; a designed or cross plan also)")
-    calibrate.add_argument("--neighbours", action="store_true",
-                        help="beyond the thesis: the horizontal axes' pictures also record the "
-                             "other lights of the line in view where the plan predicts that "
-                             "lowers the errors (the thesis camera: about 25 %% lower shoulder "
-                             "and elbow twist errors; the solve takes longer)")
+    calibrate.add_argument("--neighbours", action=argparse.BooleanOptionalAction,
+                        default=True,
+                        help="beyond the thesis (the default): the horizontal axes' pictures "
+                             "also record the other lights of the line in view where the plan "
+                             "predicts that lowers the errors (the thesis camera: about 25 %% "
+                             "lower shoulder and elbow twist errors); --no-neighbours: the "
+                             "thesis's own pictures, one light each")
     calibrate.add_argument("--method", default="thesis", choices=list(METHODS),
                            help="solver: thesis (the thesis's equations) or lsq (least squares "
                                 "over every picture, with sigmas)")

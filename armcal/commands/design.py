@@ -44,7 +44,7 @@ def command_design(args: argparse.Namespace) -> int:
     setup = load_setup(args.robot, args.rig, args.camera)
     thesis: Plan | None
     try:
-        thesis = plan_for(setup)
+        thesis = plan_for(setup, neighbours=False)
     except PlanError as error:
         _progress(f"no thesis plan for this rig ({error}); aiming at the goals alone")
         thesis = None
@@ -89,7 +89,7 @@ def command_design(args: argparse.Namespace) -> int:
 
 def command_cross_plan(args: argparse.Namespace) -> int:
     setup = load_setup(args.robot, args.rig, args.camera)
-    thesis = plan_for(setup)
+    thesis = plan_for(setup, neighbours=False)
     plan = cross_plan(setup.nominal, setup.rig, PlanOptions(
         centroid_sigma_px=CENTROID_SIGMA_PX.get(setup.camera, 0.25)))
     print(plan.summary())

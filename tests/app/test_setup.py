@@ -108,19 +108,21 @@ def test_the_solver_and_the_camera_preset(panel: SetupPanel, state: AppState) ->
 
 
 def test_the_neighbours_box_makes_the_plan_again(panel: SetupPanel, state: AppState) -> None:
-    """Ticked, the plan's twist pictures record the line's other lights in view, and the plan
-    keeps them across a change of preset; unticked, the thesis's one light per picture."""
+    """Ticked (the default), the thesis camera's twist pictures record the line's other
+    lights in view; unticked, the thesis's one light per picture, and the plan keeps the
+    choice across a change of preset."""
     def lights() -> int:
         return len(state.plan.step("shoulder.twist.first").targets)
 
-    assert not panel.neighbours.isChecked() and lights() == 1
-    panel.neighbours.setChecked(True)
-    assert state.neighbours and state.plan.options["neighbours"] and lights() > 1
+    assert state.setup.camera == "thesis"
+    assert panel.neighbours.isChecked() and state.neighbours and lights() > 1
+    panel.neighbours.setChecked(False)
+    assert not state.neighbours and not state.plan.options["neighbours"] and lights() == 1
     panel.preset.setCurrentText("thesis")
     panel.preset.activated.emit(0)
-    assert panel.neighbours.isChecked() and lights() > 1
-    panel.neighbours.setChecked(False)
-    assert not state.neighbours and lights() == 1
+    assert not panel.neighbours.isChecked() and lights() == 1
+    panel.neighbours.setChecked(True)
+    assert state.neighbours and lights() > 1
 
 
 def test_a_bad_file_is_reported_and_the_set_up_kept(panel: SetupPanel, state: AppState,
