@@ -283,13 +283,7 @@ def register(commands: Any) -> None:
     plan.add_argument("--rig", help="rig file (camera, mount, references)")
     plan.add_argument("--camera", choices=sorted(RIGS), help="camera preset (and default rig)")
     plan.add_argument("--json", metavar="OUT", help="write the plan as JSON")
-    plan.add_argument("--neighbours", action=argparse.BooleanOptionalAction,
-                        default=True,
-                        help="beyond the thesis (the default): the horizontal axes' pictures "
-                             "also record the other lights of the line in view where the plan "
-                             "predicts that lowers the errors (the thesis camera: about 25 %% "
-                             "lower shoulder and elbow twist errors); --no-neighbours: the "
-                             "thesis's own pictures, one light each")
+    _add_neighbours_argument(plan)
     plan.set_defaults(handler=command_plan)
 
     calibrate = commands.add_parser("calibrate", help="run a calibration and solve it")
@@ -306,13 +300,7 @@ def register(commands: Any) -> None:
     calibrate.add_argument("--camera", choices=sorted(RIGS), help="camera preset")
     calibrate.add_argument("--plan", help="plan file to run (default: the thesis plan for the "
                                           "robot and rig; a designed or cross plan also)")
-    calibrate.add_argument("--neighbours", action=argparse.BooleanOptionalAction,
-                        default=True,
-                        help="beyond the thesis (the default): the horizontal axes' pictures "
-                             "also record the other lights of the line in view where the plan "
-                             "predicts that lowers the errors (the thesis camera: about 25 %% "
-                             "lower shoulder and elbow twist errors); --no-neighbours: the "
-                             "thesis's own pictures, one light each")
+    _add_neighbours_argument(calibrate)
     calibrate.add_argument("--method", default="thesis", choices=list(METHODS),
                            help="solver: thesis (the thesis's equations) or lsq (least squares "
                                 "over every picture, with sigmas)")
@@ -351,3 +339,12 @@ def register(commands: Any) -> None:
     render.add_argument("--no-noise", action="store_true", help="the noise-free picture")
     render.add_argument("--out", required=True, help="PNG file to write")
     render.set_defaults(handler=command_render)
+
+
+def _add_neighbours_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--neighbours", action=argparse.BooleanOptionalAction, default=True,
+                        help="beyond the thesis (the default): the horizontal axes' pictures "
+                             "also record the other lights of the line in view where the plan "
+                             "predicts that lowers the errors (the thesis camera: about 25 %% "
+                             "lower shoulder and elbow twist errors); --no-neighbours: the "
+                             "thesis's own pictures, one light each")
