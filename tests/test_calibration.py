@@ -53,15 +53,6 @@ def check_errors(errors: dict[str, float], camera: str, what: str,
         assert abs(error) <= limit, f"{what}: {key} off by {error:+.4f} deg (limit {limit})"
 
 
-# One rendered run is one draw: with the thesis camera's pictures the shoulder and elbow
-# errors spread with an RMS of 0.025-0.028 deg (they include the errors inboard), so about one
-# arm in ten has an axis beyond 0.06 deg (10 of 100 rendered arms; README), this truth among
-# them (shoulder 0.067). A single run is held to about three sigma; the thesis's bounds are
-# checked over many runs above.
-SINGLE_RUN_DEG = {"thesis": {"body": 0.1, "shoulder": 0.075, "elbow": 0.075},
-                  "hd": TOLERANCE_DEG["hd"]}
-
-
 @pytest.mark.parametrize("camera", ["thesis", "hd"])
 def test_solver_recovers_random_misalignments(camera: str) -> None:
     """Many random truths through the fast picture path with the detector's measured noise."""
@@ -100,7 +91,9 @@ def test_calibrate_command_end_to_end(camera: str, tmp_path: Path) -> None:
     assert document["images"] == len(make_plan(nominal, Rig.load(RIGS[camera])).captures())
     names = [p["name"] for p in document["parameters"]]
     assert names == nominal.parameter_names()
-    check_errors(errors_deg(document, truth, nominal), camera, "end to end", SINGLE_RUN_DEG)
+    # The thesis's bounds: with the default plan (neighbours, the likelihood fit of the spots)
+    # 100 rendered arms all keep within them (README); this one reads 0.025 deg at most.
+    check_errors(errors_deg(document, truth, nominal), camera, "end to end")
     assert all(entry["converged"] for entry in document["solver"].values())
 
 
