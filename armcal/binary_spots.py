@@ -20,8 +20,9 @@ threshold the cells are independent (a probit in each), so a row's likelihood is
 of its cells' probabilities integrated over the row's threshold (Gauss-Hermite quadrature).
 The honeycomb's holes are filled from their neighbours and carry no information of their own:
 only real cells count. The fit maximises the likelihood of every frame's cells over (x, y,
-log A) from the averaged centroid; its standard errors come from the curvature of the
-log-likelihood at the optimum (observed Fisher information).
+log A) from the averaged centroid (BFGS on the analytic gradient, checked against finite
+differences in the tests); its standard errors come from the curvature of the
+log-likelihood at the optimum (observed Fisher information, differences of the gradient).
 """
 
 from __future__ import annotations
@@ -93,37 +94,68 @@ class _Likelihood:
         self.row_offsets_e = sensor.row_threshold_noise * sensor.full_well_e * nodes
         self.log_weights = np.log(weights / weights.sum())
 
-    def electrons(self, x: float, y: float, flux_e: float) -> FloatArray:
+    def __call__(self, parameters: FloatArray) -> float:
+        return self.value_and_gradient(parameters)[0]
+
+    def value_and_gradient(self, parameters: FloatArray) -> tuple[float, FloatArray]:
+        """The negative log-likelihood and its gradient over (x px, y px, log flux)."""
+        x, y, log_flux = (float(v) for v in parameters)
+        flux_e = math.exp(log_flux)
         along_x = pixel_fractions(x, self.x0, self.x1, self.sigma_x)
         along_y = pixel_fractions(y, self.y0, self.y1, self.sigma_y)
-        return np.minimum(self.background_e + flux_e * np.outer(along_y, along_x),
-                          self.full_well_e)
-
-    def __call__(self, parameters: FloatArray) -> float:
-        x, y, log_flux = parameters
-        electrons = self.electrons(x, y, math.exp(log_flux))
+        signal = flux_e * np.outer(along_y, along_x)
+        electrons = np.minimum(self.background_e + signal, self.full_well_e)
         spread = np.sqrt(self.read_noise_e ** 2 + electrons)
         # z (nodes, rows, columns): how far above its row's threshold each cell's mean is.
         z = (electrons - self.threshold_e - self.row_offsets_e[:, None, None]) / spread
         # The frames share the cells' probabilities; they differ only in which cells read high.
-        low = np.where(self.cells, log_ndtr(-z), 0.0)  # (nodes, rows, columns)
-        gain = np.where(self.cells, log_ndtr(z), 0.0) - low
+        log_low, log_high = log_ndtr(-z), log_ndtr(z)
+        low = np.where(self.cells, log_low, 0.0)  # (nodes, rows, columns)
+        gain = np.where(self.cells, log_high, 0.0) - low
         rows = (low.sum(axis=-1)[:, None, :] + np.einsum("frc,nrc->nfr", self.high, gain)
                 + self.log_weights[:, None, None])  # (nodes, frames, rows)
         peak = rows.max(axis=0)
-        return -float(np.sum(peak + np.log(np.exp(rows - peak).sum(axis=0))))
+        shares = np.exp(rows - peak)
+        total = shares.sum(axis=0)
+        value = -float(np.sum(peak + np.log(total)))
+        shares /= total  # each node's share of its frame and row (nodes, frames, rows)
+        # d log Phi(+-z) / dz = +-phi(z) / Phi(+-z), through z's dependence on the electrons
+        # (the mean and the shot noise's spread) and theirs on the parameters.
+        density = -0.5 * z ** 2 - 0.5 * math.log(2.0 * math.pi)
+        from_low = -np.exp(density - log_low)
+        from_gain = np.exp(density - log_high) - from_low
+        dz_de = (1.0 - z / (2.0 * spread)) / spread
+        weight = (shares.sum(axis=1)[:, :, None] * from_low
+                  + np.einsum("nfr,frc->nrc", shares, self.high) * from_gain)
+        per_electron = -np.where(self.cells, (weight * dz_de).sum(axis=0), 0.0)
+        per_electron = np.where(self.background_e + signal < self.full_well_e, per_electron, 0.0)
+        gradient = np.array([
+            float(np.sum(per_electron * flux_e * np.outer(
+                along_y, _fraction_slopes(x, self.x0, self.x1, self.sigma_x)))),
+            float(np.sum(per_electron * flux_e * np.outer(
+                _fraction_slopes(y, self.y0, self.y1, self.sigma_y), along_x))),
+            float(np.sum(per_electron * signal))])
+        return value, gradient
 
     def hessian(self, at: FloatArray) -> FloatArray:
-        """Central second differences of the negative log-likelihood at `at`."""
+        """Central differences of the analytic gradient at `at`, symmetrised."""
         size = len(at)
         result = np.empty((size, size))
-        steps = np.diag(_HESSIAN_STEP)
         for i in range(size):
-            for j in range(i, size):
-                value = (self(at + steps[i] + steps[j]) - self(at + steps[i] - steps[j])
-                         - self(at - steps[i] + steps[j]) + self(at - steps[i] - steps[j]))
-                result[i, j] = result[j, i] = value / (4.0 * _HESSIAN_STEP[i] * _HESSIAN_STEP[j])
-        return result
+            step = np.zeros(size)
+            step[i] = _HESSIAN_STEP[i]
+            result[i] = ((self.value_and_gradient(at + step)[1]
+                          - self.value_and_gradient(at - step)[1]) / (2.0 * _HESSIAN_STEP[i]))
+        return 0.5 * (result + result.T)
+
+
+def _fraction_slopes(centre_px: float, first: int, last: int, sigma_px: float) -> FloatArray:
+    """d pixel_fractions / d centre: the Gaussian's density at each pixel's left edge minus
+    at its right edge."""
+    edges = np.arange(first, last + 2, dtype=float) - 0.5
+    density = np.exp(-0.5 * ((edges - centre_px) / sigma_px) ** 2) / (sigma_px
+                                                                     * math.sqrt(2.0 * math.pi))
+    return np.asarray(density[:-1] - density[1:])
 
 
 def fit_binary_spot(camera: CameraModel, frames: Sequence[np.ndarray],
@@ -147,7 +179,7 @@ def fit_binary_spot(camera: CameraModel, frames: Sequence[np.ndarray],
     likelihood = _Likelihood(camera, frames, centre_px, exposure)
     start = np.array([centre_px[0], centre_px[1],
                       math.log(nominal_flux_e_per_ms(camera) * sensor.exposure_ms)])
-    found = minimize(likelihood, start, method="BFGS")
+    found = minimize(likelihood.value_and_gradient, start, jac=True, method="BFGS")
     x, y, log_flux = (float(v) for v in found.x)
     shift = math.hypot(x - centre_px[0], y - centre_px[1])
     # BFGS may stop on a loss of precision at the optimum: the curvature check below judges.

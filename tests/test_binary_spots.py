@@ -100,3 +100,17 @@ def test_a_fit_that_cannot_be_made_keeps_the_centroid_and_says_why() -> None:
     assert refined.targets == averaged.targets
     assert "kept its centroid" in refined.reason and "(100, 300)" in refined.reason
     assert not fit_binary_spot(camera, [], (200.4, 100.3)).ok
+
+
+def test_the_likelihoods_gradient_is_its_finite_differences() -> None:
+    camera = thesis_camera()
+    rng = np.random.default_rng(3)
+    flux = 0.84 * nominal_flux_e_per_ms(camera)
+    frames = [render_frame(camera, [LightImage(200.3, 100.7, flux)], rng=rng) for _ in range(10)]
+    likelihood = _Likelihood(camera, frames, (200.3, 100.7), camera.sensor.exposure_ms)
+    for at in (np.array([200.3, 100.7, math.log(flux)]),
+               np.array([200.7, 100.4, math.log(0.7 * flux)])):
+        _, gradient = likelihood.value_and_gradient(at)
+        steps = np.eye(3) * 1e-5
+        differences = [(likelihood(at + h) - likelihood(at - h)) / 2e-5 for h in steps]
+        np.testing.assert_allclose(gradient, differences, rtol=1e-6, atol=1e-5)
