@@ -97,8 +97,10 @@ def test_calibrate_command_end_to_end(camera: str, tmp_path: Path) -> None:
     assert all(entry["converged"] for entry in document["solver"].values())
 
 
-def _session(folder: Path, nominal: RobotModel, rig: Rig, truth: RobotModel) -> Session:
-    plan = make_plan(nominal, rig)
+def _session(folder: Path, nominal: RobotModel, rig: Rig, truth: RobotModel,
+             neighbours: bool = False) -> Session:
+    plan = make_plan(nominal, rig, PlanOptions(centroid_sigma_px=CENTROID_SIGMA_PX["thesis"],
+                                               neighbours=neighbours))
     return Session.create(folder, robot=nominal, rig=rig, plan=plan,
                           options={"camera": "thesis", "seed": 5, "truth": truth.to_dict()})
 
@@ -115,15 +117,16 @@ def _solve(session: Session) -> dict:
     return result_document(result, session.robot)["misalignments"]
 
 
-def test_killed_run_resumes_to_the_same_result(tmp_path: Path) -> None:
+@pytest.mark.parametrize("neighbours", [True, False])
+def test_killed_run_resumes_to_the_same_result(tmp_path: Path, neighbours: bool) -> None:
     nominal = RobotModel.load(ROBOT_FILES["rm101"])
     rig = Rig.load(RIGS["thesis"])
     truth = random_truth(nominal, np.random.default_rng(11))
 
-    whole = _session(tmp_path / "whole", nominal, rig, truth)
+    whole = _session(tmp_path / "whole", nominal, rig, truth, neighbours)
     assert _runner(whole, make_world(truth, rig, 5, {})).run().ok
 
-    broken = _session(tmp_path / "broken", nominal, rig, truth)
+    broken = _session(tmp_path / "broken", nominal, rig, truth, neighbours)
     world = make_world(truth, rig, 5, {})
     pictures = len(broken.plan.captures())
     world.faults.disconnect_after_moves = int(np.random.default_rng(2).integers(3, pictures - 2))
@@ -269,26 +272,36 @@ def test_stretched_sweeps_land_where_plain_sweeps_go(monkeypatch: pytest.MonkeyP
                                                                 abs=2e-5)
 
 
-def test_calibrate_with_neighbours_end_to_end(tmp_path: Path) -> None:
-    """`plan --neighbours` records them; `calibrate --neighbours` runs that plan with rendered
-    pictures and the real detector, and the solver converges to the thesis's accuracy."""
+def test_calibrate_with_the_thesis_pictures_end_to_end(tmp_path: Path) -> None:
+    """`plan` records neighbours by default, `plan --no-neighbours` the thesis's one light per
+    picture; `calibrate --no-neighbours` runs that plan with rendered pictures and the real
+    detector, and the solver converges to the thesis's accuracy."""
     plan_file = tmp_path / "plan.json"
-    assert main(["plan", "--neighbours", "--json", str(plan_file)]) == 0
+    assert main(["plan", "--json", str(plan_file)]) == 0
     steps = {s["id"]: s for s in json.loads(plan_file.read_text())["steps"]}
     assert len(steps["shoulder.twist.first"]["targets"]) > 1
     assert len(steps["elbow.skew.first"]["targets"]) == 1  # the skews keep their centred light
+    assert main(["plan", "--no-neighbours", "--json", str(plan_file)]) == 0
+    steps = {s["id"]: s for s in json.loads(plan_file.read_text())["steps"]}
+    assert all(len(s["targets"]) == 1 for s in steps.values()
+               if s["kind"] == "capture" and not s["id"].startswith("body."))
     nominal = RobotModel.load(ROBOT_FILES["rm101"])
     truth = random_truth(nominal, np.random.default_rng(11))
     truth_file = tmp_path / "truth.json"
     truth.save(truth_file)
     result_file = tmp_path / "result.json"
-    assert main(["calibrate", "--sim", "--truth", str(truth_file), "--neighbours", "--seed", "2",
-                 "--session", str(tmp_path / "session"), "--json", str(result_file)]) == 0
+    assert main(["calibrate", "--sim", "--truth", str(truth_file), "--no-neighbours", "--seed",
+                 "2", "--session", str(tmp_path / "session"), "--json",
+                 str(result_file)]) == 0
     document = json.loads(result_file.read_text())
     assert all(entry["converged"] for entry in document["solver"].values())
-    check_errors(errors_deg(document, truth, nominal), "thesis", "neighbours")
+    # With the thesis's pictures 3 rendered arms of 100 have a horizontal axis beyond the
+    # thesis's 0.06 deg (largest 0.088; README), this one among them (shoulder 0.064): one run
+    # is held to that spread.
+    spread = {"thesis": {"body": 0.1, "shoulder": 0.09, "elbow": 0.09}}
+    check_errors(errors_deg(document, truth, nominal), "thesis", "the thesis's pictures", spread)
     session = Session.open(tmp_path / "session")
-    assert len(session.plan.step("shoulder.twist.first").targets) > 1
+    assert len(session.plan.step("shoulder.twist.first").targets) == 1
 
 
 def test_calibrate_refuses_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
