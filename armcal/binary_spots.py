@@ -210,7 +210,16 @@ def refine_binary_spots(camera: CameraModel, frames: Sequence[np.ndarray],
         return averaged
     spots: list[AveragedSpot] = []
     failures: list[str] = []
+    # The fit models one light in its window: a second one inside would pull it.
+    apart_px = 2.0 * WINDOW_SIGMAS * max(psf_sigmas_px(camera)) + 1.0
     for spot in averaged.targets:
+        near = [other for other in averaged.targets if other is not spot
+                and math.hypot(other.x - spot.x, other.y - spot.y) < apart_px]
+        if near:
+            spots.append(spot)
+            failures.append(f"spot at ({spot.x:.1f}, {spot.y:.1f}) kept its centroid: another "
+                            f"light within {apart_px:.0f} px")
+            continue
         fit = fit_binary_spot(camera, frames, (spot.x, spot.y), exposure_ms)
         if not fit.ok:
             spots.append(spot)

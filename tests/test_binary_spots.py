@@ -114,3 +114,16 @@ def test_the_likelihoods_gradient_is_its_finite_differences() -> None:
         steps = np.eye(3) * 1e-5
         differences = [(likelihood(at + h) - likelihood(at - h)) / 2e-5 for h in steps]
         np.testing.assert_allclose(gradient, differences, rtol=1e-6, atol=1e-5)
+
+
+def test_two_lights_in_one_window_keep_their_centroids() -> None:
+    camera = thesis_camera()
+    flux = nominal_flux_e_per_ms(camera)
+    rng = np.random.default_rng(4)
+    lights = [LightImage(200.2, 100.4, flux), LightImage(210.6, 101.1, flux)]
+    frames = [render_frame(camera, lights, rng=rng) for _ in range(5)]
+    averaged = average_detections([detect_spots(frame) for frame in frames])
+    assert len(averaged.targets) == 2
+    refined = refine_binary_spots(camera, frames, averaged)
+    assert refined.targets == averaged.targets
+    assert refined.reason.count("another light within") == 2
