@@ -92,7 +92,7 @@ def test_calibrate_command_end_to_end(camera: str, tmp_path: Path) -> None:
     names = [p["name"] for p in document["parameters"]]
     assert names == nominal.parameter_names()
     # The thesis's bounds: with the default plan (neighbours, the likelihood fit of the spots)
-    # 100 rendered arms all keep within them (README); this one reads 0.025 deg at most.
+    # 198 of 200 rendered arms keep within them (README); this one reads 0.025 deg at most.
     check_errors(errors_deg(document, truth, nominal), camera, "end to end")
     assert all(entry["converged"] for entry in document["solver"].values())
 
