@@ -299,7 +299,8 @@ def register(commands: Any) -> None:
     calibrate.add_argument("--rig", help="rig file")
     calibrate.add_argument("--camera", choices=sorted(RIGS), help="camera preset")
     calibrate.add_argument("--plan", help="plan file to run (default: the thesis plan for the "
-                                          "robot and rig; a designed or cross plan also)")
+                                          "robot and rig, with neighbours unless "
+                                          "--no-neighbours; a designed or cross plan also)")
     _add_neighbours_argument(calibrate)
     calibrate.add_argument("--method", default="thesis", choices=list(METHODS),
                            help="solver: thesis (the thesis's equations) or lsq (least squares "
