@@ -47,7 +47,7 @@ _MAX_EXTRAPOLATED_RATIO: Final = 0.95  # sweeps converging more slowly are not e
 _MIN_ALTERNATION: Final = 0.2  # sweeps alternating less than this are left alone
 SWEEP_TOLERANCE_RAD: Final = 2e-6  # 1e-4 deg: a hundredth of the best accuracy claimed (hd)
 FIRST_SWEEP_TOLERANCE_RAD: Final = 1e-6
-ROLL_TOLERANCE_RAD: Final = 1e-9  # the line fit's roll: a thousandth of the solver's steps
+ROLL_TOLERANCE_RAD: Final = 1e-9  # the line fit's roll: a hundredth of the slopes' 1e-7 step
 _ROLL_GAIN_STEP_RAD: Final = 1e-6
 SHOULDER_SKEW_REASON: Final = (
     "not observable with vertical references: a shoulder skew is indistinguishable from an "
@@ -97,6 +97,16 @@ class _Chain:
     after: list[FloatArray]
 
 
+@dataclass(frozen=True)
+class _Lights:
+    """Some lights of one picture: their measured rays over their z (N, 3), the unit mean of
+    the rays (3,) and their taped positions (N, 3, mm)."""
+
+    scaled_rays: FloatArray
+    mean_ray: FloatArray
+    taped: FloatArray
+
+
 class _Geometry:
     """Pictures to base-frame points for a trial model and mount."""
 
@@ -106,8 +116,7 @@ class _Geometry:
         self.observations = observations
         self.taped = {t.id: t.position for t in rig.targets}
         self._rays: dict[tuple[str, str], FloatArray] = {}
-        self._scaled_rays: dict[tuple[str, tuple[str, ...]], tuple[FloatArray, FloatArray]] = {}
-        self._mean_rays: dict[tuple[str, tuple[str, ...]], tuple[FloatArray, FloatArray]] = {}
+        self._lights: dict[tuple[str, tuple[str, ...]], _Lights] = {}
         self._seen: dict[tuple[str, tuple[str, ...]], tuple[str, ...]] = {}
         self._roll_guess: dict[str, float] = {}
         self._roll_slope: dict[str, float] = {}
@@ -175,14 +184,19 @@ class _Geometry:
         """The lights' base-frame positions (N, 3) from their pixels and their taped
         distances c_z."""
         pose = self.pose(model, mount, step_id)
+        lights = self.lights(step_id, target_ids)
+        depths = (lights.taped - pose[:3, 3]) @ pose[:3, 2]  # c_z
+        return np.asarray((lights.scaled_rays * depths[:, None]) @ pose[:3, :3].T + pose[:3, 3])
+
+    def lights(self, step_id: str, target_ids: Sequence[str]) -> _Lights:
+        """A picture's measured rays and taped positions of `target_ids` (remembered)."""
         key = (step_id, tuple(target_ids))
-        if key not in self._scaled_rays:  # rays over their z, and the taped positions
-            rays = np.array([self.ray(step_id, i) for i in target_ids])
-            self._scaled_rays[key] = (rays / rays[:, 2:], np.array([self.taped[i]
-                                                                    for i in target_ids]))
-        scaled, taped = self._scaled_rays[key]
-        depths = (taped - pose[:3, 3]) @ pose[:3, 2]  # c_z
-        return np.asarray((scaled * depths[:, None]) @ pose[:3, :3].T + pose[:3, 3])
+        if key not in self._lights:
+            rays = np.array([self.ray(step_id, i) for i in key[1]])
+            mean = rays.mean(axis=0)
+            self._lights[key] = _Lights(rays / rays[:, 2:], mean / np.linalg.norm(mean),
+                                        np.array([self.taped[i] for i in key[1]]))
+        return self._lights[key]
 
     def predicted(self, model: RobotModel, mount: CameraMount, step_id: str,
                   target_ids: Sequence[str]) -> FloatArray:
@@ -202,15 +216,10 @@ class _Geometry:
         the u onto the mean of the r, so the closed form holds and their pixel noise averages.
         """
         ids = (target_ids,) if isinstance(target_ids, str) else tuple(target_ids)
-        key = (step_id, ids)
-        if key not in self._mean_rays:  # the measured mean direction, and the taped lights
-            rays = np.array([self.ray(step_id, i) for i in ids])
-            mean = rays.mean(axis=0)
-            self._mean_rays[key] = (mean / np.linalg.norm(mean),
-                                    np.array([self.taped[i] for i in ids]))
-        r, taped = self._mean_rays[key]
+        lights = self.lights(step_id, ids)
+        r = lights.mean_ray
         before = self.tool(model, step_id) @ CameraMount(mount.offset_mm, mount.roll).transform()
-        directions = (taped - before[:3, 3]) @ before[:3, :3]
+        directions = (lights.taped - before[:3, 3]) @ before[:3, :3]
         directions /= np.sqrt(np.einsum("ij,ij->i", directions, directions))[:, None]
         u = directions.mean(axis=0) if len(ids) > 1 else directions[0]
         u /= math.sqrt(u @ u)
@@ -423,8 +432,7 @@ class ThesisSolver:
         names = tuple(name for axis in self._axes_in_plan() if axis != "body"
                       for name, kind in zip(_parameter_names(model, axis), ("twist", "skew"),
                                             strict=True)
-                      if kind == "twist" or any(s.id == f"{axis}.skew.py"
-                                                for s in self.plan.steps))
+                      if kind == "twist" or self._solves_skew(axis))
         # The roll of `model` itself: self.mount's is the body's last trial's, up to the
         # body's tolerance away, which is as large as the step.
         roll = self._body_mount(model, "twist").roll
@@ -518,6 +526,10 @@ class ThesisSolver:
             "" if converged else f"Gauss-Seidel did not converge in {MAX_ITERATIONS} iterations "
             f"(last change {change:.2e} rad)", tuple(history), tuple(residuals))
 
+    def _solves_skew(self, axis: str) -> bool:
+        """Whether the plan has pictures for the axis's skew equation."""
+        return any(s.id == f"{axis}.skew.py" for s in self.plan.steps)
+
     def _axes_in_plan(self) -> list[str]:
         return [axis for axis in ("body", "shoulder", "elbow", "wrist")
                 if any(s.axis == axis and s.kind == "solve_axis" for s in self.plan.steps)]
@@ -547,7 +559,7 @@ class ThesisSolver:
                 self._couple_roll(self._with(held, "body", solution.twist_rad or 0.0,
                                              solution.skew_rad or 0.0))
             return solution
-        has_skew = any(s.id == f"{axis}.skew.py" for s in self.plan.steps)
+        has_skew = self._solves_skew(axis)
         return self._gauss_seidel(
             axis, held, self._horizontal_equation(axis, "twist"),
             self._horizontal_equation(axis, "skew") if has_skew else None,

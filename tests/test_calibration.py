@@ -12,6 +12,7 @@ import pytest
 from armcal import thesis_solver
 from armcal.cli import main
 from armcal.commands.calibration import CENTROID_SIGMA_PX, RIGS, make_world
+from armcal.kinematics import forward
 from armcal.plan import PlanOptions, make_plan
 from armcal.rig import Rig
 from armcal.robot import RobotModel
@@ -315,8 +316,6 @@ def test_calibrate_refuses_bad_input(tmp_path: Path, capsys: pytest.CaptureFixtu
 def test_the_solvers_remembered_chains_are_forward_kinematics() -> None:
     """_Geometry.tool reuses the parts of the arm a trial model does not change; for trials
     that change the base, one link, two links or nothing, it equals armcal.kinematics."""
-    from armcal.kinematics import forward
-
     nominal = RobotModel.load(ROBOT_FILES["rm101"])
     rig = Rig.load(RIGS["thesis"])
     plan = make_plan(nominal, rig, PlanOptions())
