@@ -39,6 +39,11 @@ METHODS: Final = ("thesis", "lsq")
 # held at nominal biases the misalignments, most with designed poses that see it strongly
 # (a 0.15 mm length error moved a designed plan's shoulder twist by 70 sigma).
 LENGTH_SIGMA_MM: Final = 0.2
+THESIS_FRAMES: Final = PlanOptions().frames_per_picture  # the thesis averaged ten frames
+# Frames a calibration's picture averages: with the binary camera's spots fitted, the frame
+# noise dominates, and twenty frames cut the thesis camera's errors by about 1.4 (elbow skew RMS
+# 0.025 -> 0.017 deg over 100 rendered arms) for a few seconds of exposure.
+CALIBRATION_FRAMES: Final = 20
 
 
 class SetupError(InputError):
@@ -72,13 +77,22 @@ def load_setup(robot: str | Path | None, rig: str | Path | None, camera: str | N
                  str(rig))
 
 
-def plan_for(setup: Setup, *, neighbours: bool = True) -> Plan:
-    """The calibration plan for the setup: the thesis's, whose horizontal pictures also record
-    the line's other lights in view where that lowers the errors (PlanOptions.neighbours;
-    `neighbours=False`: the thesis's own pictures, one light each)."""
+def plan_for(setup: Setup, *, neighbours: bool = True, frames: int = CALIBRATION_FRAMES) -> Plan:
+    """The calibration plan for the setup: the thesis's poses, whose horizontal pictures also
+    record the line's other lights in view where that lowers the errors (PlanOptions.neighbours;
+    `neighbours=False`: one light each, as the thesis), each picture averaging `frames`."""
+    if frames < 1:
+        raise SetupError(f"a picture averages at least one frame, not {frames}")
     sigma = CENTROID_SIGMA_PX.get(setup.camera, 0.25)
     return make_plan(setup.nominal, setup.rig,
-                     PlanOptions(centroid_sigma_px=sigma, neighbours=neighbours))
+                     PlanOptions(centroid_sigma_px=sigma, neighbours=neighbours,
+                                 frames_per_picture=frames))
+
+
+def thesis_plan_for(setup: Setup) -> Plan:
+    """The thesis's own pictures: its poses, one light each, ten frames averaged (the shim
+    study, the Monte Carlo study and the pose design's reference)."""
+    return plan_for(setup, neighbours=False, frames=THESIS_FRAMES)
 
 
 def make_world(truth: RobotModel, rig: Rig, seed: int, options: dict[str, Any]) -> SimWorld:

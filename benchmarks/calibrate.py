@@ -1,7 +1,8 @@
 """A full simulated thesis calibration, and its solve alone.
 
 The RM-101 with known misalignments on the simulated rig (thesis camera, rendered pictures,
-with the default plan (neighbours) and with the thesis's own pictures;
+with the default plan (neighbours, 20 frames a picture) and with the thesis's own pictures (one
+light each, 10 frames);
 the registry's simulated robot and camera, the Runner, a session in a temporary folder), then
 the thesis solver. Prints:
 
@@ -23,7 +24,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from armcal.commands.calibration import load_setup, make_world, plan_for
+from armcal.commands.calibration import load_setup, make_world, plan_for, thesis_plan_for
 from armcal.registry import create
 from armcal.runner import Runner
 from armcal.session import Session
@@ -36,14 +37,14 @@ MISALIGNMENTS_DEG = {"base.twist": 0.30, "base.skew": -0.20, "link1.alpha": 0.25
 
 
 def main() -> None:
-    for neighbours, title in ((True, "the default plan (neighbours)"),
-                              (False, "the thesis's own pictures (--no-neighbours)")):
-        _calibrate(neighbours, title)
+    for thesis, title in ((False, "the default plan (neighbours, 20 frames)"),
+                          (True, "the thesis's own pictures (--no-neighbours --frames 10)")):
+        _calibrate(thesis, title)
 
 
-def _calibrate(neighbours: bool, title: str) -> None:
+def _calibrate(thesis: bool, title: str) -> None:
     setup = load_setup(None, None, "thesis")
-    plan = plan_for(setup, neighbours=neighbours)
+    plan = thesis_plan_for(setup) if thesis else plan_for(setup)
     truth = setup.nominal.with_parameters({
         name: setup.nominal.parameter(name) + math.radians(value)
         for name, value in MISALIGNMENTS_DEG.items()})

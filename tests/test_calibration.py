@@ -11,7 +11,7 @@ import pytest
 
 from armcal import thesis_solver
 from armcal.cli import main
-from armcal.commands.calibration import CENTROID_SIGMA_PX, RIGS, make_world
+from armcal.commands.calibration import CALIBRATION_FRAMES, CENTROID_SIGMA_PX, RIGS, make_world
 from armcal.kinematics import forward
 from armcal.plan import PlanOptions, make_plan
 from armcal.rig import Rig
@@ -274,25 +274,29 @@ def test_stretched_sweeps_land_where_plain_sweeps_go(monkeypatch: pytest.MonkeyP
 
 
 def test_calibrate_with_the_thesis_pictures_end_to_end(tmp_path: Path) -> None:
-    """`plan` records neighbours by default, `plan --no-neighbours` the thesis's one light per
-    picture; `calibrate --no-neighbours` runs that plan with rendered pictures and the real
-    detector, and the solver converges to the thesis's accuracy."""
+    """`plan` records neighbours and averages CALIBRATION_FRAMES by default, `plan
+    --no-neighbours --frames 10` takes the thesis's one light per picture over ten frames;
+    `calibrate` runs that plan with rendered pictures and the real detector, and the solver
+    converges to the thesis's accuracy."""
     plan_file = tmp_path / "plan.json"
     assert main(["plan", "--json", str(plan_file)]) == 0
     steps = {s["id"]: s for s in json.loads(plan_file.read_text())["steps"]}
     assert len(steps["shoulder.twist.first"]["targets"]) > 1
     assert len(steps["elbow.skew.first"]["targets"]) == 1  # the skews keep their centred light
-    assert main(["plan", "--no-neighbours", "--json", str(plan_file)]) == 0
+    assert {s["frames"] for s in steps.values() if s["kind"] == "capture"} == {
+        CALIBRATION_FRAMES}
+    assert main(["plan", "--no-neighbours", "--frames", "10", "--json", str(plan_file)]) == 0
     steps = {s["id"]: s for s in json.loads(plan_file.read_text())["steps"]}
     assert all(len(s["targets"]) == 1 for s in steps.values()
                if s["kind"] == "capture" and not s["id"].startswith("body."))
+    assert {s["frames"] for s in steps.values() if s["kind"] == "capture"} == {10}
     nominal = RobotModel.load(ROBOT_FILES["rm101"])
     truth = random_truth(nominal, np.random.default_rng(11))
     truth_file = tmp_path / "truth.json"
     truth.save(truth_file)
     result_file = tmp_path / "result.json"
-    assert main(["calibrate", "--sim", "--truth", str(truth_file), "--no-neighbours", "--seed",
-                 "2", "--session", str(tmp_path / "session"), "--json",
+    assert main(["calibrate", "--sim", "--truth", str(truth_file), "--no-neighbours", "--frames",
+                 "10", "--seed", "2", "--session", str(tmp_path / "session"), "--json",
                  str(result_file)]) == 0
     document = json.loads(result_file.read_text())
     assert all(entry["converged"] for entry in document["solver"].values())
@@ -303,6 +307,7 @@ def test_calibrate_with_the_thesis_pictures_end_to_end(tmp_path: Path) -> None:
     check_errors(errors_deg(document, truth, nominal), "thesis", "the thesis's pictures", spread)
     session = Session.open(tmp_path / "session")
     assert len(session.plan.step("shoulder.twist.first").targets) == 1
+    assert session.plan.step("shoulder.twist.first").frames == 10
 
 
 def test_calibrate_refuses_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -311,6 +316,8 @@ def test_calibrate_refuses_bad_input(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert main(["calibrate", "--truth", "x.json", "--json", str(tmp_path / "r.json")]) == 2
     assert "--sim" in capsys.readouterr().err
     assert main(["solve", str(tmp_path / "nothing"), "--json", str(tmp_path / "r.json")]) == 2
+    assert main(["plan", "--frames", "0"]) == 2
+    assert "--frames must be at least 1" in capsys.readouterr().err
 
 
 def test_the_solvers_remembered_chains_are_forward_kinematics() -> None:

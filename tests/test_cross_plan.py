@@ -14,8 +14,8 @@ from armcal.commands.calibration import (
     CAMERA_NOISE_PX,
     Setup,
     load_setup,
-    plan_for,
     predicted_document,
+    thesis_plan_for,
 )
 from armcal.cross_plan import cross_plan
 from armcal.design import candidate_poses, default_margin
@@ -43,7 +43,7 @@ def test_the_shipped_cross_rig_has_two_crosses(setup: Setup) -> None:
 
 def test_the_cross_plan_turns_the_body_alone_between_the_pair(setup: Setup) -> None:
     plan = cross_plan(setup.nominal, setup.rig)
-    thesis = plan_for(setup, neighbours=False)
+    thesis = thesis_plan_for(setup)
     assert [s.id for s in plan.steps[: len(thesis.steps)]] == [s.id for s in thesis.steps]
     for name in ("A", "B"):
         first = plan.step(f"body.cross.{name}.first")
@@ -64,7 +64,7 @@ def test_predict_uses_the_cross_pictures(setup: Setup, tmp_path: Path) -> None:
     assert main(["predict", "--rig", str(CROSS_RIG), "--plan", str(plan_file),
                  "--json", str(out)]) == 0
     with_cross = json.loads(out.read_text())
-    without = predicted_document(setup.nominal, setup.rig, plan_for(setup, neighbours=False),
+    without = predicted_document(setup.nominal, setup.rig, thesis_plan_for(setup),
                                  "thesis")
     assert with_cross["pictures"] == without["pictures"] + 4
     for kind in ("twist", "skew"):

@@ -15,7 +15,12 @@ import pytest
 
 from armcal.centring import Centring
 from armcal.cli import main
-from armcal.commands.calibration import CAMERA_NOISE_PX, load_setup, plan_for, predicted_document
+from armcal.commands.calibration import (
+    CAMERA_NOISE_PX,
+    load_setup,
+    predicted_document,
+    thesis_plan_for,
+)
 from armcal.design import (
     Design,
     DesignOptions,
@@ -45,7 +50,7 @@ FIVE = ("body.twist", "body.skew", "shoulder.twist", "elbow.twist", "elbow.skew"
 def design() -> tuple[Design, dict]:
     setup = load_setup(None, None, "thesis")
     made = design_poses(setup.nominal, setup.rig, setup.camera,
-                        plan_for(setup, neighbours=False),
+                        thesis_plan_for(setup),
                         DesignOptions(pictures=15, candidates=3000, seed=1, bound=True))
     return made, comparison(made.prediction, made.baseline)
 
@@ -76,7 +81,7 @@ def test_the_body_axes_are_limited_by_the_taped_light_heights(design: tuple[Desi
         reference["height_sigma_mm"] = 0.1
     tight = Rig.from_dict(document)
     mine = predicted_document(setup.nominal, tight, made.plan, "thesis")
-    thesis = plan_for(setup, neighbours=False)
+    thesis = thesis_plan_for(setup)
     theirs = predicted_document(setup.nominal, tight, repeated_plan(thesis, 15), "thesis")
     for kind in ("twist", "skew"):
         assert theirs["misalignment_sigma_deg"]["body"][kind] \
@@ -112,7 +117,7 @@ def test_the_designed_plan_predicts_what_armcal_predict_says(
 
 def test_repeating_the_thesis_set_scales_like_more_pictures() -> None:
     setup = load_setup(None, None, "hd")
-    thesis = plan_for(setup, neighbours=False)
+    thesis = thesis_plan_for(setup)
     twice = repeated_plan(thesis, 2 * len(thesis.captures()))
     assert len(twice.captures()) == 30
     assert len({s.id for s in twice.steps}) == len(twice.steps)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from armcal.cli import main
-from armcal.commands.calibration import load_setup, plan_for
+from armcal.commands.calibration import load_setup, thesis_plan_for
 from armcal.studies import (
     CENTROID_REPEATABILITY_PX,
     PROCEDURES,
@@ -81,7 +81,7 @@ def test_each_procedure_measures_the_base_tilt_when_the_earlier_correction_is_re
     elbow, because they are solved with the body (and shoulder) left nominal; had the body's
     correction been kept, the shoulder would read about zero."""
     setup = load_setup(None, None, "thesis")
-    readings = measure_tilt(setup.nominal, setup.rig, plan_for(setup, neighbours=False),
+    readings = measure_tilt(setup.nominal, setup.rig, thesis_plan_for(setup),
                             math.radians(2.0), np.random.default_rng(0),
                             StudyOptions(fast=fast, sources=PERFECT))
     assert readings["body.twist"] == pytest.approx(2.0, abs=0.06)
@@ -102,7 +102,7 @@ def test_perfect_pictures_read_the_largest_tilt_inside_the_thesis_band(
     monkeypatch.setitem(CENTROID_REPEATABILITY_PX, camera, (0.0, 0.0))
     setup = load_setup(None, None, camera)
     for tilt in (-3.0, 3.0):
-        readings = measure_tilt(setup.nominal, setup.rig, plan_for(setup, neighbours=False),
+        readings = measure_tilt(setup.nominal, setup.rig, thesis_plan_for(setup),
                                 math.radians(tilt), np.random.default_rng(0),
                                 StudyOptions(camera=camera, fast=True, sources=PERFECT))
         for name, (_, _, sign) in PROCEDURES.items():

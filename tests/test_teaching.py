@@ -3,6 +3,8 @@ and its explanation in words."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -15,7 +17,7 @@ from armcal.teaching import (
     turn_pair,
     what_if,
 )
-from armcal.workflow import Setup, load_setup, plan_for
+from armcal.workflow import CALIBRATION_FRAMES, Setup, load_setup, plan_for
 
 TURN_STEPS = ("body.twist.first", "body.twist.second.move", "body.skew.second",
               "shoulder.twist.first.move", "shoulder.twist.second", "elbow.twist.first",
@@ -153,15 +155,16 @@ def test_the_explanation_names_light_shift_and_noise(setup: Setup, plan: Plan) -
     assert words.shift.startswith(
         f"A 0.50 deg elbow twist moves light {result.largest_shift_target} by up to "
         f"{result.largest_shift_px:.1f} px across the view while the body turns")
-    # the thesis camera: 0.25 px per frame, ten frames averaged
-    assert "the 0.08 px one averaged picture repeats to, so the pictures resolve it" in \
-        words.shift
+    # the thesis camera: 0.25 px per frame, the plan's frames averaged
+    averaged_px = 0.25 / math.sqrt(CALIBRATION_FRAMES)
+    assert (f"the {averaged_px:.2f} px one averaged picture repeats to, so the pictures "
+            "resolve it") in words.shift
     assert "error of the camera mount" in words.context
 
 
 def test_a_tiny_misalignment_is_below_the_noise(setup: Setup, plan: Plan) -> None:
     result = what_if(setup.nominal, setup.rig, plan, "body.twist.first", "elbow", 0.005, 0.0)
-    assert result is not None and result.largest_shift_px < 0.08
+    assert result is not None and result.largest_shift_px < 0.25 / math.sqrt(CALIBRATION_FRAMES)
     assert "cannot resolve it" in explain_what_if(result, plan, "thesis").shift
 
 

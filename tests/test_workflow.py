@@ -10,13 +10,16 @@ import pytest
 from armcal.robot import RobotModel
 from armcal.simulation import SimWorld, acquire_synthetic
 from armcal.workflow import (
+    CALIBRATION_FRAMES,
     DEFAULT_ROBOT,
     RIGS,
+    THESIS_FRAMES,
     TRUTH_EXAMPLE,
     SetupError,
     load_setup,
     plan_for,
     solve_observations,
+    thesis_plan_for,
 )
 
 
@@ -53,3 +56,13 @@ def test_a_set_up_records_the_files_it_was_read_from(tmp_path: Path) -> None:
     preset.rig.save(rig_file)
     loaded = load_setup(DEFAULT_ROBOT, rig_file, None)
     assert loaded.rig_file == str(rig_file) and loaded.camera == "hd"
+
+
+def test_the_default_plan_averages_more_frames_than_the_thesis() -> None:
+    setup = load_setup(None, None, "thesis")
+    default, thesis = plan_for(setup), thesis_plan_for(setup)
+    assert {step.frames for step in default.captures()} == {CALIBRATION_FRAMES}
+    assert {step.frames for step in thesis.captures()} == {THESIS_FRAMES} == {10}
+    assert not thesis.options["neighbours"] and default.options["neighbours"]
+    with pytest.raises(SetupError, match="at least one frame"):
+        plan_for(setup, frames=0)

@@ -24,26 +24,29 @@ from armcal.runner import RunEvent, Runner
 from armcal.session import Session
 from armcal.simulation import SimWorld, simulated_picture, synthetic_observation
 from armcal.workflow import (  # re-exported: other commands and tests take them from here
+    CALIBRATION_FRAMES,
     CAMERA_NOISE_PX,
     CENTROID_SIGMA_PX,
     DEFAULT_ROBOT,
     METHODS,
     RIGS,
+    THESIS_FRAMES,
     TRUTH_EXAMPLE,
     Setup,
     load_setup,
     make_world,
     plan_for,
     solve_observations,
+    thesis_plan_for,
 )
 
-__all__ = ["CAMERA_NOISE_PX", "CENTROID_SIGMA_PX", "RIGS", "Setup", "load_setup", "make_world",
-           "plan_for", "register"]
+__all__ = ["CALIBRATION_FRAMES", "CAMERA_NOISE_PX", "CENTROID_SIGMA_PX", "RIGS", "Setup",
+           "load_setup", "make_world", "plan_for", "register", "thesis_plan_for"]
 
 
 def command_plan(args: argparse.Namespace) -> int:
     setup = load_setup(args.robot, args.rig, args.camera)
-    plan = plan_for(setup, neighbours=args.neighbours)
+    plan = _default_plan(setup, args)
     print(plan.summary())
     if args.json:
         write_json(args.json, plan.to_dict())
@@ -54,6 +57,14 @@ def _progress(event: RunEvent) -> None:
     if event.kind in ("step_finished", "step_failed", "retake", "run_finished", "aborted"):
         print(f"[{event.done}/{event.total}] {event.kind} {event.step_id} {event.message}",
               file=sys.stderr)
+
+
+def _default_plan(setup: Setup, args: argparse.Namespace) -> Plan:
+    """The plan of `_add_plan_arguments`' options (--neighbours, --frames)."""
+    if args.frames < 1:
+        raise CommandError(f"--frames must be at least 1 (frames averaged per picture), not "
+                           f"{args.frames}")
+    return plan_for(setup, neighbours=args.neighbours, frames=args.frames)
 
 
 def load_plan(path: str) -> Plan:
@@ -114,8 +125,7 @@ def command_calibrate(args: argparse.Namespace) -> int:
             raise CommandError("name the devices with --robot-driver DRIVER[:ADDRESS] and "
                                "--camera-driver DRIVER[:ADDRESS] (see armcal devices), or use "
                                "--sim for the simulated rig")
-        plan = (load_plan(args.plan) if args.plan
-                else plan_for(setup, neighbours=args.neighbours))
+        plan = load_plan(args.plan) if args.plan else _default_plan(setup, args)
         options = {"camera": setup.camera, "seed": args.seed, "method": args.method,
                    "backlash_deg": args.backlash_deg, "steps_per_deg": args.steps_per_deg,
                    "robot_driver": args.robot_driver or "sim",
@@ -210,7 +220,7 @@ def predicted_document(nominal: RobotModel, rig: Rig, plan: Plan, camera: str) -
 
 def command_predict(args: argparse.Namespace) -> int:
     setup = load_setup(args.robot, args.rig, args.camera)
-    plan = load_plan(args.plan) if args.plan else plan_for(setup)
+    plan = load_plan(args.plan) if args.plan else _default_plan(setup, args)
     document = predicted_document(setup.nominal, setup.rig, plan, setup.camera)
     for axis, kinds in document["misalignment_sigma_deg"].items():
         text = "   ".join(f"{kind} " + ("not observable" if value is None else f"{value:.4f} deg")
@@ -252,6 +262,7 @@ def command_demo(args: argparse.Namespace) -> int:
         sim=True, truth=str(TRUTH_EXAMPLE), robot=None, rig=None, camera=args.camera,
         method="thesis", seed=0, backlash_deg=0.0, steps_per_deg=None, session=str(folder),
         robot_driver=None, camera_driver=None, plan=None, neighbours=True,
+        frames=CALIBRATION_FRAMES,
         resume=False, json=str(result_file)))
     if code != 0:
         return code
@@ -283,7 +294,7 @@ def register(commands: Any) -> None:
     plan.add_argument("--rig", help="rig file (camera, mount, references)")
     plan.add_argument("--camera", choices=sorted(RIGS), help="camera preset (and default rig)")
     plan.add_argument("--json", metavar="OUT", help="write the plan as JSON")
-    _add_neighbours_argument(plan)
+    _add_plan_arguments(plan)
     plan.set_defaults(handler=command_plan)
 
     calibrate = commands.add_parser("calibrate", help="run a calibration and solve it")
@@ -301,7 +312,7 @@ def register(commands: Any) -> None:
     calibrate.add_argument("--plan", help="plan file to run (default: the thesis plan for the "
                                           "robot and rig, with neighbours unless "
                                           "--no-neighbours; a designed or cross plan also)")
-    _add_neighbours_argument(calibrate)
+    _add_plan_arguments(calibrate)
     calibrate.add_argument("--method", default="thesis", choices=list(METHODS),
                            help="solver: thesis (the thesis's equations) or lsq (least squares "
                                 "over every picture, with sigmas)")
@@ -329,6 +340,7 @@ def register(commands: Any) -> None:
     predict.add_argument("--rig", help="rig file")
     predict.add_argument("--camera", choices=sorted(RIGS), help="camera preset")
     predict.add_argument("--json", required=True, metavar="OUT", help="prediction file")
+    _add_plan_arguments(predict)
     predict.set_defaults(handler=command_predict)
 
     render = commands.add_parser("render", help="one simulated picture of the true arm")
@@ -342,10 +354,15 @@ def register(commands: Any) -> None:
     render.set_defaults(handler=command_render)
 
 
-def _add_neighbours_argument(parser: argparse.ArgumentParser) -> None:
+def _add_plan_arguments(parser: argparse.ArgumentParser) -> None:
+    """The default plan's options (ignored with --plan FILE)."""
     parser.add_argument("--neighbours", action=argparse.BooleanOptionalAction, default=True,
                         help="beyond the thesis (the default): the horizontal axes' pictures "
                              "also record the other lights of the line in view where the plan "
                              "predicts that lowers the errors (the thesis camera: about 25 %% "
                              "lower shoulder and elbow twist errors); --no-neighbours: the "
                              "thesis's own pictures, one light each")
+    parser.add_argument("--frames", type=int, default=CALIBRATION_FRAMES,
+                        help=f"frames averaged per picture (default {CALIBRATION_FRAMES}: about "
+                             f"1.4x smaller errors than the thesis's {THESIS_FRAMES} with the "
+                             "thesis camera)")

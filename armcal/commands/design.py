@@ -12,8 +12,8 @@ from armcal.commands.calibration import (
     CENTROID_SIGMA_PX,
     RIGS,
     load_setup,
-    plan_for,
     predicted_document,
+    thesis_plan_for,
 )
 from armcal.cross_plan import cross_plan
 from armcal.design import (
@@ -44,7 +44,7 @@ def command_design(args: argparse.Namespace) -> int:
     setup = load_setup(args.robot, args.rig, args.camera)
     thesis: Plan | None
     try:
-        thesis = plan_for(setup, neighbours=False)
+        thesis = thesis_plan_for(setup)
     except PlanError as error:
         _progress(f"no thesis plan for this rig ({error}); aiming at the goals alone")
         thesis = None
@@ -89,7 +89,7 @@ def command_design(args: argparse.Namespace) -> int:
 
 def command_cross_plan(args: argparse.Namespace) -> int:
     setup = load_setup(args.robot, args.rig, args.camera)
-    thesis = plan_for(setup, neighbours=False)
+    thesis = thesis_plan_for(setup)
     plan = cross_plan(setup.nominal, setup.rig, PlanOptions(
         centroid_sigma_px=CENTROID_SIGMA_PX.get(setup.camera, 0.25)))
     print(plan.summary())

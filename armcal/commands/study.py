@@ -7,7 +7,7 @@ import sys
 from typing import Any
 
 from armcal.cli import CommandError, write_json
-from armcal.commands.calibration import CAMERA_NOISE_PX, RIGS, load_setup, plan_for
+from armcal.commands.calibration import CAMERA_NOISE_PX, RIGS, load_setup, thesis_plan_for
 from armcal.studies import (
     DEFAULT_PAIRS,
     MonteCarloOptions,
@@ -39,7 +39,7 @@ def command_shims(args: argparse.Namespace) -> int:
     setup = load_setup(None, None, args.camera)
     options = StudyOptions(camera=setup.camera, repeats=args.repeats, seed=args.seed,
                            fast=args.fast, pairs=_pairs(args.pairs))
-    plan = plan_for(setup, neighbours=False)  # the thesis's experiment, its own pictures
+    plan = thesis_plan_for(setup)  # the thesis's experiment, its own pictures
     mode = "synthetic" if args.fast else "rendered"
     print(f"shim study: {len(options.pairs)} tilts x {options.repeats} runs, {setup.camera} "
           f"camera, {mode} pictures", file=sys.stderr)
@@ -96,7 +96,7 @@ def command_montecarlo(args: argparse.Namespace) -> int:
     if args.trials < 1:
         raise CommandError(f"--trials must be at least 1, got {args.trials}")
     setup = load_setup(None, None, args.camera)
-    plan = plan_for(setup, neighbours=False)  # the thesis's pose set
+    plan = thesis_plan_for(setup)  # the thesis's pose set
     options = MonteCarloOptions(camera=setup.camera, trials=args.trials, method=args.method,
                                 seed=args.seed, noise_px=CAMERA_NOISE_PX[setup.camera])
     print(f"Monte Carlo: {args.trials} simulated calibrations, {setup.camera} camera, "
