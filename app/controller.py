@@ -75,7 +75,7 @@ class Controller(QObject):
             truth_model = RobotModel.load(truth) if truth else (
                 self.state.truth if self.state.truth.dof == setup.nominal.dof
                 else setup.nominal)
-            plan = plan_for(setup, neighbours=self.state.neighbours)
+            plan = plan_for(setup, neighbours=self.state.neighbours, frames=self.state.frames)
         except (InputError, OSError, ValueError) as error:
             self.error_raised.emit(str(error))
             return False
@@ -92,13 +92,21 @@ class Controller(QObject):
         """Make the plan again with (or without) the horizontal pictures recording the line's
         other lights in view (PlanOptions.neighbours); False (and the reason reported) when
         it cannot be made. Not while a run holds the devices."""
+        return self._replan(on, self.state.frames, f"with neighbours {'on' if on else 'off'}")
+
+    def set_frames(self, frames: int) -> bool:
+        """Make the plan again with each picture averaging `frames` frames; False (and the
+        reason reported) when it cannot be made. Not while a run holds the devices."""
+        return self._replan(self.state.neighbours, frames, f"of {frames} frames a picture")
+
+    def _replan(self, neighbours: bool, frames: int, what: str) -> bool:
         if self.running:
             self.error_raised.emit("stop the run before changing the plan")
             return False
         try:
-            plan = plan_for(self.state.setup, neighbours=on)
+            plan = plan_for(self.state.setup, neighbours=neighbours, frames=frames)
         except InputError as error:
-            self.error_raised.emit(f"no plan with neighbours {'on' if on else 'off'}: {error}")
+            self.error_raised.emit(f"no plan {what}: {error}")
             return False
         self.state.set_setup(self.state.setup, plan)
         return True
@@ -113,7 +121,7 @@ class Controller(QObject):
         old = self.state.setup
         setup = Setup(old.nominal, rig, rig.camera_preset or rig.camera.name, old.robot_file)
         try:
-            plan = plan_for(setup, neighbours=self.state.neighbours)
+            plan = plan_for(setup, neighbours=self.state.neighbours, frames=self.state.frames)
         except InputError as error:
             self.error_raised.emit(f"the edited rig cannot be used: {error}")
             return False

@@ -15,7 +15,7 @@ from armcal.plan import Plan
 from armcal.robot import RobotModel
 from armcal.teaching import WhatIf
 from armcal.transforms import FloatArray
-from armcal.workflow import Setup, SolveOutcome
+from armcal.workflow import THESIS_FRAMES, Setup, SolveOutcome
 
 STEP_STATES: Final = ("pending", "running", "done", "failed")
 RUN_STATES: Final = ("idle", "running", "paused", "finished", "failed", "aborted")
@@ -79,6 +79,11 @@ class AppState(QObject):
     def neighbours(self) -> bool:
         """Whether the plan in use records the line's other lights (PlanOptions.neighbours)."""
         return bool(self.plan.options.get("neighbours", False))
+
+    @property
+    def frames(self) -> int:
+        """Frames each picture of the plan in use averages (PlanOptions.frames_per_picture)."""
+        return int(self.plan.options.get("frames_per_picture", THESIS_FRAMES))
 
     def set_setup(self, setup: Setup, plan: Plan, truth: RobotModel | None = None) -> None:
         self.setup, self.plan = setup, plan

@@ -19,6 +19,7 @@ from PySide6.QtWidgets import (
     QHBoxLayout,
     QLabel,
     QPushButton,
+    QSpinBox,
     QTableWidget,
     QTableWidgetItem,
     QVBoxLayout,
@@ -30,13 +31,14 @@ from app.state import AppState
 from armcal.registry import DriverInfo, DriverKind, available
 from armcal.rig import Rig
 from armcal.rig_edit import LightRow, ReferenceRow, RigEdit, edited_rig, rig_rows
-from armcal.workflow import METHODS, RESOURCES, RIGS
+from armcal.workflow import CALIBRATION_FRAMES, METHODS, RESOURCES, RIGS, THESIS_FRAMES
 
 REFERENCE_COLUMNS: Final = ("Reference", "Kind", "x (mm)", "y (mm)", "Position σ (mm)",
                             "Height σ (mm)")
 LIGHT_COLUMNS: Final = ("Reference", "Light", "Height z (mm)", "Taped σ (mm)")
 ROLE_DATA: Final = Qt.ItemDataRole.UserRole
 ERROR_STYLE: Final = "color: #b00020"
+MAX_FRAMES: Final = 200  # a picture of more frames than this is a typing slip
 
 
 def _cell(text: str, editable: bool, tip: str = "") -> QTableWidgetItem:
@@ -86,6 +88,14 @@ class SetupPanel(QWidget):
             "25 % lower twist errors; the default); off: the thesis's one light "
             "per picture")
         self.neighbours.toggled.connect(self.choose_neighbours)
+        self.frames = QSpinBox()
+        self.frames.setRange(1, MAX_FRAMES)
+        self.frames.setSuffix(" frames a picture")
+        self.frames.setToolTip(
+            f"frames each picture averages (default {CALIBRATION_FRAMES}; the thesis averaged "
+            f"{THESIS_FRAMES}): with the thesis camera twice the frames give about 1.4x "
+            "smaller errors")
+        self.frames.editingFinished.connect(lambda: self.choose_frames(self.frames.value()))
         self.robot_file = QLabel("")
         self.rig_file = QLabel("")
         self.truth_file = QLabel("")
@@ -128,6 +138,7 @@ class SetupPanel(QWidget):
         file_form.addRow("Camera preset", self.preset)
         file_form.addRow("Solver", self.method)
         file_form.addRow("Plan", self.neighbours)
+        file_form.addRow("Frames", self.frames)
         for title, label, row_buttons in (
                 ("Robot", self.robot_file, (self.open_robot_button,)),
                 ("Rig", self.rig_file, (self.open_rig_button, self.save_rig_button)),
@@ -191,6 +202,8 @@ class SetupPanel(QWidget):
         self.method.setCurrentText(self.state.method)
         with QSignalBlocker(self.neighbours):
             self.neighbours.setChecked(self.state.neighbours)
+        with QSignalBlocker(self.frames):
+            self.frames.setValue(self.state.frames)
         robot_file = Path(setup.robot_file).name if setup.robot_file else "not from a file"
         self.robot_file.setText(f"{setup.nominal.name} ({robot_file})")
         self.robot_file.setToolTip(setup.robot_file)
@@ -204,6 +217,14 @@ class SetupPanel(QWidget):
         done = self._reporting(lambda: self.controller.set_neighbours(on))
         with QSignalBlocker(self.neighbours):
             self.neighbours.setChecked(self.state.neighbours)
+        return done
+
+    def choose_frames(self, frames: int) -> bool:
+        """The plan again with each picture averaging `frames`; the box follows the plan."""
+        done = (frames == self.state.frames
+                or self._reporting(lambda: self.controller.set_frames(frames)))
+        with QSignalBlocker(self.frames):
+            self.frames.setValue(self.state.frames)
         return done
 
     def choose_preset(self, name: str) -> bool:
@@ -362,7 +383,7 @@ class SetupPanel(QWidget):
     def _run_state(self, run_state: str) -> None:
         idle = run_state not in ("running", "paused")
         for widget in (self.robot_driver, self.camera_driver, self.preset, self.method,
-                       self.neighbours, self.open_robot_button, self.open_rig_button,
+                       self.neighbours, self.frames, self.open_robot_button, self.open_rig_button,
                        self.open_truth_button,
                        self.apply_button, self.revert_button, self.references, self.lights):
             widget.setEnabled(idle)

@@ -20,7 +20,7 @@ from armcal import registry
 from armcal.registry import DriverInfo, DriverKind
 from armcal.rig import Rig
 from armcal.rig_edit import rig_rows
-from armcal.workflow import DEFAULT_ROBOT, RIGS
+from armcal.workflow import CALIBRATION_FRAMES, DEFAULT_ROBOT, RIGS
 
 EDITABLE = Qt.ItemFlag.ItemIsEditable
 
@@ -125,6 +125,24 @@ def test_the_neighbours_box_makes_the_plan_again(panel: SetupPanel, state: AppSt
     assert state.neighbours and lights() > 1
 
 
+def test_the_frames_box_makes_the_plan_again(panel: SetupPanel, state: AppState) -> None:
+    """The plan's frames a picture (CALIBRATION_FRAMES by default); another number makes the
+    plan again, kept across a change of preset, with the neighbours as they were."""
+    def frames() -> set[int]:
+        return {step.frames for step in state.plan.captures()}
+
+    assert panel.frames.value() == state.frames == CALIBRATION_FRAMES
+    assert frames() == {CALIBRATION_FRAMES}
+    panel.frames.setValue(10)
+    panel.frames.editingFinished.emit()
+    assert state.frames == 10 and frames() == {10} and state.neighbours
+    panel.preset.setCurrentText("thesis")
+    panel.preset.activated.emit(0)
+    assert panel.frames.value() == 10 and frames() == {10}
+    panel.neighbours.setChecked(False)
+    assert frames() == {10} and not state.neighbours
+
+
 def test_a_bad_file_is_reported_and_the_set_up_kept(panel: SetupPanel, state: AppState,
                                                      tmp_path: Path) -> None:
     broken = tmp_path / "broken.json"
@@ -225,7 +243,7 @@ def test_save_rig_writes_the_tables(panel: SetupPanel, state: AppState,
 def test_the_set_up_is_locked_during_a_run(panel: SetupPanel, state: AppState) -> None:
     state.set_run_state("running")
     assert not panel.apply_button.isEnabled() and not panel.preset.isEnabled()
-    assert not panel.neighbours.isEnabled()
+    assert not panel.neighbours.isEnabled() and not panel.frames.isEnabled()
     assert not panel.open_truth_button.isEnabled() and not panel.references.isEnabled()
     assert panel.save_rig_button.isEnabled()  # writing a file does not touch the run
     state.set_run_state("finished")
