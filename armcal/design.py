@@ -115,6 +115,9 @@ class Design:
     # No design of this many pictures from these candidates, repeats allowed, has a worst
     # sigma / aim below this (`lower_bound`, with the final weights); None: not computed.
     bound_ratio: float | None = None
+    # Misalignment -> no design of this many pictures from these candidates, even one made
+    # for that misalignment alone, has its sigma (deg) below this; empty: not computed.
+    bound_alone_deg: dict[str, float | None] = field(default_factory=dict)
     seconds: float = 0.0
 
 
@@ -418,6 +421,17 @@ def lower_bound(pool: Pool, base: FloatArray, interest: np.ndarray, weights: Flo
     return best
 
 
+def alone_bound_deg(info: Information, name: str, pictures: int, start: Sequence[int]
+                    ) -> float | None:
+    """The sigma (deg) of unknown `name` below which no design of `pictures` pictures from the
+    pool gets, even one made for it alone (the c-optimal relaxation of `lower_bound`); None
+    when the relaxation's iterations leave no positive bound."""
+    column = info.kept.index(name)
+    weights = np.array([1.0 / info.scale[column] ** 2])  # the criterion in rad^2
+    value = lower_bound(info.pool, info.base, np.array([column]), weights, pictures, start)
+    return math.degrees(math.sqrt(value)) if value > 0 else None
+
+
 def _derivatives(pool: Pool, covariance: FloatArray, interest: np.ndarray,
                  weights: FloatArray) -> FloatArray:
     """d_i = sum_k weights_k (C M_i C)_kk for every candidate of the pool."""
@@ -541,18 +555,23 @@ def design_poses(model: RobotModel, rig: Rig, camera: str, thesis: Plan | None,
     assert best is not None
     (_, worst), chosen, lam = best
     bound = None
+    alone: dict[str, float | None] = {}
     if options.bound:
         report("bounding what any design of these candidates can reach")
         value = lower_bound(info.pool, info.base, interest, lam / (aim_rad * scale) ** 2,
                             options.pictures, chosen)
         bound = math.sqrt(max(value, 0.0))
+        for label, name in labels:
+            report(f"  and {label} alone")
+            alone[label] = alone_bound_deg(info, name, options.pictures, chosen)
     explanations = _explanations(info, chosen, labels)
     plan = designed_plan(model, rig, [candidates[c] for c in chosen], explanations,
                          options.frames, camera)
     report("predicting the designed plan")
     prediction = predicted_document(model, rig, plan, camera)
     return Design(plan, candidates, chosen, prediction, baseline, aims, worst, explanations,
-                  bound_ratio=bound, seconds=time.perf_counter() - started)
+                  bound_ratio=bound, bound_alone_deg=alone,
+                  seconds=time.perf_counter() - started)
 
 
 def _explanations(info: Information, chosen: Sequence[int],

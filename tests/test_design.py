@@ -26,6 +26,7 @@ from armcal.design import (
     DesignOptions,
     _covariance,
     _criterion,
+    alone_bound_deg,
     candidate_poses,
     comparison,
     default_margin,
@@ -94,6 +95,27 @@ def test_the_bound_is_below_what_the_design_reaches_and_close_to_it(
     assert made.bound_ratio is not None
     assert made.bound_ratio <= made.worst_ratio
     assert made.worst_ratio < 1.15 * made.bound_ratio
+
+
+def test_each_misalignment_alone_is_bounded_below_the_design(design: tuple[Design, dict]
+                                                             ) -> None:
+    """A bound for each misalignment alone holds for every design of as many pictures, the
+    minimax design and one made for that misalignment alone among them."""
+    made, table = design
+    assert set(made.bound_alone_deg) == set(FIVE)
+    setup = load_setup(None, None, "thesis")
+    info = information(setup.nominal, setup.rig, made.candidates, CAMERA_NOISE_PX["thesis"], 10)
+    names = dict(interest_parameters(setup.nominal))
+    for label, bound in made.bound_alone_deg.items():
+        assert bound is None or bound <= table[label]["designed_deg"] * (1 + 1e-9), label
+    for label in ("body.twist", "body.skew"):  # the relaxation bounds these tightly
+        floor = made.bound_alone_deg[label]
+        assert floor is not None and 0 < floor <= table[label]["designed_deg"] * (1 + 1e-9)
+        column = info.kept.index(names[label])
+        weights = np.array([1.0 / info.scale[column] ** 2])
+        alone = select(info.pool, info.base, np.array([column]), weights, 15)
+        assert floor <= math.degrees(info.sigmas(alone)[names[label]]) * (1 + 1e-9), label
+        assert alone_bound_deg(info, names[label], 15, alone) == pytest.approx(floor, rel=0.05)
 
 
 def test_the_designed_plan_predicts_what_armcal_predict_says(

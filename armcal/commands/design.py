@@ -69,11 +69,20 @@ def command_design(args: argparse.Namespace) -> int:
     if design.bound_ratio is not None:
         print(f"no design of {args.pictures} pictures from these candidates gets the worst "
               f"sigma / aim below {design.bound_ratio:.3f}")
+    for name, floor in design.bound_alone_deg.items():
+        theirs = table[name]["thesis_deg"]
+        if floor is None:
+            print(f"  {name} alone: no bound within the relaxation's iterations")
+            continue
+        beyond = f" (at most {theirs / floor:.2f}x the thesis set)" if theirs else ""
+        print(f"  {name} alone: no design of {args.pictures} pictures from these candidates "
+              f"below {_text(floor)}{beyond}")
     document: dict[str, Any] = {
         "format": DESIGN_FORMAT, "camera": setup.camera, "pictures": args.pictures,
         "frames_per_picture": args.frames, "candidates": len(design.candidates),
         "seed": args.seed, "aims_deg": design.aims_deg, "worst_ratio": design.worst_ratio,
-        "bound_ratio": design.bound_ratio, "seconds": design.seconds, "comparison": table,
+        "bound_ratio": design.bound_ratio, "bound_alone_deg": design.bound_alone_deg or None,
+        "seconds": design.seconds, "comparison": table,
         "designed": design.prediction, "thesis": design.baseline,
         "poses_deg": [[float(v) for v in s.joints_deg] for s in design.plan.steps
                       if s.kind == "move"],
@@ -136,8 +145,9 @@ def register(commands: Any) -> None:
                              "a light this far inside the image, to re-aim from (default "
                              f"{DesignOptions.pointing_deg})")
     design.add_argument("--bound", action="store_true",
-                        help="also bound what any design from these candidates can reach "
-                             "(a few seconds more)")
+                        help="also bound what any design from these candidates can reach, "
+                             "for the misalignments together and for each alone (some "
+                             "seconds more)")
     design.add_argument("--seed", type=int, default=0, help="seed of the candidate draw")
     design.add_argument("--json", required=True, metavar="OUT", help="result file")
     design.add_argument("--plan-out", metavar="PLAN.json", help="write the designed plan")
