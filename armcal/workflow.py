@@ -41,9 +41,10 @@ METHODS: Final = ("thesis", "lsq")
 LENGTH_SIGMA_MM: Final = 0.2
 THESIS_FRAMES: Final = PlanOptions().frames_per_picture  # the thesis averaged ten frames
 # Frames a calibration's picture averages: with the binary camera's spots fitted, the frame
-# noise dominates, and twenty frames cut the thesis camera's errors by about 1.4 (elbow skew RMS
-# 0.025 -> 0.017 deg over 100 rendered arms) for a few seconds of exposure.
-CALIBRATION_FRAMES: Final = 20
+# noise dominates; over 300 rendered thesis-camera arms the elbow skew's RMS error was 0.025 deg
+# with 10 frames, 0.0185 with 20 (one arm at 0.0601 deg, beyond the thesis's 0.06) and 0.016
+# with 30 (largest 0.053), for a few seconds more of a real binary camera's frames.
+CALIBRATION_FRAMES: Final = 30
 
 
 class SetupError(InputError):

@@ -1,7 +1,7 @@
 """A full simulated thesis calibration, and its solve alone.
 
 The RM-101 with known misalignments on the simulated rig (thesis camera, rendered pictures,
-with the default plan (neighbours, 20 frames a picture) and with the thesis's own pictures (one
+with the default plan (neighbours, 30 frames a picture) and with the thesis's own pictures (one
 light each, 10 frames);
 the registry's simulated robot and camera, the Runner, a session in a temporary folder), then
 the thesis solver. Prints:
@@ -24,7 +24,13 @@ import tempfile
 import time
 from pathlib import Path
 
-from armcal.commands.calibration import load_setup, make_world, plan_for, thesis_plan_for
+from armcal.commands.calibration import (
+    CALIBRATION_FRAMES,
+    load_setup,
+    make_world,
+    plan_for,
+    thesis_plan_for,
+)
 from armcal.registry import create
 from armcal.runner import Runner
 from armcal.session import Session
@@ -37,7 +43,7 @@ MISALIGNMENTS_DEG = {"base.twist": 0.30, "base.skew": -0.20, "link1.alpha": 0.25
 
 
 def main() -> None:
-    for thesis, title in ((False, "the default plan (neighbours, 20 frames)"),
+    for thesis, title in ((False, f"the default plan (neighbours, {CALIBRATION_FRAMES} frames)"),
                           (True, "the thesis's own pictures (--no-neighbours --frames 10)")):
         _calibrate(thesis, title)
 
