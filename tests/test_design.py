@@ -265,10 +265,13 @@ def test_the_lower_bound_is_below_every_design() -> None:
 
 def test_the_design_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out, plan_file = tmp_path / "design.json", tmp_path / "plan.json"
-    assert main(["design", "--camera", "hd", "--pictures", "8", "--candidates", "600",
-                 "--rounds", "2", "--json", str(out), "--plan-out", str(plan_file)]) == 0
+    assert main(["design", "--camera", "hd", "--pictures", "8", "--frames", "5", "--candidates",
+                 "600", "--rounds", "2", "--json", str(out), "--plan-out", str(plan_file)]) == 0
     document = json.loads(out.read_text())
     assert document["format"] == "armcal.design/1" and document["pictures"] == 8
+    # The thesis's pose set is compared at the design's frames, as at its picture count.
+    assert document["designed"]["frames_per_picture"] == 5
+    assert document["thesis"]["frames_per_picture"] == 5
     assert set(document["comparison"]) == set(FIVE)
     assert document["thesis"]["pictures"] == 8 and document["bound_ratio"] is None
     assert len(Plan.from_dict(json.loads(plan_file.read_text())).captures()) == 8

@@ -363,6 +363,6 @@ def _add_plan_arguments(parser: argparse.ArgumentParser) -> None:
                              "lower shoulder and elbow twist errors); --no-neighbours: the "
                              "thesis's own pictures, one light each")
     parser.add_argument("--frames", type=int, default=CALIBRATION_FRAMES,
-                        help=f"frames averaged per picture (default {CALIBRATION_FRAMES}: about "
-                             f"1.4x smaller errors than the thesis's {THESIS_FRAMES} with the "
-                             "thesis camera)")
+                        help=f"frames averaged per picture (default {CALIBRATION_FRAMES}; the "
+                             f"thesis averaged {THESIS_FRAMES}, with which the thesis "
+                             "camera's errors are about 1.5x larger)")

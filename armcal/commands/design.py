@@ -12,6 +12,7 @@ from armcal.commands.calibration import (
     CENTROID_SIGMA_PX,
     RIGS,
     load_setup,
+    plan_for,
     predicted_document,
     thesis_plan_for,
 )
@@ -44,7 +45,8 @@ def command_design(args: argparse.Namespace) -> int:
     setup = load_setup(args.robot, args.rig, args.camera)
     thesis: Plan | None
     try:
-        thesis = thesis_plan_for(setup)
+        # The thesis's pose set, each picture of as many frames as the design's.
+        thesis = plan_for(setup, neighbours=False, frames=args.frames)
     except PlanError as error:
         _progress(f"no thesis plan for this rig ({error}); aiming at the goals alone")
         thesis = None
