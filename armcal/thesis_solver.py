@@ -282,10 +282,12 @@ class _Geometry:
         # The line's angle follows the roll almost one to one: chord steps with a slope taken
         # once per picture converge in one or two evaluations from the previous roll.
         roll = self._roll_guess.get(step_id, mount.roll)
+        error: float | None = None
         if step_id not in self._roll_slope:
-            self._roll_slope[step_id] = _slope(angle_error, roll)
+            self._roll_slope[step_id], error = _slope(angle_error, roll)
         for _ in range(20):
-            step = angle_error(roll) / self._roll_slope[step_id]
+            step = (angle_error(roll) if error is None else error) / self._roll_slope[step_id]
+            error = None
             roll -= step
             if abs(step) < ROLL_TOLERANCE_RAD:
                 break
@@ -314,19 +316,25 @@ def _root(function: Callable[[float], float], guess: float) -> float:
     return float(result.root)
 
 
-def _slope(function: Callable[[float], float], value: float, step_rad: float = 1e-7) -> float:
-    """f'(value) by a central difference; the equations are nearly linear in their unknown,
-    so one slope serves every sweep (a chord method)."""
-    slope = (function(value + step_rad) - function(value - step_rad)) / (2 * step_rad)
+def _slope(function: Callable[[float], float], value: float,
+           step_rad: float = 1e-7) -> tuple[float, float]:
+    """(f'(value), f(value)): a forward difference, f(value) evaluated last (the equations
+    remember the camera roll of their last evaluation) and returned for the first step. The
+    equations are nearly linear in their unknown, so one slope serves every sweep (a chord
+    method); it sets how fast the steps converge, not where to."""
+    ahead = function(value + step_rad)
+    here = function(value)
+    slope = (ahead - here) / step_rad
     if slope == 0.0 or not math.isfinite(slope):
         raise ArithmeticError("the equation does not depend on its unknown in this pose set")
-    return slope
+    return slope, here
 
 
-def _relaxed_step(function: Callable[[float], float], value: float,
-                  slope: float) -> tuple[float, float]:
-    """(value - RELAXATION f(value) / slope, f(value))."""
-    here = function(value)
+def _relaxed_step(function: Callable[[float], float], value: float, slope: float,
+                  here: float | None = None) -> tuple[float, float]:
+    """(value - RELAXATION f(value) / slope, f(value)); `here`: f(value) already known."""
+    if here is None:
+        here = function(value)
     if not math.isfinite(here):
         raise ArithmeticError("the equation gave a non-finite residual")
     return value - RELAXATION * here / slope, here
@@ -494,12 +502,13 @@ class ThesisSolver:
         twist, skew = start
         history: list[tuple[float, float]] = []
         change = math.inf
+        first_residual: float | None = None  # the twist equation at the start, if evaluated
         if axis not in self._slopes:  # the chord slopes, once per axis
-            twist_slope = _slope(
+            twist_slope, first_residual = _slope(
                 partial(self._residual_for_twist, twist_equation, model, axis, skew), twist)
             skew_slope = 1.0
             if skew_equation is not None:
-                skew_slope = _slope(
+                skew_slope, _ = _slope(
                     partial(self._residual_for_skew, skew_equation, model, axis, twist), skew)
             self._slopes[axis] = (twist_slope, skew_slope)
         twist_slope, skew_slope = self._slopes[axis]
@@ -508,7 +517,8 @@ class ThesisSolver:
             # own unknown with the latest value of the other (Gauss-Seidel).
             new_twist, twist_residual = _relaxed_step(
                 partial(self._residual_for_twist, twist_equation, model, axis, skew), twist,
-                twist_slope)
+                twist_slope, first_residual)
+            first_residual = None
             new_skew, skew_residual = skew, 0.0
             if skew_equation is not None:
                 new_skew, skew_residual = _relaxed_step(
