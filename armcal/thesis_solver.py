@@ -48,6 +48,7 @@ _MIN_ALTERNATION: Final = 0.2  # sweeps alternating less than this are left alon
 SWEEP_TOLERANCE_RAD: Final = 2e-6  # 1e-4 deg: a hundredth of the best accuracy claimed (hd)
 FIRST_SWEEP_TOLERANCE_RAD: Final = 1e-6
 ROLL_TOLERANCE_RAD: Final = 1e-9  # the line fit's roll: a hundredth of the slopes' 1e-7 step
+ROLL_CONTRACTION: Final = 1e-2  # what a roll step leaves undone, until the steps show it
 _ROLL_GAIN_STEP_RAD: Final = 1e-6
 SHOULDER_SKEW_REASON: Final = (
     "not observable with vertical references: a shoulder skew is indistinguishable from an "
@@ -120,6 +121,7 @@ class _Geometry:
         self._seen: dict[tuple[str, tuple[str, ...]], tuple[str, ...]] = {}
         self._roll_guess: dict[str, float] = {}
         self._roll_slope: dict[str, float] = {}
+        self._roll_contraction: dict[str, float] = {}
         self._cached_model: RobotModel | None = None
         self._cached_tools: dict[str, FloatArray] = {}
         # Per picture, the base-to-tool chain of the last model computed in full (`_Chain`):
@@ -281,16 +283,25 @@ class _Geometry:
 
         # The line's angle follows the roll almost one to one: chord steps with a slope taken
         # once per picture converge in one or two evaluations from the previous roll.
+        # Each chord step leaves about `contraction` of itself undone (measured: under 2e-3),
+        # so the roll is done when that remainder is below the tolerance, without one more
+        # evaluation to see it.
         roll = self._roll_guess.get(step_id, mount.roll)
+        contraction = self._roll_contraction.get(step_id, ROLL_CONTRACTION)
         error: float | None = None
         if step_id not in self._roll_slope:
             self._roll_slope[step_id], error = _slope(angle_error, roll)
+        last_step = 0.0
         for _ in range(20):
             step = (angle_error(roll) if error is None else error) / self._roll_slope[step_id]
             error = None
             roll -= step
-            if abs(step) < ROLL_TOLERANCE_RAD:
+            if last_step:
+                contraction = max(contraction, 2.0 * abs(step / last_step))
+            last_step = step
+            if abs(step) * contraction < ROLL_TOLERANCE_RAD:
                 break
+        self._roll_contraction[step_id] = contraction
         self._roll_guess[step_id] = roll
         return self.solve_pitch_yaw(model, replace(mount, roll=roll), step_id, py_id)
 

@@ -338,3 +338,48 @@ def test_the_solvers_remembered_chains_are_forward_kinematics() -> None:
         for step_id, observation in observations.items():
             np.testing.assert_allclose(geometry.tool(model, step_id),
                                        forward(model, observation.joints), atol=1e-9)
+
+
+def _principal_angle(pixels: np.ndarray) -> float:
+    """The least-squares line's direction from the image's y axis (eigenvectors, not the
+    solver's closed form)."""
+    _, vectors = np.linalg.eigh(np.cov(pixels.T))
+    x, y = vectors[:, -1]
+    return math.atan2(x, y)
+
+
+def test_the_roll_fit_leaves_the_line_angles_within_its_tolerance() -> None:
+    """The body's line fit stops its chord steps when what a step leaves undone is below
+    ROLL_TOLERANCE_RAD, without evaluating once more: the roll it returns, for a sequence of
+    trial models as the sweeps make them, zeroes the mean line-angle error to that tolerance,
+    and its PY light is put where it was seen."""
+    nominal = RobotModel.load(ROBOT_FILES["rm101"])
+    rig = Rig.load(RIGS["thesis"])
+    plan = make_plan(nominal, rig, PlanOptions(neighbours=True))
+    truth = random_truth(nominal, np.random.default_rng(3))
+    observations = acquire_synthetic(SimWorld(truth, rig, seed=3), plan, nominal, rig,
+                                     PIXEL_SIGMA["thesis"])
+    geometry = thesis_solver._Geometry(rig, observations)
+    line = list(plan.step("body.twist.vertical").targets)
+    pictures = [("body.twist.vertical", 2)] + [(f"body.twist.{role}", 3)
+                                               for role in ("first", "second")]
+    for delta in (0.0, 1e-3, 1.001e-3, 1.001e-3 + 1e-7, -2e-3):
+        model = nominal.with_parameter_deltas({"base.twist": delta, "link1.alpha": delta / 2})
+        mount = geometry.solve_roll_pitch_yaw(
+            model, rig.mount, "body.twist.vertical", line, "A3",
+            (("body.twist.first", line), ("body.twist.second", line)))
+        errors = []
+        for step_id, fewest in pictures:
+            seen = [i for i in line if i in observations[step_id].targets]
+            if len(seen) < fewest:
+                continue
+            measured = np.array([observations[step_id].targets[i].pixel for i in seen])
+            predicted = geometry.predicted(model, mount, step_id, seen)
+            errors.append(math.remainder(_principal_angle(predicted)
+                                         - _principal_angle(measured), math.pi))
+        assert len(errors) >= 2
+        # The angle follows the roll about one to one: the roll's tolerance is the angle's.
+        assert abs(float(np.mean(errors))) < 2 * thesis_solver.ROLL_TOLERANCE_RAD, delta
+        py = geometry.predicted(model, mount, "body.twist.vertical", ["A3"])[0]
+        np.testing.assert_allclose(py, observations["body.twist.vertical"].targets["A3"].pixel,
+                                   atol=1e-6)
