@@ -41,9 +41,9 @@ METHODS: Final = ("thesis", "lsq")
 LENGTH_SIGMA_MM: Final = 0.2
 THESIS_FRAMES: Final = PlanOptions().frames_per_picture  # the thesis averaged ten frames
 # Frames a calibration's picture averages: with the binary camera's spots fitted, the frame
-# noise dominates; over 300 rendered thesis-camera arms the elbow skew's RMS error was 0.025 deg
-# with 10 frames, 0.0185 with 20 (one arm at 0.0601 deg, beyond the thesis's 0.06) and 0.016
-# with 30 (largest 0.053), for a few seconds more of a real binary camera's frames.
+# noise dominates; over rendered thesis-camera arms the elbow skew's RMS error was 0.025 deg
+# with 10 frames (200 arms), 0.0185 with 20 (300 arms, one at 0.0601 deg, beyond the thesis's
+# 0.06) and 0.016 with 30 (400 arms, largest 0.053).
 CALIBRATION_FRAMES: Final = 30
 
 
