@@ -163,7 +163,7 @@ def fit_binary_spot(camera: CameraModel, frames: Sequence[np.ndarray],
                     ) -> BinarySpotFit:
     """Maximum-likelihood centre of the spot near `centre_px` (the averaged centroid) in the
     binary `frames` (0 / nonzero) of one picture of `camera`, whose sensor must be binary.
-    `exposure_ms` (default: the sensor's) scales the background."""
+    `exposure_ms` (default: the sensor's) scales the background and the starting flux."""
     sensor = camera.sensor
     if not sensor.binary:
         raise ValueError(f"camera {camera.name!r} is not binary: its spots are measured by the "
@@ -178,7 +178,7 @@ def fit_binary_spot(camera: CameraModel, frames: Sequence[np.ndarray],
     exposure = sensor.exposure_ms if exposure_ms is None else exposure_ms
     likelihood = _Likelihood(camera, frames, centre_px, exposure)
     start = np.array([centre_px[0], centre_px[1],
-                      math.log(nominal_flux_e_per_ms(camera) * sensor.exposure_ms)])
+                      math.log(nominal_flux_e_per_ms(camera) * exposure)])
     found = minimize(likelihood.value_and_gradient, start, jac=True, method="BFGS")
     x, y, log_flux = (float(v) for v in found.x)
     shift = math.hypot(x - centre_px[0], y - centre_px[1])

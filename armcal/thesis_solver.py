@@ -282,10 +282,9 @@ class _Geometry:
             return float(sum(errors) / len(errors))
 
         # The line's angle follows the roll almost one to one: chord steps with a slope taken
-        # once per picture converge in one or two evaluations from the previous roll.
-        # Each chord step leaves about `contraction` of itself undone (measured: under 2e-3),
-        # so the roll is done when that remainder is below the tolerance, without one more
-        # evaluation to see it.
+        # once per picture, from the previous roll. Each step leaves about `contraction` of
+        # itself undone (measured: under 2e-3), so the roll is done when that remainder is
+        # below the tolerance, without one more evaluation to see it.
         roll = self._roll_guess.get(step_id, mount.roll)
         contraction = self._roll_contraction.get(step_id, ROLL_CONTRACTION)
         error: float | None = None

@@ -127,3 +127,24 @@ def test_two_lights_in_one_window_keep_their_centroids() -> None:
     refined = refine_binary_spots(camera, frames, averaged)
     assert refined.targets == averaged.targets
     assert refined.reason.count("another light within") == 2
+
+
+def test_a_longer_exposure_is_fitted_with_its_own_background_and_flux() -> None:
+    # The runner passes the camera's exposure setting: three times the sensor's, a light a
+    # third as bright per ms gives the same electrons over three times the background.
+    camera = thesis_camera()
+    rng = np.random.default_rng(8)
+    exposure = 3.0 * camera.sensor.exposure_ms
+    flux = 0.3 * nominal_flux_e_per_ms(camera)
+    errors = []
+    for _ in range(8):
+        x, y = 200.0 + rng.random(), 100.0 + rng.random()
+        frames = [render_frame(camera, [LightImage(x, y, flux)], exposure_ms=exposure, rng=rng)
+                  for _ in range(10)]
+        averaged = average_detections([detect_spots(frame) for frame in frames])
+        spot = averaged.targets[0]
+        fit = fit_binary_spot(camera, frames, (spot.x, spot.y), exposure)
+        assert fit.ok, fit.reason
+        assert fit.flux_e == pytest.approx(flux * exposure, rel=0.3)
+        errors.append((fit.x - x, fit.y - y))
+    assert float(np.sqrt(np.mean(np.square(errors)))) < 0.2
