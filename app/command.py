@@ -8,7 +8,8 @@ import sys
 from typing import Any
 
 from armcal.commands.calibration import command_demo
-from armcal.workflow import METHODS, RIGS
+from armcal.model.presets import CAMERA_NAMES
+from armcal.service import METHODS
 
 
 def register(commands: Any) -> None:
@@ -21,7 +22,7 @@ def register(commands: Any) -> None:
                      help="camera driver")
     gui.add_argument("--robot", help="nominal robot model file (default: the RM-101)")
     gui.add_argument("--rig", help="rig file")
-    gui.add_argument("--camera", choices=sorted(RIGS), help="camera preset")
+    gui.add_argument("--camera", choices=list(CAMERA_NAMES), help="camera preset")
     gui.add_argument("--truth", help="truth file of the simulated arm (default: the example)")
     gui.add_argument("--method", choices=list(METHODS), default="thesis", help="solver")
     gui.add_argument("--seed", type=int, default=0, help="simulation seed")

@@ -4,7 +4,6 @@ reports into changes of the AppState. Device I/O and solving happen on worker th
 from __future__ import annotations
 
 import tempfile
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -13,22 +12,26 @@ from PySide6.QtCore import QObject, QThread, Signal
 
 from app.state import AppState, LiveFrame
 from app.worker import CameraFeed, RunRequest, RunWorker
-from armcal.errors import InputError
-from armcal.registry import DriverKind, available
-from armcal.rig import Rig
-from armcal.robot import RobotModel
-from armcal.runner import RunControl, RunEvent, RunResult
-from armcal.session import Session
-from armcal.simulation import SimWorld
-from armcal.teaching import what_if
-from armcal.workflow import (
-    TRUTH_EXAMPLE,
+from armcal.acquisition.registry import DriverKind, available
+from armcal.acquisition.runner import RunControl, RunEvent, RunResult
+from armcal.base.errors import InputError
+from armcal.model.presets import TRUTH_EXAMPLE
+from armcal.model.rig import Rig
+from armcal.model.robot import RobotModel
+from armcal.service import (
+    Calibration,
+    DriverSpec,
+    SessionOptions,
     Setup,
-    SolveOutcome,
     load_setup,
     make_world,
+    new_session_folder,
     plan_for,
 )
+from armcal.service import resume as resume_calibration
+from armcal.sim.simulation import SimWorld
+from armcal.solve.result import CalibrationResult
+from armcal.views.teaching import what_if
 
 
 class Controller(QObject):
@@ -60,8 +63,7 @@ class Controller(QObject):
         return AppState(setup, plan_for(setup), truth_model)
 
     def _new_world(self) -> SimWorld:
-        options = {"backlash_deg": 0.0, "steps_per_deg": None}
-        return make_world(self.state.truth, self.state.setup.rig, self.seed, options)
+        return make_world(self.state.truth, self.state.setup.rig, self.seed)
 
     def change_setup(self, robot: str | None = None, rig: str | None = None,
                      camera: str | None = None, truth: str | None = None) -> bool:
@@ -211,33 +213,37 @@ class Controller(QObject):
             if session_folder is None:
                 self.error_raised.emit("choose the session folder to resume")
                 return False
+            calibration: Calibration | None
             try:
-                session = Session.open(session_folder)
+                calibration = resume_calibration(
+                    session_folder, robot_driver=self.robot_driver,
+                    camera_driver=self.camera_driver, method=state.method)
             except (InputError, OSError) as error:
                 self.error_raised.emit(str(error))
                 return False
-            options = session.options
-            truth = RobotModel.from_dict(options["truth"], source=f"{session_folder} (truth)") \
-                if "truth" in options else state.truth
-            setup = Setup(session.robot, session.rig, str(options.get("camera", "thesis")))
-            state.set_setup(setup, session.plan, truth)
-            for step_id in session.completed_steps(strict=False):
+            options = calibration.options
+            truth = options.truth or state.truth
+            state.set_setup(calibration.setup, calibration.plan, truth)
+            for step_id in calibration.session.completed_steps(strict=False):
                 state.set_step_state(step_id, "done")
             folder = Path(session_folder)
         else:
-            folder = Path(session_folder) if session_folder else self.session_root / (
-                f"armcal-session-{datetime.now(UTC):%Y%m%d-%H%M%S-%f}")
-            options = {"camera": state.setup.camera, "seed": self.seed, "method": state.method,
-                       "truth": state.truth.to_dict(), "backlash_deg": 0.0,
-                       "steps_per_deg": None}
+            calibration = None
+            folder = Path(session_folder) if session_folder else new_session_folder(
+                self.session_root)
+            options = SessionOptions(
+                camera=state.setup.camera, seed=self.seed, method=state.method,
+                truth=state.truth, robot_driver=DriverSpec.parse(self.robot_driver),
+                camera_driver=DriverSpec.parse(self.camera_driver))
             state.reset_steps()
         self.stop_feed()
         state.set_result(None)
         state.session_folder = str(folder)
-        self._world = make_world(state.truth, state.setup.rig, int(options.get("seed", 0)),
-                                 options)
-        request = RunRequest(state.setup, state.plan, state.method, folder, resume, options,
-                             self.realtime_factor, self.robot_driver, self.camera_driver)
+        self._world = make_world(state.truth, state.setup.rig, options.seed,
+                                 backlash_deg=options.backlash_deg,
+                                 steps_per_deg=options.steps_per_deg)
+        request = RunRequest(state.setup, state.plan, options, folder, calibration,
+                             self.realtime_factor)
         self._control = RunControl()
         self._worker = RunWorker(request, self._world, self._control)
         self._thread = QThread()
@@ -328,7 +334,7 @@ class Controller(QObject):
     def _on_pictures(self, step_id: str, images: Any, measured: Any) -> None:
         self.state.record_picture(step_id, list(images), dict(measured))
 
-    def _on_solved(self, outcome: SolveOutcome) -> None:
+    def _on_solved(self, outcome: CalibrationResult) -> None:
         state = self.state
         for step in state.plan.steps:
             if step.kind != "capture" and step.kind != "move":

@@ -15,9 +15,9 @@ from PySide6.QtWidgets import QFileDialog, QMenu, QWidget
 
 from app.jobs import Job, JobCancelledError, Report
 from app.state import AppState
-from armcal.export import FORMATS, SUFFIXES, calibrated_model, export_text
-from armcal.files import write_atomic
-from armcal.program_filter import filter_program_text
+from armcal.base.files import write_atomic
+from armcal.output.export import FORMATS, SUFFIXES, calibrated_model, export_text
+from armcal.output.program_filter import filter_program_text
 
 TITLES = {"robot": "Calibrated robot file", "urdf": "URDF", "mdh-csv": "Modified-DH table (CSV)",
           "ur-yaml": "UR kinematics (YAML)", "deltas-csv": "Deltas with sigma (CSV)"}
@@ -84,7 +84,7 @@ class ExportMenu(QObject):
         outcome = self.state.result
         if outcome is None or not outcome.ok:
             raise ValueError("there is no successful result to export yet")
-        return outcome.document
+        return outcome.to_document()
 
     # --- the work (also called directly by tests) ---------------------------------------
     def export(self, kind: str, path: str | Path) -> Job:
@@ -97,7 +97,7 @@ class ExportMenu(QObject):
         return self._run(work)
 
     def report(self, html_path: str | Path, pdf_path: str | Path | None) -> Job:
-        from armcal.report import build_report
+        from armcal.output.report import build_report
 
         nominal, document = self.state.setup.nominal, self._document()
         session = self.state.session_folder or None

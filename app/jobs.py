@@ -10,10 +10,10 @@ from typing import Any
 
 from PySide6.QtCore import QThread, Signal
 
-from armcal.plan import Plan
-from armcal.rig import Rig
-from armcal.robot import RobotModel
-from armcal.studies import StudyOptions, run_shim_study
+from armcal.model.rig import Rig
+from armcal.model.robot import RobotModel
+from armcal.procedure.plan import Plan
+from armcal.sim.studies import StudyOptions, run_shim_study
 
 # report(done, total, message) and cancel_requested() are handed to the work.
 Report = Callable[[int, int, str], None]

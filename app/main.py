@@ -8,7 +8,7 @@ import os
 import sys
 from pathlib import Path
 
-from armcal.errors import InputError
+from armcal.base.errors import InputError
 
 
 class NoDisplayError(InputError):
@@ -37,7 +37,7 @@ def run_gui(args: argparse.Namespace) -> int:
     from app.controller import Controller
     from app.gl import share_opengl_contexts
     from app.main_window import MainWindow
-    from armcal.workflow import RESOURCES
+    from armcal.model.presets import RESOURCES
 
     share_opengl_contexts()  # before the application: every GL view shares pyqtgraph's shaders
     existing = QApplication.instance()

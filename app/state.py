@@ -1,6 +1,6 @@
 """The application's model: what the window shows, with a signal per change. It knows no
 widget; each panel takes it in its constructor and subscribes (napari's split). Values are
-the core's own objects (Setup, Plan, PictureOverlay, SolveOutcome, ...)."""
+the core's own objects (Setup, Plan, PictureOverlay, CalibrationResult, ...)."""
 
 from __future__ import annotations
 
@@ -10,12 +10,14 @@ from typing import Any, Final
 import numpy as np
 from PySide6.QtCore import QObject, Signal
 
-from armcal.overlay import PictureOverlay
-from armcal.plan import Plan
-from armcal.robot import RobotModel
-from armcal.teaching import WhatIf
-from armcal.transforms import FloatArray
-from armcal.workflow import THESIS_FRAMES, Setup, SolveOutcome
+from armcal.base.transforms import FloatArray
+from armcal.model.presets import THESIS_FRAMES
+from armcal.model.robot import RobotModel
+from armcal.procedure.plan import Plan
+from armcal.service import Setup
+from armcal.solve.result import CalibrationResult
+from armcal.views.overlay import PictureOverlay
+from armcal.views.teaching import WhatIf
 
 STEP_STATES: Final = ("pending", "running", "done", "failed")
 RUN_STATES: Final = ("idle", "running", "paused", "finished", "failed", "aborted")
@@ -66,7 +68,7 @@ class AppState(QObject):
         self.selected_step = ""
         self.frame: LiveFrame | None = None
         self.joints_rad: FloatArray = np.zeros(setup.nominal.dof)
-        self.result: SolveOutcome | None = None
+        self.result: CalibrationResult | None = None
         self.run_state = "idle"
         self.session_folder = ""
         self.what_if: WhatIf | None = None
@@ -131,7 +133,7 @@ class AppState(QObject):
         self.joints_rad = np.array(joints_rad, dtype=float)
         self.joints_changed.emit()
 
-    def set_result(self, result: SolveOutcome | None) -> None:
+    def set_result(self, result: CalibrationResult | None) -> None:
         self.result = result
         self.result_changed.emit()
 

@@ -15,8 +15,7 @@ import numpy as np
 from PySide6.QtCore import QObject, QThread, Signal
 
 from app.state import LiveFrame
-from armcal.detection import average_detections, detect_spots
-from armcal.device_interfaces import (
+from armcal.acquisition.device_interfaces import (
     Camera,
     CameraSettings,
     DeviceResult,
@@ -25,16 +24,23 @@ from armcal.device_interfaces import (
     MoveStatus,
     Robot,
 )
-from armcal.overlay import expected_pixels, picture_overlay
-from armcal.plan import Plan
-from armcal.registry import create
-from armcal.rig import Rig
-from armcal.robot import RobotModel
-from armcal.runner import RunControl, RunEvent, Runner, RunResult, label_by_shift
-from armcal.session import Session
-from armcal.simulation import SimWorld
-from armcal.transforms import FloatArray
-from armcal.workflow import Setup, solve_observations
+from armcal.acquisition.runner import RunControl, RunEvent, RunResult, label_by_shift
+from armcal.base.transforms import FloatArray
+from armcal.imaging.detection import average_detections, detect_spots
+from armcal.model.rig import Rig
+from armcal.model.robot import RobotModel
+from armcal.procedure.plan import Plan
+from armcal.service import (
+    Calibration,
+    DriverSpec,
+    SessionOptions,
+    Setup,
+    open_device,
+    run,
+    start,
+)
+from armcal.sim.simulation import SimWorld
+from armcal.views.overlay import expected_pixels, picture_overlay
 
 
 class ReportingRobot:
@@ -104,23 +110,15 @@ class ReportingCamera:
 
 @dataclass(frozen=True)
 class RunRequest:
+    """A run for the worker: a new session from the set-up, plan and options, or
+    `calibration` (a session already opened, to resume)."""
+
     setup: Setup
     plan: Plan
-    method: str
+    options: SessionOptions
     session_folder: Path
-    resume: bool
-    options: dict[str, Any]  # the session's options (truth, seed, ...)
+    calibration: Calibration | None = None
     realtime_factor: float = 0.0
-    robot_driver: str = "sim"  # DRIVER[:ADDRESS]; without an address, over the simulated rig
-    camera_driver: str = "sim"
-
-
-def make_device(kind: str, spec: str, world: SimWorld, **sim_options: Any) -> Any:
-    """A driver from the registry: at its address, or on the simulated rig without one."""
-    name, _, address = spec.partition(":")
-    if address:
-        return create(kind, name, address=address)  # type: ignore[arg-type]
-    return create(kind, name, world=world, **(sim_options if name == "sim" else {}))  # type: ignore[arg-type]
 
 
 class RunWorker(QObject):
@@ -131,7 +129,7 @@ class RunWorker(QObject):
     frame = Signal(object)  # LiveFrame
     joints = Signal(object)  # joint angles, radians
     step_pictures = Signal(str, object, object)  # step id, image paths, {light: (x, y)}
-    solved = Signal(object)  # SolveOutcome
+    solved = Signal(object)  # CalibrationResult
     finished = Signal(object)  # RunResult
 
     def __init__(self, request: RunRequest, world: SimWorld, control: RunControl) -> None:
@@ -141,44 +139,31 @@ class RunWorker(QObject):
         self.control = control
         self.pause_after_step = False
         self._expected: dict[str, FloatArray] = {}
-        self._runner: Runner | None = None
         self._camera: ReportingCamera | None = None
         self._last_frame_s = 0.0
 
     def run(self) -> None:
         request = self.request
         try:
-            if request.resume:
-                session = Session.open(request.session_folder)
-            else:
-                session = Session.create(request.session_folder, robot=request.setup.nominal,
-                                         rig=request.setup.rig, plan=request.plan,
-                                         options=request.options)
+            calibration = request.calibration or start(
+                request.setup, request.plan, request.options, request.session_folder)
         except Exception as error:  # reported to the user, never lost in the thread
             self.finished.emit(RunResult(False, f"cannot open the session: {error}", {}))
             return
         try:
-            robot = ReportingRobot(make_device("robot", request.robot_driver, self.world,
-                                               realtime_factor=request.realtime_factor),
-                                   self.joints.emit)
-            self._camera = ReportingCamera(make_device("camera", request.camera_driver,
-                                                       self.world), self._frame_grabbed)
+            outcome = run(calibration, world=self.world, on_event=self._on_event,
+                          control=self.control, realtime_factor=request.realtime_factor,
+                          wrap_devices=self._watch)
         except Exception as error:  # an unknown or broken driver: said, never lost
-            self.finished.emit(RunResult(False, f"cannot create the devices: {error}", {}))
+            self.finished.emit(RunResult(False, f"cannot run: {error}", {}))
             return
-        self._runner = Runner(request.plan, robot, self._camera, session,
-                              nominal=request.setup.nominal, rig=request.setup.rig,
-                              on_event=self._on_event, control=self.control)
-        try:
-            outcome = self._runner.run()
-        finally:
-            robot.close()
-            self._camera.close()
-        if outcome.ok:
-            solved = solve_observations(request.setup.nominal, request.setup.rig, request.plan,
-                                        outcome.observations, request.method)
-            self.solved.emit(solved)
-        self.finished.emit(outcome)
+        if outcome.result is not None:
+            self.solved.emit(outcome.result)
+        self.finished.emit(outcome.run)
+
+    def _watch(self, robot: Robot, camera: Camera) -> tuple[Robot, Camera]:
+        self._camera = ReportingCamera(camera, self._frame_grabbed)
+        return ReportingRobot(robot, self.joints.emit), self._camera
 
     def _frame_grabbed(self, image: np.ndarray) -> None:
         now = time.monotonic()
@@ -189,13 +174,8 @@ class RunWorker(QObject):
     def _on_event(self, event: RunEvent) -> None:
         """Called on the run's thread, before the runner goes on: a pause asked for here
         holds the arm before the next picture."""
-        runner = self._runner
-        if event.kind == "step_started" and runner is not None:
-            step = runner.plan.step(event.step_id)
-            line = tuple(t.id for t in runner.rig.reference(step.reference).targets) \
-                if step.reference else step.targets
-            self._expected = runner.centring.expected_pixels(step, line,
-                                                             runner.centring.joints_for(step))
+        if event.kind == "step_started":
+            self._expected = dict(event.data.get("expected") or {})
         if event.kind == "picture" and self._camera is not None and \
                 self._camera.last_image is not None:
             image = self._camera.last_image
@@ -243,7 +223,7 @@ class CameraFeed(QThread):
 
     def run(self) -> None:
         try:
-            camera = make_device("camera", self.camera_driver, self.world)
+            camera = open_device("camera", DriverSpec.parse(self.camera_driver), self.world)
         except Exception as error:  # an unusable driver: said, and no live picture
             self.failed.emit(f"no live picture from {self.camera_driver}: {error}")
             return

@@ -20,8 +20,8 @@ from pathlib import Path
 from typing import Any
 
 from armcal import __version__
-from armcal.errors import InputError
-from armcal.files import write_json_atomic
+from armcal.base.errors import InputError
+from armcal.base.files import write_json_atomic
 
 COMMAND_GROUP = "armcal.commands"
 

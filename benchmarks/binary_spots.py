@@ -1,4 +1,4 @@
-"""The thesis camera's spots: the likelihood fit (armcal.binary_spots) against the thesis's
+"""The thesis camera's spots: the likelihood fit (armcal.imaging.binary_spots) against the thesis's
 centroid of the high pixels averaged over ten frames, the baseline measured in the same run.
 
 Pictures of ten rendered frames of one light at a random sub-pixel position, at the nominal
@@ -14,10 +14,10 @@ import time
 
 import numpy as np
 
-from armcal.binary_spots import refine_binary_spots
-from armcal.camera import thesis_camera
-from armcal.detection import average_detections, detect_spots
-from armcal.render import LightImage, nominal_flux_e_per_ms, render_frame
+from armcal.imaging.binary_spots import refine_binary_spots
+from armcal.imaging.detection import average_detections, detect_spots
+from armcal.imaging.render import LightImage, nominal_flux_e_per_ms, render_frame
+from armcal.model.camera import thesis_camera
 
 PICTURES = 100
 FRAMES = 10

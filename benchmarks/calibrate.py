@@ -24,17 +24,12 @@ import tempfile
 import time
 from pathlib import Path
 
-from armcal.commands.calibration import (
-    CALIBRATION_FRAMES,
-    load_setup,
-    make_world,
-    plan_for,
-    thesis_plan_for,
-)
-from armcal.registry import create
-from armcal.runner import Runner
-from armcal.session import Session
-from armcal.thesis_solver import ThesisSolver
+from armcal.acquisition.registry import create
+from armcal.acquisition.runner import Runner
+from armcal.acquisition.session import Session
+from armcal.model.presets import CALIBRATION_FRAMES
+from armcal.service import load_setup, make_world, plan_for, thesis_plan_for
+from armcal.solve.thesis_solver import ThesisSolver
 
 SOLVES = 9
 TARGET_SOLVE_MS = 50.0
@@ -54,7 +49,7 @@ def _calibrate(thesis: bool, title: str) -> None:
     truth = setup.nominal.with_parameters({
         name: setup.nominal.parameter(name) + math.radians(value)
         for name, value in MISALIGNMENTS_DEG.items()})
-    world = make_world(truth, setup.rig, 0, {})
+    world = make_world(truth, setup.rig, 0)
     with tempfile.TemporaryDirectory() as folder:
         session = Session.create(Path(folder) / "session", robot=setup.nominal, rig=setup.rig,
                                  plan=plan, options={"camera": setup.camera})

@@ -17,9 +17,9 @@ from typing import TypeVar
 import cv2
 import numpy as np
 
-from armcal.camera import hd_camera
-from armcal.detection import detect_spots
-from armcal.render import LightImage, nominal_flux_e_per_ms, render_frame
+from armcal.imaging.detection import detect_spots
+from armcal.imaging.render import LightImage, nominal_flux_e_per_ms, render_frame
+from armcal.model.camera import hd_camera
 
 T = TypeVar("T")
 FRAMES = 60

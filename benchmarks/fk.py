@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from armcal.kinematics import forward, forward_batch
-from armcal.robot import RobotModel
+from armcal.model.kinematics import forward, forward_batch
+from armcal.model.robot import RobotModel
 
 ROBOT = Path(__file__).resolve().parent.parent / "resources" / "robots" / "rm101.json"
 POSES = 100_000

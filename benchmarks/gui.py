@@ -42,10 +42,10 @@ from app.main import display_available
 from app.main_window import MainWindow
 from app.panels.camera import CameraPanel
 from app.state import AppState, LiveFrame
-from armcal.camera import hd_camera
-from armcal.detection import associate, detect_spots
-from armcal.overlay import PictureOverlay, picture_overlay
-from armcal.render import LightImage, nominal_flux_e_per_ms, render_frame
+from armcal.imaging.detection import associate, detect_spots
+from armcal.imaging.render import LightImage, nominal_flux_e_per_ms, render_frame
+from armcal.model.camera import hd_camera
+from armcal.views.overlay import PictureOverlay, picture_overlay
 
 FRAMES: Final = 200  # painted per round
 ROUNDS: Final = 3

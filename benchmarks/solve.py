@@ -23,13 +23,13 @@ import time
 
 import numpy as np
 
-from armcal.commands.calibration import RIGS
-from armcal.lsq import LsqOptions, LsqSolver
-from armcal.observation import Observation
-from armcal.plan import make_plan
-from armcal.rig import Rig
-from armcal.robot import RobotModel
-from armcal.simulation import SimWorld, acquire_synthetic, perturbed_rig, synthetic_observation
+from armcal.imaging.observation import Observation
+from armcal.model.presets import camera_preset
+from armcal.model.rig import Rig
+from armcal.model.robot import RobotModel
+from armcal.procedure.plan import make_plan
+from armcal.sim.simulation import SimWorld, acquire_synthetic, perturbed_rig, synthetic_observation
+from armcal.solve.lsq import LsqOptions, LsqSolver
 
 PICTURES = (50, 200, 800)
 SOLVES = 5
@@ -76,7 +76,7 @@ def median_time(nominal: RobotModel, rig: Rig, observations: dict[str, Observati
 
 def main() -> None:
     nominal = RobotModel.load("resources/robots/rm101.json")
-    rig = Rig.load(RIGS["hd"])
+    rig = Rig.load(camera_preset("hd").rig_file)
     unknowns = len(LsqSolver(nominal, rig, {}, OPTIONS).problem.names)
     print(f"lsq solve, RM-101 on the hd rig, {unknowns} unknowns, pictures around the plan's "
           f"poses (+-{JITTER_DEG} deg per joint)")

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from armcal.transforms import FloatArray
+from armcal.base.transforms import FloatArray
 from devices.protocols import CameraSettings
 
 

@@ -1,6 +1,6 @@
 """The device interfaces drivers implement (defined by the core, which drives them)."""
 
-from armcal.device_interfaces import (
+from armcal.acquisition.device_interfaces import (
     Camera,
     CameraSettings,
     DeviceResult,

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from armcal.robot import Base, Link, RobotModel, Tool
+from armcal.model.robot import Base, Link, RobotModel, Tool
 
 ROOT = Path(__file__).resolve().parent.parent
 ROBOTS = ROOT / "resources" / "robots"

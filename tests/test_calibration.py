@@ -9,18 +9,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from armcal import thesis_solver
+from armcal.acquisition.runner import RunEvent, Runner
+from armcal.acquisition.session import Session
 from armcal.cli import main
-from armcal.commands.calibration import CALIBRATION_FRAMES, CENTROID_SIGMA_PX, RIGS, make_world
-from armcal.kinematics import forward
-from armcal.plan import PlanOptions, make_plan
-from armcal.rig import Rig
-from armcal.robot import RobotModel
-from armcal.runner import RunEvent, Runner
-from armcal.session import Session
-from armcal.simulation import SimWorld, acquire_synthetic, perturbed_rig
-from armcal.studies import random_truth
-from armcal.thesis_solver import ThesisSolver, result_document
+from armcal.model.kinematics import forward
+from armcal.model.presets import CALIBRATION_FRAMES, camera_preset
+from armcal.model.rig import Rig
+from armcal.model.robot import RobotModel
+from armcal.procedure.plan import PlanOptions, make_plan
+from armcal.service import make_world
+from armcal.sim.simulation import SimWorld, acquire_synthetic, perturbed_rig
+from armcal.sim.studies import random_truth
+from armcal.solve import thesis_solver
+from armcal.solve.thesis_solver import ThesisSolver, to_result
 from devices.sim.camera import SimCamera
 from devices.sim.robot import SimRobot
 from tests.conftest import ROBOT_FILES
@@ -58,8 +59,9 @@ def check_errors(errors: dict[str, float], camera: str, what: str,
 def test_solver_recovers_random_misalignments(camera: str) -> None:
     """Many random truths through the fast picture path with the detector's measured noise."""
     nominal = RobotModel.load(ROBOT_FILES["rm101"])
-    rig = Rig.load(RIGS[camera])
-    plan = make_plan(nominal, rig, PlanOptions(centroid_sigma_px=CENTROID_SIGMA_PX[camera]))
+    rig = Rig.load(camera_preset(camera).rig_file)
+    plan = make_plan(nominal, rig, PlanOptions(
+        centroid_sigma_px=camera_preset(camera).planning_sigma_px))
     for seed in range(12):
         rng = np.random.default_rng(1000 + seed)
         truth = random_truth(nominal, rng)
@@ -67,7 +69,7 @@ def test_solver_recovers_random_misalignments(camera: str) -> None:
         observations = acquire_synthetic(world, plan, nominal, rig, PIXEL_SIGMA[camera])
         result = ThesisSolver(nominal, rig, plan, observations).solve()
         assert result.ok, result.reason
-        document = result_document(result, nominal)
+        document = to_result(result, nominal).to_document()
         check_errors(errors_deg(document, truth, nominal), camera, f"seed {seed}")
         assert document["unobservable"]["shoulder.skew"].startswith("not observable")
 
@@ -89,7 +91,8 @@ def test_calibrate_command_end_to_end(camera: str, tmp_path: Path) -> None:
     assert set(document["misalignments"]) == {"body", "shoulder", "elbow"}
     assert document["misalignments"]["shoulder"]["skew"] is None
     assert "body joint" in document["unobservable"]["shoulder.skew"]
-    assert document["images"] == len(make_plan(nominal, Rig.load(RIGS[camera])).captures())
+    assert document["images"] == len(
+        make_plan(nominal, Rig.load(camera_preset(camera).rig_file)).captures())
     names = [p["name"] for p in document["parameters"]]
     assert names == nominal.parameter_names()
     # The thesis's bounds: with the default plan (neighbours, the likelihood fit of the spots)
@@ -100,7 +103,8 @@ def test_calibrate_command_end_to_end(camera: str, tmp_path: Path) -> None:
 
 def _session(folder: Path, nominal: RobotModel, rig: Rig, truth: RobotModel,
              neighbours: bool = False) -> Session:
-    plan = make_plan(nominal, rig, PlanOptions(centroid_sigma_px=CENTROID_SIGMA_PX["thesis"],
+    plan = make_plan(nominal, rig, PlanOptions(
+        centroid_sigma_px=camera_preset("thesis").planning_sigma_px,
                                                neighbours=neighbours))
     return Session.create(folder, robot=nominal, rig=rig, plan=plan,
                           options={"camera": "thesis", "seed": 5, "truth": truth.to_dict()})
@@ -115,20 +119,20 @@ def _solve(session: Session) -> dict:
     result = ThesisSolver(session.robot, session.rig, session.plan,
                           session.observations()).solve()
     assert result.ok, result.reason
-    return result_document(result, session.robot)["misalignments"]
+    return to_result(result, session.robot).to_document()["misalignments"]
 
 
 @pytest.mark.parametrize("neighbours", [True, False])
 def test_killed_run_resumes_to_the_same_result(tmp_path: Path, neighbours: bool) -> None:
     nominal = RobotModel.load(ROBOT_FILES["rm101"])
-    rig = Rig.load(RIGS["thesis"])
+    rig = Rig.load(camera_preset("thesis").rig_file)
     truth = random_truth(nominal, np.random.default_rng(11))
 
     whole = _session(tmp_path / "whole", nominal, rig, truth, neighbours)
-    assert _runner(whole, make_world(truth, rig, 5, {})).run().ok
+    assert _runner(whole, make_world(truth, rig, 5)).run().ok
 
     broken = _session(tmp_path / "broken", nominal, rig, truth, neighbours)
-    world = make_world(truth, rig, 5, {})
+    world = make_world(truth, rig, 5)
     pictures = len(broken.plan.captures())
     world.faults.disconnect_after_moves = int(np.random.default_rng(2).integers(3, pictures - 2))
     first = _runner(broken, world).run()
@@ -138,7 +142,7 @@ def test_killed_run_resumes_to_the_same_result(tmp_path: Path, neighbours: bool)
     images_before = {p.name: p.stat().st_mtime_ns for p in (broken.folder / "images").iterdir()}
 
     resumed_session = Session.open(broken.folder)
-    second = _runner(resumed_session, make_world(truth, rig, 5, {})).run()
+    second = _runner(resumed_session, make_world(truth, rig, 5)).run()
     assert second.ok, second.reason
     started_again = {e["step_id"] for e in resumed_session.events()
                      if e.get("kind") == "step_started"}
@@ -155,9 +159,9 @@ def test_killed_run_resumes_to_the_same_result(tmp_path: Path, neighbours: bool)
 
 def test_picture_events_name_the_saved_pictures(tmp_path: Path) -> None:
     nominal = RobotModel.load(ROBOT_FILES["rm101"])
-    rig = Rig.load(RIGS["thesis"])
+    rig = Rig.load(camera_preset("thesis").rig_file)
     session = _session(tmp_path / "s", nominal, rig, nominal)
-    runner = _runner(session, make_world(nominal, rig, 5, {}))
+    runner = _runner(session, make_world(nominal, rig, 5))
     pictures: list[RunEvent] = []
 
     def on_event(event: RunEvent) -> None:
@@ -185,10 +189,10 @@ class SpyRobot(SimRobot):
 
 def test_light_out_of_view_fails_the_step_and_stops_the_robot(tmp_path: Path) -> None:
     nominal = RobotModel.load(ROBOT_FILES["rm101"])
-    rig = Rig.load(RIGS["thesis"])
+    rig = Rig.load(camera_preset("thesis").rig_file)
     truth = nominal.with_parameter_deltas({"link2.alpha": math.radians(25.0)})
     session = _session(tmp_path / "s", nominal, rig, truth)
-    world = make_world(truth, rig, 5, {})
+    world = make_world(truth, rig, 5)
     robot = SpyRobot(world)
     outcome = Runner(session.plan, robot, SimCamera(world), session, nominal=nominal,
                      rig=rig).run()
@@ -205,7 +209,8 @@ def test_light_out_of_view_fails_the_step_and_stops_the_robot(tmp_path: Path) ->
 
 def test_plan_command_prints_and_writes(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "plan.json"
-    assert main(["plan", "--robot", str(ROBOT_FILES["rm101"]), "--rig", str(RIGS["thesis"]),
+    assert main(["plan", "--robot", str(ROBOT_FILES["rm101"]),
+                 "--rig", str(camera_preset("thesis").rig_file),
                  "--json", str(out)]) == 0
     text = capsys.readouterr().out
     assert "body.twist.vertical" in text and "shoulder skew is not observable" in text
@@ -221,7 +226,7 @@ def _twist_and_skew_errors(plan_options: PlanOptions, seeds: range) -> np.ndarra
     """(seeds, 3) errors (deg) of the shoulder twist, elbow twist and elbow skew, thesis camera,
     the fast picture path; the same arms, rigs and noise draws for any plan."""
     nominal = RobotModel.load(ROBOT_FILES["rm101"])
-    rig = Rig.load(RIGS["thesis"])
+    rig = Rig.load(camera_preset("thesis").rig_file)
     plan = make_plan(nominal, rig, plan_options)
     rows = []
     for seed in seeds:
@@ -231,7 +236,7 @@ def _twist_and_skew_errors(plan_options: PlanOptions, seeds: range) -> np.ndarra
         observations = acquire_synthetic(world, plan, nominal, rig, PIXEL_SIGMA["thesis"])
         result = ThesisSolver(nominal, rig, plan, observations).solve()
         assert result.ok, result.reason
-        errors = errors_deg(result_document(result, nominal), truth, nominal)
+        errors = errors_deg(to_result(result, nominal).to_document(), truth, nominal)
         rows.append([errors["shoulder.twist"], errors["elbow.twist"], errors["elbow.skew"]])
     return np.array(rows)
 
@@ -239,7 +244,7 @@ def _twist_and_skew_errors(plan_options: PlanOptions, seeds: range) -> np.ndarra
 def test_recording_the_neighbours_lowers_the_twist_errors() -> None:
     """`neighbours`: the twist pictures also record the line's other lights in view; over the
     same twenty arms the shoulder and elbow twists' RMS error falls, and the sweeps converge."""
-    sigma = CENTROID_SIGMA_PX["thesis"]
+    sigma = camera_preset("thesis").planning_sigma_px
     alone = _twist_and_skew_errors(PlanOptions(centroid_sigma_px=sigma), range(20))
     more = _twist_and_skew_errors(PlanOptions(centroid_sigma_px=sigma, neighbours=True),
                                   range(20))
@@ -253,8 +258,9 @@ def test_stretched_sweeps_land_where_plain_sweeps_go(monkeypatch: pytest.MonkeyP
     misalignments (thesis_solver._RollCoupling) and stretches alternating sweeps
     (ThesisSolver._relaxed). Plain sweeps, run long enough, reach the same misalignments."""
     nominal = RobotModel.load(ROBOT_FILES["rm101"])
-    rig = Rig.load(RIGS["thesis"])
-    plan = make_plan(nominal, rig, PlanOptions(centroid_sigma_px=CENTROID_SIGMA_PX["thesis"],
+    rig = Rig.load(camera_preset("thesis").rig_file)
+    plan = make_plan(nominal, rig, PlanOptions(
+        centroid_sigma_px=camera_preset("thesis").planning_sigma_px,
                                                neighbours=True))
     rng = np.random.default_rng(2003)
     truth = random_truth(nominal, rng)
@@ -322,9 +328,9 @@ def test_calibrate_refuses_bad_input(tmp_path: Path, capsys: pytest.CaptureFixtu
 
 def test_the_solvers_remembered_chains_are_forward_kinematics() -> None:
     """_Geometry.tool reuses the parts of the arm a trial model does not change; for trials
-    that change the base, one link, two links or nothing, it equals armcal.kinematics."""
+    that change the base, one link, two links or nothing, it equals armcal.model.kinematics."""
     nominal = RobotModel.load(ROBOT_FILES["rm101"])
-    rig = Rig.load(RIGS["thesis"])
+    rig = Rig.load(camera_preset("thesis").rig_file)
     plan = make_plan(nominal, rig, PlanOptions())
     observations = acquire_synthetic(SimWorld(nominal, rig, seed=0), plan, nominal, rig,
                                      PIXEL_SIGMA["thesis"])
@@ -354,7 +360,7 @@ def test_the_roll_fit_leaves_the_line_angles_within_its_tolerance() -> None:
     trial models as the sweeps make them, zeroes the mean line-angle error to that tolerance,
     and its PY light is put where it was seen."""
     nominal = RobotModel.load(ROBOT_FILES["rm101"])
-    rig = Rig.load(RIGS["thesis"])
+    rig = Rig.load(camera_preset("thesis").rig_file)
     plan = make_plan(nominal, rig, PlanOptions(neighbours=True))
     truth = random_truth(nominal, np.random.default_rng(3))
     observations = acquire_synthetic(SimWorld(truth, rig, seed=3), plan, nominal, rig,

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from armcal.cli import main
-from armcal.kinematics import forward
-from armcal.robot import RobotModel
+from armcal.model.kinematics import forward
+from armcal.model.robot import RobotModel
 from tests.conftest import ROBOT_FILES
 
 RM101 = str(ROBOT_FILES["rm101"])

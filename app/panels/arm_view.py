@@ -13,7 +13,14 @@ from PySide6.QtGui import QColor, QFont, QPainter, QVector3D
 from PySide6.QtOpenGL import QOpenGLPaintDevice
 from PySide6.QtWidgets import QWidget
 
-from armcal.scene import ArmScene, FloorGrid, RigScene, SceneBounds, ViewAngles, fit_distance_mm
+from armcal.views.scene import (
+    ArmScene,
+    FloorGrid,
+    RigScene,
+    SceneBounds,
+    ViewAngles,
+    fit_distance_mm,
+)
 
 BACKGROUND: Final = QColor(24, 26, 31)
 LINK_COLOUR: Final = QColor("#4aa3ff")  # the nominal arm

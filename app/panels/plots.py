@@ -1,7 +1,8 @@
 """The plots panel: the image residuals of a solve (or, for the thesis's method, what is left
 of its equations), the chapter-3 sensitivity curves of the nominal model, the shim study's
 Figs. 5-6 and 5-7 with a button to run a fast study or load one, and the solver's
-convergence. The arrays and texts come from armcal.plot_series and armcal.sensitivity."""
+convergence. The arrays and texts come from armcal.views.plot_series and
+armcal.model.sensitivity."""
 
 from __future__ import annotations
 
@@ -23,7 +24,10 @@ from PySide6.QtWidgets import (
 
 from app.jobs import Job, shim_study_work
 from app.state import AppState
-from armcal.plot_series import (
+from armcal.model.robot import RobotModel
+from armcal.model.sensitivity import Curve, curve_caption, sensitivity_curves
+from armcal.sim.studies import StudyOptions
+from armcal.views.plot_series import (
     StudyFileError,
     convergence_series,
     equation_residuals,
@@ -35,12 +39,9 @@ from armcal.plot_series import (
     study_figures,
     study_summary_text,
 )
-from armcal.robot import RobotModel
-from armcal.sensitivity import Curve, curve_caption, sensitivity_curves
-from armcal.studies import StudyOptions
 
 PALETTE: Final = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b")
-# The matplotlib figures' styles (armcal.studies.plot_shim_study), in pyqtgraph's symbols.
+# The matplotlib figures' styles (armcal.sim.studies.plot_shim_study), in pyqtgraph's symbols.
 PROCEDURE_STYLE: Final = {"body.twist": ("o", PALETTE[0]), "shoulder.twist": ("s", PALETTE[1]),
                           "elbow.twist": ("t1", PALETTE[2]), "elbow.skew": ("t", PALETTE[3])}
 BAND_COLOURS: Final = {"vertical": (31, 119, 180, 40), "horizontal": (255, 127, 14, 40)}
@@ -208,8 +209,8 @@ class PlotsPanel(QWidget):
             self.residual_text.setText(text)
             self.convergence_text.setText(text)
             return
-        document = outcome.document
-        if document.get("method") == "lsq":
+        document = outcome.to_document()
+        if outcome.residuals:
             self._show_image_residuals()
         else:
             self._show_equation_residuals(document)
@@ -217,7 +218,7 @@ class PlotsPanel(QWidget):
 
     def _show_image_residuals(self) -> None:
         assert self.state.result is not None
-        residuals = image_residuals(self.state.result.residuals)
+        residuals = image_residuals(self.state.result.residuals or ())
         self.residual_pages.setCurrentIndex(0)
         self.residual_text.setText(image_residuals_text(residuals))
         self.residual_scatter.setData(residuals.dx_px, residuals.dy_px,

@@ -19,8 +19,8 @@ from PySide6.QtWidgets import (
 )
 
 from app.state import AppState
-from armcal.files import write_atomic
-from armcal.result_tables import Table, all_tables, tables_csv
+from armcal.base.files import write_atomic
+from armcal.output.result_tables import Table, all_tables, tables_csv
 
 
 class ResultsPanel(QWidget):
@@ -67,7 +67,7 @@ class ResultsPanel(QWidget):
                 view.setColumnCount(0)
             self.summary.setText("No result yet: run the calibration.")
             return
-        document = outcome.document
+        document = outcome.to_document()
         self.tables = all_tables(document)
         for name, table in self.tables.items():
             view = self.views[name]
@@ -81,7 +81,7 @@ class ResultsPanel(QWidget):
             view.resizeColumnsToContents()
         rms = document.get("residual_rms_px")
         words = [f"{document.get('method', '?')} solve of {document.get('images', 0)} pictures",
-                 f"in {outcome.seconds * 1e3:.0f} ms"]
+                 f"in {outcome.solve_time_s * 1e3:.0f} ms"]
         if rms is not None:
             words.append(f"residual RMS {rms:.3g} px")
         self.summary.setText(", ".join(words) if outcome.ok else

@@ -21,9 +21,9 @@ from PySide6.QtWidgets import (
 
 from app.gl import opengl_status
 from app.state import AppState
-from armcal.export import ResultDocumentError, calibrated_model
-from armcal.robot import RobotModel
-from armcal.scene import (
+from armcal.model.robot import RobotModel
+from armcal.output.export import ResultDocumentError, calibrated_model
+from armcal.views.scene import (
     VIEW_PRESETS,
     ArmScene,
     arm_scene,
@@ -130,7 +130,8 @@ class RobotPanel(QWidget):
             self.overlay_note = f"the solve failed ({outcome.reason})"
         else:
             try:
-                self.calibrated = calibrated_model(self.state.setup.nominal, outcome.document)
+                self.calibrated = calibrated_model(self.state.setup.nominal,
+                                                   outcome.to_document())
             except ResultDocumentError as error:
                 self.overlay_note = f"the result cannot be drawn: {error}"
         self.show_overlay()

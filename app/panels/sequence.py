@@ -2,7 +2,7 @@
 coloured by its state, the running step highlighted and kept in view; a click shows the step's
 explanation, the equation it feeds, what its picture should show, the measured lights, the
 last report and a thumbnail of its picture. Run, Step, Pause, Resume and Abort drive the run.
-The layout and every text come from armcal.flowchart; this panel only draws them."""
+The layout and every text come from armcal.views.flowchart; this panel only draws them."""
 
 from __future__ import annotations
 
@@ -41,9 +41,9 @@ from PySide6.QtWidgets import (
 
 from app.controller import Controller
 from app.state import STEP_STATES, AppState
-from armcal.errors import InputError
-from armcal.flowchart import RUN_CONTROLS, FlowNode, flowchart, run_controls, step_details
-from armcal.session import Session
+from armcal.acquisition.session import Session
+from armcal.base.errors import InputError
+from armcal.views.flowchart import RUN_CONTROLS, FlowNode, flowchart, run_controls, step_details
 
 STATE_COLOURS: Final = {"pending": "#e6e6e6", "running": "#ffdc00", "done": "#8fd694",
                         "failed": "#ff6f61"}

@@ -1,7 +1,7 @@
 """The set-up panel: the robot and camera drivers from the registry (with why one failed to
 load), the camera preset, the solver method, the robot, rig and truth files, and the rig
 editor: each reference's position and taped uncertainties and each light's height, applied to
-the set-up or saved as a rig file. The values are checked by armcal.rig_edit."""
+the set-up or saved as a rig file. The values are checked by armcal.views.rig_edit."""
 
 from __future__ import annotations
 
@@ -28,10 +28,17 @@ from PySide6.QtWidgets import (
 
 from app.controller import Controller
 from app.state import AppState
-from armcal.registry import DriverInfo, DriverKind, available
-from armcal.rig import Rig
-from armcal.rig_edit import LightRow, ReferenceRow, RigEdit, edited_rig, rig_rows
-from armcal.workflow import CALIBRATION_FRAMES, METHODS, RESOURCES, RIGS, THESIS_FRAMES
+from armcal.acquisition.registry import DriverInfo, DriverKind, available
+from armcal.model.presets import (
+    CALIBRATION_FRAMES,
+    CAMERA_NAMES,
+    RESOURCES,
+    THESIS_FRAMES,
+    camera_preset,
+)
+from armcal.model.rig import Rig
+from armcal.service import METHODS
+from armcal.views.rig_edit import LightRow, ReferenceRow, RigEdit, edited_rig, rig_rows
 
 REFERENCE_COLUMNS: Final = ("Reference", "Kind", "x (mm)", "y (mm)", "Position σ (mm)",
                             "Height σ (mm)")
@@ -72,9 +79,9 @@ class SetupPanel(QWidget):
         self.driver_table.setEditTriggers(QTableWidget.EditTrigger.NoEditTriggers)
         self._fill_driver_table()
         self.preset = QComboBox()
-        self.preset.addItems(list(RIGS))
+        self.preset.addItems(list(CAMERA_NAMES))
         self.preset.setToolTip("the camera preset and its rig (" + ", ".join(
-            f"{name}: {path.name}" for name, path in RIGS.items()) + ")")
+            f"{name}: {camera_preset(name).rig_file.name}" for name in CAMERA_NAMES) + ")")
         self.preset.activated.connect(lambda _: self.choose_preset(self.preset.currentText()))
         self.method = QComboBox()
         self.method.addItems(list(METHODS))
@@ -197,7 +204,7 @@ class SetupPanel(QWidget):
 
     def _show_choices(self) -> None:
         setup = self.state.setup
-        self.preset.setCurrentIndex(list(RIGS).index(setup.camera) if setup.camera in RIGS
+        self.preset.setCurrentIndex(CAMERA_NAMES.index(setup.camera) if setup.camera in CAMERA_NAMES
                                     else -1)
         self.method.setCurrentText(self.state.method)
         with QSignalBlocker(self.neighbours):
@@ -249,7 +256,7 @@ class SetupPanel(QWidget):
         edited = None if setup.rig_file else setup.rig
         rig_file = setup.rig_file or None
         # Without a rig file the preset's rig is loaded first; the edited rig replaces it.
-        camera = None if rig_file else (setup.camera if setup.camera in RIGS else None)
+        camera = None if rig_file else (setup.camera if setup.camera in CAMERA_NAMES else None)
 
         def change() -> bool:
             loaded = self.controller.change_setup(

@@ -29,8 +29,8 @@ from PySide6.QtWidgets import (
 
 from app.controller import Controller
 from app.state import AppState
-from armcal.robot import axis_parameters
-from armcal.teaching import explain_what_if, lesson, turn_note
+from armcal.model.robot import axis_parameters
+from armcal.views.teaching import explain_what_if, lesson, turn_note
 
 STEP_ID_ROLE: Final = Qt.ItemDataRole.UserRole
 MISALIGNMENT_RANGE_DEG: Final = 2.0

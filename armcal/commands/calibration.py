@@ -3,45 +3,42 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 import tempfile
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 import cv2
 import numpy as np
 
+from armcal.acquisition.runner import RunEvent
 from armcal.cli import CommandError, read_json, write_json
-from armcal.lsq import LsqOptions, LsqSolver
-from armcal.plan import Plan
-from armcal.registry import create
-from armcal.rig import Rig
-from armcal.robot import RobotModel, axis_parameters, parse_joint_list_deg
-from armcal.runner import RunEvent, Runner
-from armcal.session import Session
-from armcal.simulation import SimWorld, simulated_picture, synthetic_observation
-from armcal.workflow import (  # re-exported: other commands and tests take them from here
+from armcal.design.prediction import predicted_document
+from armcal.model.presets import (
     CALIBRATION_FRAMES,
-    CAMERA_NOISE_PX,
-    CENTROID_SIGMA_PX,
+    CAMERA_NAMES,
     DEFAULT_ROBOT,
-    METHODS,
-    RIGS,
     THESIS_FRAMES,
     TRUTH_EXAMPLE,
+)
+from armcal.model.robot import RobotModel, axis_parameters, parse_joint_list_deg
+from armcal.procedure.plan import Plan
+from armcal.service import (
+    Calibration,
+    DriverSpec,
+    SessionOptions,
     Setup,
     load_setup,
-    make_world,
     plan_for,
-    solve_observations,
-    thesis_plan_for,
+    resume,
+    run,
+    solve_session,
+    start,
 )
-
-__all__ = ["CALIBRATION_FRAMES", "CAMERA_NOISE_PX", "CENTROID_SIGMA_PX", "RIGS", "Setup",
-           "load_setup", "make_world", "plan_for", "register", "thesis_plan_for"]
+from armcal.sim.simulation import SimWorld, simulated_picture
+from armcal.solve.methods import DEFAULT_METHOD, METHODS
+from armcal.solve.result import CalibrationResult
 
 
 def command_plan(args: argparse.Namespace) -> int:
@@ -72,150 +69,67 @@ def load_plan(path: str) -> Plan:
     return Plan.from_dict(read_json(path, "--plan"), source=path)
 
 
-def driver_spec(text: str | None, default: str) -> tuple[str, str | None]:
-    """'scp1:/dev/ttyACM0' -> ('scp1', '/dev/ttyACM0'); 'sim' -> ('sim', None)."""
-    name, _, address = (text or default).partition(":")
-    if not name:
-        raise CommandError(f"a driver is DRIVER[:ADDRESS], got {text!r}; see armcal devices")
-    return name, address or None
-
-
-def _devices(args: argparse.Namespace, world: SimWorld | None) -> tuple[Any, Any]:
-    """The robot and camera drivers: simulated ones (or real driver code over the simulated
-    controller) with --sim, else the named drivers at their addresses."""
-    robot_name, robot_address = driver_spec(args.robot_driver, "sim")
-    camera_name, camera_address = driver_spec(args.camera_driver, "sim")
-    devices = []
-    for kind, name, address in (("robot", robot_name, robot_address),
-                                ("camera", camera_name, camera_address)):
-        options: dict[str, Any] = {}
-        if address is not None:
-            options["address"] = address
-        if world is not None and address is None:
-            options["world"] = world
-        elif name == "sim":
-            raise CommandError(f"the sim {kind} driver drives the simulated rig: add --sim")
-        devices.append(create(kind, name, **options))  # type: ignore[arg-type]
-    return devices[0], devices[1]
+def _prepare(args: argparse.Namespace) -> Calibration:
+    """The calibration the arguments ask for: a session resumed, or a new one."""
+    if args.resume:
+        if not args.session:
+            raise CommandError("--resume needs --session FOLDER: the session to continue")
+        return resume(args.session, robot_driver=args.robot_driver,
+                      camera_driver=args.camera_driver)
+    setup = load_setup(args.robot, args.rig, args.camera)
+    truth: RobotModel | None = None
+    if args.sim:
+        if args.truth is None:
+            raise CommandError("--sim needs --truth TRUTH.json: the geometry the simulated "
+                               "arm really has")
+        truth = RobotModel.load(args.truth)
+    elif not (args.robot_driver and args.camera_driver):
+        raise CommandError("name the devices with --robot-driver DRIVER[:ADDRESS] and "
+                           "--camera-driver DRIVER[:ADDRESS] (see armcal devices), or use "
+                           "--sim for the simulated rig")
+    plan = load_plan(args.plan) if args.plan else _default_plan(setup, args)
+    options = SessionOptions(
+        camera=setup.camera, seed=args.seed, method=args.method,
+        backlash_deg=args.backlash_deg, steps_per_deg=args.steps_per_deg,
+        robot_driver=DriverSpec.parse(args.robot_driver),
+        camera_driver=DriverSpec.parse(args.camera_driver),
+        truth=truth, truth_file=str(args.truth) if truth is not None else None)
+    return start(setup, plan, options, args.session)
 
 
 def command_calibrate(args: argparse.Namespace) -> int:
-    folder = Path(args.session or f"armcal-session-{datetime.now(UTC):%Y%m%d-%H%M%S}")
-    truth: RobotModel | None = None
-    if args.resume:
-        session = Session.open(folder)
-        options = session.options
-        setup = Setup(session.robot, session.rig, str(options.get("camera", "thesis")))
-        if "truth" in options:
-            truth = RobotModel.from_dict(options["truth"], source=f"{folder} (truth)")
-        plan = session.plan
-        args.robot_driver = args.robot_driver or options.get("robot_driver")
-        args.camera_driver = args.camera_driver or options.get("camera_driver")
-    else:
-        setup = load_setup(args.robot, args.rig, args.camera)
-        if args.sim:
-            if args.truth is None:
-                raise CommandError("--sim needs --truth TRUTH.json: the geometry the simulated "
-                                   "arm really has")
-            truth = RobotModel.load(args.truth)
-            if truth.dof != setup.nominal.dof:
-                raise CommandError(f"the truth file has {truth.dof} joints, the nominal model "
-                                   f"{setup.nominal.dof}")
-        elif not (args.robot_driver and args.camera_driver):
-            raise CommandError("name the devices with --robot-driver DRIVER[:ADDRESS] and "
-                               "--camera-driver DRIVER[:ADDRESS] (see armcal devices), or use "
-                               "--sim for the simulated rig")
-        plan = load_plan(args.plan) if args.plan else _default_plan(setup, args)
-        options = {"camera": setup.camera, "seed": args.seed, "method": args.method,
-                   "backlash_deg": args.backlash_deg, "steps_per_deg": args.steps_per_deg,
-                   "robot_driver": args.robot_driver or "sim",
-                   "camera_driver": args.camera_driver or "sim"}
-        if truth is not None:
-            options.update(truth=truth.to_dict(), truth_file=str(args.truth))
-        session = Session.create(folder, robot=setup.nominal, rig=setup.rig, plan=plan,
-                                 options=options)
-    world = (make_world(truth, setup.rig, int(options.get("seed", 0)), options)
-             if truth is not None else None)
-    robot, camera = _devices(args, world)
-    runner = Runner(plan, robot, camera, session, nominal=setup.nominal, rig=setup.rig,
-                    on_event=_progress)
-    try:
-        outcome = runner.run()
-    finally:
-        robot.close()
-        camera.close()
-    if not outcome.ok:
-        print(f"armcal calibrate: the run stopped: {outcome.reason} (session kept in {folder}; "
-              "continue it with --resume)", file=sys.stderr)
+    calibration = _prepare(args)
+    folder = calibration.session.folder
+    outcome = run(calibration, on_event=_progress)
+    if not outcome.run.ok:
+        print(f"armcal calibrate: the run stopped: {outcome.run.reason} (session kept in "
+              f"{folder}; continue it with --resume)", file=sys.stderr)
         return 1
-    return _solve_and_write(session, outcome.observations, args.json, args.method)
+    assert outcome.result is not None
+    return _write_result(outcome.result, args.json)
 
 
-def _solve_and_write(session: Session, observations: dict[str, Any], json_path: str,
-                     method: str = "thesis") -> int:
-    outcome = solve_observations(session.robot, session.rig, session.plan, observations, method)
-    document, ok, reason, seconds = outcome.document, outcome.ok, outcome.reason, outcome.seconds
-    document["session"] = str(session.folder)
-    write_json(json_path, document)
-    if not ok:
-        print(f"armcal: the solver failed: {reason}", file=sys.stderr)
+def _write_result(result: CalibrationResult, json_path: str) -> int:
+    write_json(json_path, result.to_document())
+    if not result.ok:
+        print(f"armcal: the solver failed: {result.reason}", file=sys.stderr)
         return 1
-    sigmas = document.get("misalignment_sigma", {})
-    for axis, values in document["misalignments"].items():
+    for axis, values in result.misalignments.items():
         words = []
         for kind in ("twist", "skew"):
             value = values[kind]
-            sigma = sigmas.get(axis, {}).get(kind) if isinstance(sigmas, dict) else None
+            sigma = result.sigma_deg(axis, kind)
             text = "not observable" if value is None else f"{value:+.4f} deg"
             if sigma is not None:
                 text += f" +- {sigma:.4f}"
             words.append(f"{kind} {text}")
         print(f"{axis:<9} " + "   ".join(words))
-    print(f"solved in {seconds * 1e3:.0f} ms; result written to {json_path}")
+    print(f"solved in {result.solve_time_s * 1e3:.0f} ms; result written to {json_path}")
     return 0
 
 
 def command_solve(args: argparse.Namespace) -> int:
-    session = Session.open(args.session)
-    observations = session.observations()
-    missing = [s.id for s in session.plan.captures() if s.id not in observations]
-    if missing:
-        raise CommandError(f"session {args.session} lacks {len(missing)} picture(s), first "
-                           f"{missing[0]}; finish it with calibrate --resume")
-    return _solve_and_write(session, observations, args.json, args.method)
-
-
-def predicted_document(nominal: RobotModel, rig: Rig, plan: Plan, camera: str) -> dict[str, Any]:
-    """The Cramer-Rao prediction of the least-squares sigmas for a plan before it runs: the
-    pictures the nominal arm would take, the camera's centroid noise, the plan's frames."""
-    world = SimWorld(nominal, rig, seed=None)
-    observations = {}
-    for step in plan.captures():
-        joints = np.radians(plan.step(step.depends_on[0]).joints_deg)
-        observations[step.id] = synthetic_observation(world, step.id, joints, step.targets,
-                                                      (0.0, 0.0), step.frames)
-    noise = CAMERA_NOISE_PX.get(camera, CAMERA_NOISE_PX["thesis"])
-    frames = max(step.frames for step in plan.captures())
-    solver = LsqSolver(nominal, rig, observations, LsqOptions(pixel_sigma_px=noise,
-                                                              frames=frames))
-    identifiable, covariance, unobservable = solver.predicted_covariance()
-    names = solver.problem.names
-    sigma = np.full(len(names), np.nan)
-    sigma[identifiable] = np.sqrt(np.clip(np.diag(covariance), 0, None))
-    by_name = dict(zip(names, sigma, strict=True))
-    seen = dict(zip(names, identifiable, strict=True))
-    table: dict[str, dict[str, float | None]] = {}
-    for axis, pair in axis_parameters(nominal).items():
-        table[axis] = {kind: (math.degrees(by_name[name]) if seen.get(name) else None)
-                       for kind, name in zip(("twist", "skew"), pair, strict=True)}
-    return {
-        "format": "armcal.prediction/1", "camera": camera, "pictures": len(observations),
-        "frames_per_picture": frames, "centroid_sigma_px": list(noise),
-        "misalignment_sigma_deg": table,
-        "parameters": [{"name": n, "sigma": (float(s) if seen[n] else None),
-                        "identifiable": bool(seen[n])} for n, s in zip(names, sigma, strict=True)],
-        "unobservable": [u.description for u in unobservable],
-    }
+    return _write_result(solve_session(args.session, args.method), args.json)
 
 
 def command_predict(args: argparse.Namespace) -> int:
@@ -252,28 +166,29 @@ def command_render(args: argparse.Namespace) -> int:
 def command_demo(args: argparse.Namespace) -> int:
     """The headless simulated calibration (make run without a display): an arm
     with known misalignments, then the recovered against the true values."""
-    nominal = RobotModel.load(DEFAULT_ROBOT)
-    truth = RobotModel.load(TRUTH_EXAMPLE)
+    setup = load_setup(None, None, args.camera)
+    nominal, truth = setup.nominal, RobotModel.load(TRUTH_EXAMPLE)
     print(f"nominal robot {DEFAULT_ROBOT.name}: {nominal.name}; simulated true arm "
           f"{TRUTH_EXAMPLE.name}; camera {args.camera}")
     folder = Path(args.session or tempfile.mkdtemp(prefix="armcal-demo-"))
     result_file = folder.parent / f"{folder.name}-result.json"
-    code = command_calibrate(argparse.Namespace(
-        sim=True, truth=str(TRUTH_EXAMPLE), robot=None, rig=None, camera=args.camera,
-        method="thesis", seed=0, backlash_deg=0.0, steps_per_deg=None, session=str(folder),
-        robot_driver=None, camera_driver=None, plan=None, neighbours=True,
-        frames=CALIBRATION_FRAMES,
-        resume=False, json=str(result_file)))
+    options = SessionOptions(camera=setup.camera, truth=truth, truth_file=str(TRUTH_EXAMPLE))
+    outcome = run(start(setup, plan_for(setup), options, folder), on_event=_progress)
+    if not outcome.run.ok or outcome.result is None:
+        print(f"armcal demo: the run stopped: {outcome.reason} (session kept in {folder})",
+              file=sys.stderr)
+        return 1
+    code = _write_result(outcome.result, str(result_file))
     if code != 0:
         return code
-    document = json.loads(result_file.read_text(encoding="utf-8"))
+    measured_axes = outcome.result.misalignments
     print("axis      kind   true (deg)  measured (deg)  error (deg)")
     for axis, (twist_name, skew_name) in axis_parameters(nominal).items():
-        if axis not in document["misalignments"]:
+        if axis not in measured_axes:
             continue
         for kind, name in (("twist", twist_name), ("skew", skew_name)):
             true = math.degrees(truth.parameter(name) - nominal.parameter(name))
-            measured = document["misalignments"][axis][kind]
+            measured = measured_axes[axis][kind]
             if measured is None:
                 print(f"{axis:<9} {kind:<6} {true:+10.4f}  not observable ({axis} {kind})")
                 continue
@@ -285,14 +200,16 @@ def command_demo(args: argparse.Namespace) -> int:
 def register(commands: Any) -> None:
     demo = commands.add_parser("demo", help="a simulated calibration with known answers "
                                             "(make run)")
-    demo.add_argument("--camera", choices=sorted(RIGS), default="thesis", help="camera preset")
+    demo.add_argument("--camera", choices=CAMERA_NAMES, default="thesis",
+                      help="camera preset")
     demo.add_argument("--session", help="session folder (default: a new temporary one)")
     demo.set_defaults(handler=command_demo)
 
     plan = commands.add_parser("plan", help="print the calibration sequence without moving")
     plan.add_argument("--robot", help="nominal robot model file (default: the RM-101)")
     plan.add_argument("--rig", help="rig file (camera, mount, references)")
-    plan.add_argument("--camera", choices=sorted(RIGS), help="camera preset (and default rig)")
+    plan.add_argument("--camera", choices=CAMERA_NAMES,
+                      help="camera preset (and default rig)")
     plan.add_argument("--json", metavar="OUT", help="write the plan as JSON")
     _add_plan_arguments(plan)
     plan.set_defaults(handler=command_plan)
@@ -308,7 +225,7 @@ def register(commands: Any) -> None:
                                            "geometry")
     calibrate.add_argument("--robot", help="nominal robot model file (default: the RM-101)")
     calibrate.add_argument("--rig", help="rig file")
-    calibrate.add_argument("--camera", choices=sorted(RIGS), help="camera preset")
+    calibrate.add_argument("--camera", choices=CAMERA_NAMES, help="camera preset")
     calibrate.add_argument("--plan", help="plan file to run (default: the thesis plan for the "
                                           "robot and rig, with neighbours unless "
                                           "--no-neighbours; a designed or cross plan also)")
@@ -330,7 +247,8 @@ def register(commands: Any) -> None:
 
     solve = commands.add_parser("solve", help="solve a recorded session again")
     solve.add_argument("session", help="session folder")
-    solve.add_argument("--method", default="thesis", help="solver (default: thesis)")
+    solve.add_argument("--method", default=DEFAULT_METHOD, choices=list(METHODS),
+                       help="solver (default: thesis)")
     solve.add_argument("--json", required=True, metavar="RESULT", help="result file")
     solve.set_defaults(handler=command_solve)
 
@@ -338,7 +256,7 @@ def register(commands: Any) -> None:
     predict.add_argument("--plan", help="plan file (default: the plan for --robot and --rig)")
     predict.add_argument("--robot", help="nominal robot model file (default: the RM-101)")
     predict.add_argument("--rig", help="rig file")
-    predict.add_argument("--camera", choices=sorted(RIGS), help="camera preset")
+    predict.add_argument("--camera", choices=CAMERA_NAMES, help="camera preset")
     predict.add_argument("--json", required=True, metavar="OUT", help="prediction file")
     _add_plan_arguments(predict)
     predict.set_defaults(handler=command_predict)
@@ -346,7 +264,7 @@ def register(commands: Any) -> None:
     render = commands.add_parser("render", help="one simulated picture of the true arm")
     render.add_argument("--truth", required=True, help="robot model file of the true arm")
     render.add_argument("--joints", required=True, help="joint angles, deg, e.g. 0,0,0,0,0")
-    render.add_argument("--camera", choices=sorted(RIGS), default=None, help="camera preset")
+    render.add_argument("--camera", choices=CAMERA_NAMES, default=None, help="camera preset")
     render.add_argument("--rig", help="rig file")
     render.add_argument("--seed", type=int, default=0, help="noise seed")
     render.add_argument("--no-noise", action="store_true", help="the noise-free picture")

@@ -8,23 +8,18 @@ import sys
 from typing import Any
 
 from armcal.cli import CommandError, write_json
-from armcal.commands.calibration import (
-    CENTROID_SIGMA_PX,
-    RIGS,
-    load_setup,
-    plan_for,
-    predicted_document,
-    thesis_plan_for,
-)
-from armcal.cross_plan import cross_plan
-from armcal.design import (
+from armcal.design.cross_plan import cross_plan
+from armcal.design.poses import (
     DESIGN_FORMAT,
     DesignOptions,
     comparison,
     design_poses,
     repeated_plan,
 )
-from armcal.plan import Plan, PlanError, PlanOptions
+from armcal.design.prediction import predicted_document
+from armcal.model.presets import CAMERA_NAMES, camera_preset
+from armcal.procedure.plan import Plan, PlanError, PlanOptions
+from armcal.service import load_setup, plan_for, thesis_plan_for
 
 
 def _progress(line: str) -> None:
@@ -102,7 +97,7 @@ def command_cross_plan(args: argparse.Namespace) -> int:
     setup = load_setup(args.robot, args.rig, args.camera)
     thesis = thesis_plan_for(setup)
     plan = cross_plan(setup.nominal, setup.rig, PlanOptions(
-        centroid_sigma_px=CENTROID_SIGMA_PX.get(setup.camera, 0.25)))
+        centroid_sigma_px=camera_preset(setup.camera).planning_sigma_px))
     print(plan.summary())
     write_json(args.json, plan.to_dict())
     document = predicted_document(setup.nominal, setup.rig, plan, setup.camera)
@@ -130,7 +125,8 @@ def register(commands: Any) -> None:
                        "compared with the thesis's pose set")
     design.add_argument("--robot", help="nominal robot model file (default: the RM-101)")
     design.add_argument("--rig", help="rig file (camera, mount, references)")
-    design.add_argument("--camera", choices=sorted(RIGS), help="camera preset (and default rig)")
+    design.add_argument("--camera", choices=CAMERA_NAMES,
+                      help="camera preset (and default rig)")
     design.add_argument("--pictures", type=int, required=True, help="number of pictures (poses)")
     design.add_argument("--frames", type=int, default=10, help="frames per picture (default 10)")
     design.add_argument("--candidates", type=int, default=DesignOptions.candidates,
@@ -161,6 +157,6 @@ def register(commands: Any) -> None:
     cross.add_argument("--robot", help="nominal robot model file (default: the RM-101)")
     cross.add_argument("--rig", required=True, help="rig file with a cross reference, e.g. "
                                                     "resources/rigs/rm101-cross.json")
-    cross.add_argument("--camera", choices=sorted(RIGS), help="camera preset")
+    cross.add_argument("--camera", choices=CAMERA_NAMES, help="camera preset")
     cross.add_argument("--json", required=True, metavar="PLAN.json", help="write the plan")
     cross.set_defaults(handler=command_cross_plan)

@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from armcal.acquisition.registry import available, parameters
 from armcal.cli import write_json
-from armcal.registry import available, parameters
 
 
 def command_devices(args: argparse.Namespace) -> int:

@@ -8,12 +8,12 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from armcal.base.files import write_atomic
 from armcal.cli import CommandError, read_json, write_json
-from armcal.export import FORMATS, ExportError, export_text
-from armcal.files import write_atomic
-from armcal.program_filter import ProgramError, filter_program_text
-from armcal.robot import RobotModel
-from armcal.workflow import DEFAULT_ROBOT
+from armcal.model.presets import DEFAULT_ROBOT
+from armcal.model.robot import RobotModel
+from armcal.output.export import FORMATS, ExportError, export_text
+from armcal.output.program_filter import ProgramError, filter_program_text
 
 
 def load_result(path: str) -> dict[str, Any]:
@@ -70,7 +70,7 @@ def command_filter_program(args: argparse.Namespace) -> int:
 
 
 def command_report(args: argparse.Namespace) -> int:
-    from armcal.report import build_report
+    from armcal.output.report import build_report
 
     document = load_result(args.result)
     nominal = RobotModel.load(args.robot or DEFAULT_ROBOT)

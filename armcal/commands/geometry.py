@@ -9,9 +9,9 @@ from typing import Any
 import numpy as np
 
 from armcal.cli import write_json
-from armcal.kinematics import forward_frames
-from armcal.robot import RobotModel, parse_joint_list_deg
-from armcal.sensitivity import parameter_sensitivity, q_extrema
+from armcal.model.kinematics import forward_frames
+from armcal.model.robot import RobotModel, parse_joint_list_deg
+from armcal.model.sensitivity import parameter_sensitivity, q_extrema
 
 
 def _matrix(matrix: np.ndarray) -> list[list[float]]:

@@ -8,9 +8,9 @@ from typing import Any
 
 import cv2
 
+from armcal.base.errors import InputError
 from armcal.cli import write_json
-from armcal.detection import detect_spots
-from armcal.errors import InputError
+from armcal.imaging.detection import detect_spots
 
 
 class ImageFileError(InputError):

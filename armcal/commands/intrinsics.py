@@ -10,9 +10,8 @@ from typing import Any
 
 import cv2
 
-from armcal.camera import CAMERA_PRESETS, CameraModel, camera_preset
 from armcal.cli import CommandError, write_json
-from armcal.intrinsics import (
+from armcal.imaging.intrinsics import (
     DEFAULT_CALIBRATION_FLAGS,
     CameraCalibration,
     Checkerboard,
@@ -23,6 +22,8 @@ from armcal.intrinsics import (
     parse_pattern,
     render_views,
 )
+from armcal.model.camera import CameraModel
+from armcal.model.presets import CAMERA_NAMES, camera_model
 
 
 def _flags(args: argparse.Namespace) -> int:
@@ -36,7 +37,7 @@ def _flags(args: argparse.Namespace) -> int:
 
 def _simulate(args: argparse.Namespace, board: Checkerboard) -> tuple[CameraCalibration,
                                                                         dict[str, Any]]:
-    truth = camera_preset(args.sim)
+    truth = camera_model(args.sim)
     if args.views < 3:
         raise CommandError(f"--views {args.views}: a calibration needs 3 pictures or more")
     imaging = Imaging(
@@ -138,7 +139,7 @@ def register(commands: Any) -> None:
     )
     parser.add_argument("folder", nargs="?", metavar="FOLDER",
                         help="folder of pictures (png, jpg, bmp, tif), used in name order")
-    parser.add_argument("--sim", choices=sorted(CAMERA_PRESETS),
+    parser.add_argument("--sim", choices=CAMERA_NAMES,
                         help="render the pictures from this camera preset instead of a FOLDER")
     parser.add_argument("--pattern", required=True,
                         help="inner corners of the board, COLSxROWS, e.g. 9x6")

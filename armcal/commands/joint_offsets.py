@@ -7,8 +7,8 @@ import sys
 from typing import Any
 
 from armcal.cli import CommandError, write_json
-from armcal.joint_offsets import DEFAULT_TOUCH_SIGMA_MM, estimate_joint_offsets, read_touches
-from armcal.robot import RobotModel
+from armcal.model.robot import RobotModel
+from armcal.solve.joint_offsets import DEFAULT_TOUCH_SIGMA_MM, estimate_joint_offsets, read_touches
 
 
 def _joint_numbers(text: str) -> list[int]:

@@ -7,8 +7,9 @@ import sys
 from typing import Any
 
 from armcal.cli import CommandError, write_json
-from armcal.commands.calibration import CAMERA_NOISE_PX, RIGS, load_setup, thesis_plan_for
-from armcal.studies import (
+from armcal.model.presets import CAMERA_NAMES, camera_preset
+from armcal.service import load_setup, thesis_plan_for
+from armcal.sim.studies import (
     DEFAULT_PAIRS,
     MonteCarloOptions,
     StudyOptions,
@@ -98,7 +99,7 @@ def command_montecarlo(args: argparse.Namespace) -> int:
     setup = load_setup(None, None, args.camera)
     plan = thesis_plan_for(setup)  # the thesis's pose set
     options = MonteCarloOptions(camera=setup.camera, trials=args.trials, method=args.method,
-                                seed=args.seed, noise_px=CAMERA_NOISE_PX[setup.camera])
+                                seed=args.seed, noise_px=camera_preset(setup.camera).frame_noise_px)
     print(f"Monte Carlo: {args.trials} simulated calibrations, {setup.camera} camera, "
           f"{args.method}", file=sys.stderr)
     document = run_monte_carlo(setup.nominal, setup.rig, plan, options, _progress)
@@ -122,7 +123,7 @@ def register_montecarlo(kinds: Any) -> None:
     montecarlo = kinds.add_parser(
         "montecarlo", help="many simulated calibrations of random true arms: the error of each "
                            "misalignment against its predicted sigma")
-    montecarlo.add_argument("--camera", default="thesis", choices=sorted(RIGS),
+    montecarlo.add_argument("--camera", default="thesis", choices=list(CAMERA_NAMES),
                             help="camera preset and its rig (default: thesis)")
     montecarlo.add_argument("--trials", type=int, default=200, help="calibrations (default 200)")
     montecarlo.add_argument("--method", default="lsq", choices=["lsq", "thesis"],

@@ -24,7 +24,7 @@ from typing import Any, Final
 import numpy as np
 import serial
 
-from armcal.transforms import FloatArray
+from armcal.base.transforms import FloatArray
 from devices.checks import joint_target_problems
 from devices.protocols import DeviceResult, JointReading, MoveState, MoveStatus
 from devices.serial_link import LinkError, SerialLink

@@ -16,7 +16,7 @@ from typing import Final
 
 import numpy as np
 
-from armcal.simulation import SimWorld
+from armcal.sim.simulation import SimWorld
 
 BANNER_NAME: Final = "armcal-sim"
 VERSION: Final = "1.0"

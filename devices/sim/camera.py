@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from armcal.simulation import SimWorld, simulated_picture
+from armcal.sim.simulation import SimWorld, simulated_picture
 from devices.checks import exposure_problem
 from devices.protocols import CameraSettings, DeviceResult, Frame
 

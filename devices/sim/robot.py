@@ -11,8 +11,8 @@ import threading
 
 import numpy as np
 
-from armcal.simulation import SimWorld
-from armcal.transforms import FloatArray
+from armcal.base.transforms import FloatArray
+from armcal.sim.simulation import SimWorld
 from devices.protocols import DeviceResult, JointReading, MoveState, MoveStatus
 
 

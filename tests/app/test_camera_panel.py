@@ -9,8 +9,8 @@ from pytestqt.qtbot import QtBot
 from app.controller import Controller
 from app.panels.camera import CameraPanel
 from app.state import AppState, LiveFrame
-from armcal.detection import DetectionResult, RejectedSpot, Spot
-from armcal.overlay import picture_overlay
+from armcal.imaging.detection import DetectionResult, RejectedSpot, Spot
+from armcal.views.overlay import picture_overlay
 
 
 def _frame() -> LiveFrame:

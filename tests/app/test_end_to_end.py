@@ -17,8 +17,8 @@ from pytestqt.qtbot import QtBot
 from app.controller import Controller
 from app.main_window import MainWindow
 from app.state import AppState
-from armcal.robot import axis_parameters
-from armcal.session import Session
+from armcal.acquisition.session import Session
+from armcal.model.robot import axis_parameters
 
 
 def _settings(tmp_path: Path) -> QSettings:

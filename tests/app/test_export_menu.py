@@ -12,9 +12,9 @@ from pytestqt.qtbot import QtBot
 
 from app.export_menu import ExportMenu
 from app.state import AppState
-from armcal.export import FORMATS
-from armcal.simulation import SimWorld, acquire_synthetic
-from armcal.workflow import solve_observations
+from armcal.output.export import FORMATS
+from armcal.sim.simulation import SimWorld, acquire_synthetic
+from armcal.solve.methods import solve_observations
 
 
 def _menu(qtbot: QtBot, state: AppState) -> ExportMenu:

@@ -1,4 +1,5 @@
-"""The plots panel draws what armcal.plot_series and armcal.sensitivity compute: residuals,
+"""The plots panel draws what armcal.views.plot_series and armcal.model.sensitivity compute:
+residuals,
 the chapter-3 curves, the shim study's figures and the solver's convergence; the study runs
 on its own thread, can be cancelled, and ends in the state."""
 
@@ -18,9 +19,17 @@ from pytestqt.qtbot import QtBot
 from app.panels import plots
 from app.panels.plots import NO_RESULT, NO_STUDY, PlotsPanel
 from app.state import AppState
-from armcal.files import write_json_atomic
-from armcal.plan import Plan
-from armcal.plot_series import (
+from armcal.base.files import write_json_atomic
+from armcal.model.presets import camera_preset
+from armcal.model.robot import RobotModel
+from armcal.model.sensitivity import Curve, curve_caption, sensitivity_curves
+from armcal.procedure.plan import Plan
+from armcal.service import Setup, load_setup, plan_for
+from armcal.sim.simulation import SimWorld, acquire_synthetic, perturbed_rig
+from armcal.sim.studies import STUDY_FORMAT, StudyOptions, random_truth, run_shim_study
+from armcal.solve.methods import solve_observations
+from armcal.solve.result import CalibrationResult
+from armcal.views.plot_series import (
     THESIS_EXACT_TEXT,
     convergence_series,
     equation_residuals,
@@ -29,18 +38,6 @@ from armcal.plot_series import (
     solver_text,
     study_figures,
     study_summary_text,
-)
-from armcal.robot import RobotModel
-from armcal.sensitivity import Curve, curve_caption, sensitivity_curves
-from armcal.simulation import SimWorld, acquire_synthetic, perturbed_rig
-from armcal.studies import STUDY_FORMAT, StudyOptions, random_truth, run_shim_study
-from armcal.workflow import (
-    CAMERA_NOISE_PX,
-    Setup,
-    SolveOutcome,
-    load_setup,
-    plan_for,
-    solve_observations,
 )
 
 CURVES_TIMEOUT_MS = 120_000  # the curves' extrema search, on a shared machine
@@ -58,12 +55,12 @@ def plan(setup: Setup) -> Plan:
 
 
 @pytest.fixture(scope="module")
-def outcomes(setup: Setup, plan: Plan) -> dict[str, SolveOutcome]:
+def outcomes(setup: Setup, plan: Plan) -> dict[str, CalibrationResult]:
     """One small synthetic session solved by both methods."""
     rng = np.random.default_rng(11)
     world = SimWorld(random_truth(setup.nominal, rng), perturbed_rig(setup.rig, rng), seed=11)
     observations = acquire_synthetic(world, plan, setup.nominal, setup.rig,
-                                     CAMERA_NOISE_PX["thesis"])
+                                     camera_preset("thesis").frame_noise_px)
     solved = {method: solve_observations(setup.nominal, setup.rig, plan, observations, method)
               for method in ("thesis", "lsq")}
     assert all(outcome.ok for outcome in solved.values())
@@ -110,7 +107,7 @@ def _xy(item: Any) -> tuple[np.ndarray, np.ndarray]:
 
 
 def test_least_squares_residuals_per_light_and_picture(
-        panel: PlotsPanel, app_state: AppState, outcomes: dict[str, SolveOutcome]) -> None:
+        panel: PlotsPanel, app_state: AppState, outcomes: dict[str, CalibrationResult]) -> None:
     assert panel.residual_text.text() == NO_RESULT
     outcome = outcomes["lsq"]
     app_state.set_result(outcome)
@@ -125,13 +122,13 @@ def test_least_squares_residuals_per_light_and_picture(
     np.testing.assert_array_equal(numbers, [p.number for p in expected.pictures])
     np.testing.assert_allclose(rms, [p.rms_px for p in expected.pictures])
     np.testing.assert_allclose(panel.picture_rms_bars.opts["height"], rms)
-    assert len(numbers) == outcome.document["images"]
+    assert len(numbers) == outcome.to_document()["images"]
 
 
 def test_thesis_result_shows_its_equations_in_mm(
-        panel: PlotsPanel, app_state: AppState, outcomes: dict[str, SolveOutcome]) -> None:
+        panel: PlotsPanel, app_state: AppState, outcomes: dict[str, CalibrationResult]) -> None:
     app_state.set_result(outcomes["thesis"])
-    rows = equation_residuals(outcomes["thesis"].document)
+    rows = equation_residuals(outcomes["thesis"].to_document())
     assert panel.residual_pages.currentIndex() == 1
     assert panel.residual_text.text().startswith(THESIS_EXACT_TEXT)
     assert len(rows) == 5  # body twist and skew, shoulder twist, elbow twist and skew
@@ -143,9 +140,9 @@ def test_thesis_result_shows_its_equations_in_mm(
 
 
 def test_no_result_and_a_failed_solve_clear_the_plots(
-        panel: PlotsPanel, app_state: AppState, outcomes: dict[str, SolveOutcome]) -> None:
+        panel: PlotsPanel, app_state: AppState, outcomes: dict[str, CalibrationResult]) -> None:
     app_state.set_result(outcomes["lsq"])
-    app_state.set_result(SolveOutcome({}, False, "too few pictures", 0.0))
+    app_state.set_result(CalibrationResult("thesis", False, "too few pictures", {}))
     assert panel.residual_text.text() == "The solve failed: too few pictures"
     assert panel.convergence_text.text() == "The solve failed: too few pictures"
     assert len(_xy(panel.residual_scatter)[0]) == 0
@@ -199,8 +196,8 @@ def test_curves_that_cannot_be_computed_say_why(
 
 
 def test_convergence_of_the_thesis_solver(
-        panel: PlotsPanel, app_state: AppState, outcomes: dict[str, SolveOutcome]) -> None:
-    document = outcomes["thesis"].document
+        panel: PlotsPanel, app_state: AppState, outcomes: dict[str, CalibrationResult]) -> None:
+    document = outcomes["thesis"].to_document()
     app_state.set_result(outcomes["thesis"])
     assert set(panel.convergence_items) == {"body twist", "body skew", "shoulder twist",
                                             "elbow twist", "elbow skew"}
@@ -212,11 +209,11 @@ def test_convergence_of_the_thesis_solver(
 
 
 def test_least_squares_convergence_is_its_evaluations(
-        panel: PlotsPanel, app_state: AppState, outcomes: dict[str, SolveOutcome]) -> None:
+        panel: PlotsPanel, app_state: AppState, outcomes: dict[str, CalibrationResult]) -> None:
     app_state.set_result(outcomes["thesis"])
     app_state.set_result(outcomes["lsq"])
     assert panel.convergence_items == {}
-    evaluations = outcomes["lsq"].document["solver"]["evaluations"]
+    evaluations = outcomes["lsq"].to_document()["solver"]["evaluations"]
     assert f"{evaluations} evaluations" in panel.convergence_text.text()
 
 

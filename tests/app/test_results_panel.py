@@ -10,11 +10,12 @@ from pytestqt.qtbot import QtBot
 
 from app.panels.results import ResultsPanel
 from app.state import AppState
-from armcal.simulation import SimWorld, acquire_synthetic
-from armcal.workflow import SolveOutcome, solve_observations
+from armcal.sim.simulation import SimWorld, acquire_synthetic
+from armcal.solve.methods import solve_observations
+from armcal.solve.result import CalibrationResult
 
 
-def _solved(state: AppState, method: str) -> SolveOutcome:
+def _solved(state: AppState, method: str) -> CalibrationResult:
     world = SimWorld(state.truth, state.setup.rig, seed=3)
     observations = acquire_synthetic(world, state.plan, state.setup.nominal, state.setup.rig,
                                      (0.2, 0.3))
@@ -29,7 +30,7 @@ def test_tables_show_the_document(qtbot: QtBot, state: AppState, method: str) ->
     assert not panel.copy_button.isEnabled()
     outcome = _solved(state, method)
     state.set_result(outcome)
-    document = outcome.document
+    document = outcome.to_document()
     rows = {panel.cell("misalignments", r, 0): r
             for r in range(panel.views["misalignments"].rowCount())}
     assert set(rows) == set(document["misalignments"])
@@ -62,8 +63,8 @@ def test_copy_and_csv(qtbot: QtBot, state: AppState, tmp_path: Path) -> None:
 def test_failed_solve_says_why(qtbot: QtBot, state: AppState) -> None:
     panel = ResultsPanel(state)
     qtbot.addWidget(panel)
-    state.set_result(SolveOutcome({"misalignments": {}, "parameters": []}, False,
-                                  "no light was measured in any picture", 0.0))
+    state.set_result(CalibrationResult("lsq", False, "no light was measured in any picture",
+                                       {}))
     assert "no light was measured" in panel.summary.text()
     state.set_result(None)
     assert panel.views["misalignments"].rowCount() == 0

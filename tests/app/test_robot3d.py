@@ -18,11 +18,12 @@ from app.controller import Controller
 from app.gl import NO_OPENGL_VARIABLE, opengl_status, share_opengl_contexts
 from app.panels.robot3d import DEFAULT_EXAGGERATION, RobotPanel
 from app.state import AppState
-from armcal.robot import RobotModel
-from armcal.scene import VIEW_PRESETS, arm_scene, rig_scene
-from armcal.thesis_solver import ThesisResult
-from armcal.thesis_solver import result_document as thesis_document
-from armcal.workflow import DEFAULT_RIG, SolveOutcome, load_setup, plan_for
+from armcal.model.presets import DEFAULT_RIG
+from armcal.model.robot import RobotModel
+from armcal.service import load_setup, plan_for
+from armcal.solve.result import CalibrationResult
+from armcal.solve.thesis_solver import ThesisResult, to_result
+from armcal.views.scene import VIEW_PRESETS, arm_scene, rig_scene
 
 # Before pytest-qt makes the QApplication: every panel in this process is its own window with
 # its own context, and pyqtgraph.opengl's shader programs are shared by all of them.
@@ -55,11 +56,11 @@ def _colours() -> tuple[QColor, QColor, QColor]:
     return LINK_COLOUR, OVERLAY_COLOUR, LIGHT_COLOUR
 
 
-def _outcome(state: AppState, identified: RobotModel) -> SolveOutcome:
+def _outcome(state: AppState, identified: RobotModel) -> CalibrationResult:
     """A solved result whose calibrated model is `identified` (the thesis's document)."""
     result = ThesisResult(ok=True, reason="", model=identified, axes={}, mount_roll_rad=0.0,
                           solve_time_s=0.0, images=0, residual_rms_px=0.0)
-    return SolveOutcome(thesis_document(result, state.setup.nominal), True, "", 0.0)
+    return to_result(result, state.setup.nominal)
 
 
 @pytest.fixture(scope="module")
@@ -220,12 +221,12 @@ def test_overlay_is_the_calibrated_model_exaggerated(panel: RobotPanel,
 def test_no_overlay_for_a_failed_or_foreign_result(panel: RobotPanel, state: AppState) -> None:
     _, overlay, _ = _colours()
     assert panel.view is not None
-    state.set_result(SolveOutcome({}, False, "only 3 pictures could be used", 0.0))
+    state.set_result(CalibrationResult("thesis", False, "only 3 pictures could be used", {}))
     assert not panel.view.overlay_shown
     assert "the solve failed (only 3 pictures could be used)" in panel.status.text()
     puma = RobotModel.load("resources/robots/puma560.json")
-    foreign = thesis_document(ThesisResult(True, "", puma, {}, 0.0, 0.0, 0, 0.0), puma)
-    state.set_result(SolveOutcome(foreign, True, "", 0.0))
+    foreign = to_result(ThesisResult(True, "", puma, {}, 0.0, 0.0, 0, 0.0), puma)
+    state.set_result(foreign)
     assert not panel.view.overlay_shown
     assert "another robot" in panel.status.text()
     assert not _mask(_frame(panel), overlay).any()

@@ -22,10 +22,10 @@ from app.panels.sequence import (
     StepNodeItem,
 )
 from app.state import RUN_STATES, STEP_STATES, AppState
-from armcal.flowchart import run_controls
-from armcal.plan import PlanOptions, make_plan
-from armcal.session import Session
-from armcal.teaching import lesson
+from armcal.acquisition.session import Session
+from armcal.procedure.plan import PlanOptions, make_plan
+from armcal.views.flowchart import run_controls
+from armcal.views.teaching import lesson
 
 
 def _panel(qtbot: QtBot, state: AppState, controller: Controller,

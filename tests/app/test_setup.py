@@ -16,11 +16,11 @@ from pytestqt.qtbot import QtBot
 from app.controller import Controller
 from app.panels.setup import SetupPanel
 from app.state import AppState
-from armcal import registry
-from armcal.registry import DriverInfo, DriverKind
-from armcal.rig import Rig
-from armcal.rig_edit import rig_rows
-from armcal.workflow import CALIBRATION_FRAMES, DEFAULT_ROBOT, RIGS
+from armcal.acquisition import registry
+from armcal.acquisition.registry import DriverInfo, DriverKind
+from armcal.model.presets import CALIBRATION_FRAMES, DEFAULT_ROBOT, camera_preset
+from armcal.model.rig import Rig
+from armcal.views.rig_edit import rig_rows
 
 EDITABLE = Qt.ItemFlag.ItemIsEditable
 
@@ -100,10 +100,10 @@ def test_the_solver_and_the_camera_preset(panel: SetupPanel, state: AppState) ->
     robot_file = state.setup.robot_file
     panel.preset.setCurrentText("hd")
     panel.preset.activated.emit(1)
-    assert state.setup.camera == "hd" and state.setup.rig_file == str(RIGS["hd"])
+    assert state.setup.camera == "hd" and state.setup.rig_file == str(camera_preset("hd").rig_file)
     assert state.setup.robot_file == robot_file
-    assert panel.rig_file.text() == RIGS["hd"].name
-    assert panel.rig_file.toolTip() == str(RIGS["hd"])
+    assert panel.rig_file.text() == camera_preset("hd").rig_file.name
+    assert panel.rig_file.toolTip() == str(camera_preset("hd").rig_file)
     assert rig_rows(state.setup.rig)[1][0].z_mm == panel.lights.item(0, 2).text() == "150"
 
 
@@ -156,11 +156,11 @@ def test_a_bad_file_is_reported_and_the_set_up_kept(panel: SetupPanel, state: Ap
 
 
 def test_opening_a_rig_and_a_truth_file(panel: SetupPanel, state: AppState) -> None:
-    assert panel.open_rig(RIGS["hd"])
-    assert state.setup.rig_file == str(RIGS["hd"]) and state.setup.camera == "hd"
+    assert panel.open_rig(camera_preset("hd").rig_file)
+    assert state.setup.rig_file == str(camera_preset("hd").rig_file) and state.setup.camera == "hd"
     assert panel.open_truth(DEFAULT_ROBOT)  # a truth file is a robot file
     assert state.truth.to_dict() == state.setup.nominal.to_dict()
-    assert state.setup.rig_file == str(RIGS["hd"])
+    assert state.setup.rig_file == str(camera_preset("hd").rig_file)
     assert panel.truth_file.text() == f"{state.truth.name} (the simulated arm)"
 
 

@@ -11,7 +11,7 @@ from pytestqt.qtbot import QtBot
 from app.controller import Controller
 from app.panels.teaching import TeachingPanel
 from app.state import AppState
-from armcal.teaching import explain_what_if, lesson, turn_note
+from armcal.views.teaching import explain_what_if, lesson, turn_note
 
 
 def _panel(qtbot: QtBot, state: AppState, controller: Controller) -> TeachingPanel:

@@ -10,19 +10,19 @@ import cv2
 import numpy as np
 import pytest
 
-from armcal.detection import detect_spots
-from armcal.registry import create
-from armcal.rig import Rig
-from armcal.robot import RobotModel
-from armcal.simulation import SimWorld, simulated_picture
-from armcal.workflow import DEFAULT_ROBOT, RIGS
+from armcal.acquisition.registry import create
+from armcal.imaging.detection import detect_spots
+from armcal.model.presets import DEFAULT_ROBOT, camera_preset
+from armcal.model.rig import Rig
+from armcal.model.robot import RobotModel
+from armcal.sim.simulation import SimWorld, simulated_picture
 from devices.cameras.opencv import PAUSE_S, STALE_FRAMES, OpenCvCamera, list_devices
 from devices.protocols import Camera
 
 
 def _pictures(folder: Path, count: int) -> list[np.ndarray]:
     """Simulated pictures of the arm turning its body a little between frames."""
-    world = SimWorld(RobotModel.load(DEFAULT_ROBOT), Rig.load(RIGS["hd"]), seed=0)
+    world = SimWorld(RobotModel.load(DEFAULT_ROBOT), Rig.load(camera_preset("hd").rig_file), seed=0)
     pictures = []
     for index in range(count):
         world.command(np.radians([0.05 * index, 0, 0, 0, 0]))

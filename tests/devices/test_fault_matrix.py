@@ -13,13 +13,14 @@ from typing import Any
 
 import pytest
 
-from armcal.device_interfaces import Frame
-from armcal.plan import PlanOptions, make_plan
-from armcal.robot import RobotModel
-from armcal.runner import RunEvent, Runner
-from armcal.session import Session
-from armcal.simulation import SimWorld
-from armcal.workflow import RIGS, TRUTH_EXAMPLE, load_setup
+from armcal.acquisition.device_interfaces import Frame
+from armcal.acquisition.runner import RunEvent, Runner
+from armcal.acquisition.session import Session
+from armcal.model.presets import TRUTH_EXAMPLE, camera_preset
+from armcal.model.robot import RobotModel
+from armcal.procedure.plan import PlanOptions, make_plan
+from armcal.service import load_setup
+from armcal.sim.simulation import SimWorld
 from devices.scp1.driver import Scp1Robot
 from devices.scp1.firmware import opened
 from devices.sim.camera import SimCamera
@@ -65,7 +66,7 @@ def _arm(world: SimWorld, robot: Scp1Robot, fault: str) -> None:
 @pytest.mark.parametrize("fault", list(FAULTS))
 def test_fault_stops_safely_and_the_session_resumes(tmp_path: Path, fault: str,
                                                     when: str) -> None:
-    setup = load_setup(None, RIGS["thesis"], None)
+    setup = load_setup(None, camera_preset("thesis").rig_file, None)
     plan = make_plan(setup.nominal, setup.rig, PlanOptions(frames_per_picture=2))
     truth = RobotModel.load(TRUTH_EXAMPLE)
     world = SimWorld(truth, setup.rig, seed=1)

@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from armcal.acquisition.registry import DriverError, available, create, parameters
 from armcal.cli import main
-from armcal.registry import DriverError, available, create, parameters
 from devices.protocols import MoveState, Robot
 
 EXAMPLE = Path(__file__).resolve().parent.parent / "plugin_example"
@@ -53,7 +53,7 @@ def test_a_third_party_driver_is_found_and_works(installed_plugins: Path) -> Non
 
 def test_a_broken_plugin_is_skipped_with_its_reason(installed_plugins: Path,
                                                     caplog: pytest.LogCaptureFixture) -> None:
-    with caplog.at_level(logging.WARNING, logger="armcal.registry"):
+    with caplog.at_level(logging.WARNING, logger="armcal.acquisition.registry"):
         robots = {info.name: info for info in available("robot")}
     assert not robots["broken"].loaded
     assert "armcal_no_such_module" in robots["broken"].reason

@@ -13,10 +13,10 @@ import pytest
 import serial
 
 import devices.scp1.driver  # noqa: F401  (puts simscp:// on pyserial's handler list)
-from armcal.rig import Rig
-from armcal.robot import RobotModel
-from armcal.simulation import SimWorld
-from armcal.workflow import DEFAULT_ROBOT, RIGS
+from armcal.model.presets import DEFAULT_ROBOT, camera_preset
+from armcal.model.rig import Rig
+from armcal.model.robot import RobotModel
+from armcal.sim.simulation import SimWorld
 from devices.protocols import MoveState, Robot
 from devices.scp1.driver import Scp1Robot
 from devices.scp1.firmware import opened, register_world
@@ -24,7 +24,8 @@ from devices.scp1.firmware import opened, register_world
 
 @pytest.fixture
 def world() -> SimWorld:
-    return SimWorld(RobotModel.load(DEFAULT_ROBOT), Rig.load(RIGS["thesis"]), seed=0)
+    rig = Rig.load(camera_preset("thesis").rig_file)
+    return SimWorld(RobotModel.load(DEFAULT_ROBOT), rig, seed=0)
 
 
 def _port(world: SimWorld, name: str, time_scale: float = 0.0) -> serial.SerialBase:
@@ -153,7 +154,7 @@ def test_calibration_through_scp1_equals_the_in_process_robot(tmp_path: Path) ->
     import json
 
     from armcal.cli import main
-    from armcal.workflow import TRUTH_EXAMPLE
+    from armcal.model.presets import TRUTH_EXAMPLE
 
     results = {}
     for driver in ("sim", "scp1"):

@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 
 from armcal.cli import main
-from armcal.commands.calibration import RIGS
-from armcal.detection import detect_spots
-from armcal.plan import make_plan
-from armcal.rig import Rig
-from armcal.robot import RobotModel
-from armcal.simulation import SimWorld, perturbed_rig, simulated_picture
+from armcal.imaging.detection import detect_spots
+from armcal.model.presets import camera_preset
+from armcal.model.rig import Rig
+from armcal.model.robot import RobotModel
+from armcal.procedure.plan import make_plan
+from armcal.sim.simulation import SimWorld, perturbed_rig, simulated_picture
 from devices.protocols import Camera, CameraSettings
 from devices.sim.camera import SimCamera
 from tests.conftest import ROBOT_FILES
@@ -25,7 +25,7 @@ def _world(camera: str = "hd", seed: int = 3) -> SimWorld:
     nominal = RobotModel.load(ROBOT_FILES["rm101"])
     truth = nominal.with_parameter_deltas({"base.twist": math.radians(0.3),
                                            "link1.alpha": math.radians(-0.2)})
-    rig = Rig.load(RIGS[camera])
+    rig = Rig.load(camera_preset(camera).rig_file)
     world = SimWorld(truth, perturbed_rig(rig, np.random.default_rng(seed)), seed=seed)
     joints = make_plan(nominal, rig).step("body.twist.vertical.move").joints_deg
     world.command(np.radians(joints) + np.radians([0.3, 0.1, -0.2, 0.1, 0.0]))

@@ -4,9 +4,9 @@ import time
 import numpy as np
 import pytest
 
-from armcal.rig import Rig
-from armcal.robot import RobotModel
-from armcal.simulation import Mechanics, SimWorld
+from armcal.model.rig import Rig
+from armcal.model.robot import RobotModel
+from armcal.sim.simulation import Mechanics, SimWorld
 from devices.protocols import MoveState, Robot
 from devices.sim.robot import SimRobot
 from tests.conftest import ROOT

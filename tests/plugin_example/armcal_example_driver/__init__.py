@@ -1,6 +1,7 @@
 """An example third-party robot driver: an arm that is wherever it was last told to be.
 
-A driver is any class whose instances have the methods of `armcal.device_interfaces.Robot`;
+A driver is any class whose instances have the methods of
+`armcal.acquisition.device_interfaces.Robot`;
 it is registered under the entry point group `armcal.robots` (see pyproject.toml here) and
 constructed with keyword options (`address=...` from `--robot-driver memory:ADDRESS`)."""
 
@@ -10,7 +11,7 @@ import time
 
 import numpy as np
 
-from armcal.device_interfaces import DeviceResult, JointReading, MoveState, MoveStatus
+from armcal.acquisition.device_interfaces import DeviceResult, JointReading, MoveState, MoveStatus
 
 
 class MemoryRobot:

@@ -1,0 +1,186 @@
+"""Aiming the camera as the thesis's operator did by eye: when a picture shows the lights away
+from where the plan (computed on the nominal model) expects them, turn joints to bring them
+back, then take the picture again.
+
+The equations need only that, between the two pictures of an axis, that axis alone turned.
+So a correction of the other joints is measured once per group of pictures (the first picture
+of a group, e.g. `shoulder.twist.py`) and applied to the whole group, and the later pictures of
+the group may only adjust the turned joint itself.
+
+Horizontal offsets are removed with the body joint; vertical ones with the turned joint of a
+horizontal axis, or with the wrist pitch for the body's pictures.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Final
+
+import numpy as np
+
+from armcal.base.transforms import FloatArray
+from armcal.imaging.observation import Observation
+from armcal.model.camera import world_to_camera
+from armcal.model.kinematics import forward
+from armcal.model.rig import Rig
+from armcal.model.robot import RobotModel
+from armcal.procedure.plan import WRIST_PITCH, Plan, Step, image_axes
+
+AXIS_JOINT: Final = {"body": 0, "shoulder": 1, "elbow": 2, "wrist": 3}
+MAX_ATTEMPTS: Final = 4
+TOLERANCE_FRACTION: Final = 0.06  # accept offsets below this share of the image size
+# Every picture's pose is approached from below by this much, so the gears always push the
+# same way and backlash shifts every picture alike instead of shrinking the turns measured.
+APPROACH_RAD: Final = math.radians(1.0)
+STILL_RAD: Final = math.radians(0.05)  # a joint this close to its target does not move
+_STEP_RAD: Final = 1e-5
+
+
+@dataclass(frozen=True)
+class CentringVerdict:
+    """What to do after a picture: keep it, or move by `joints_rad` and take it again, or give
+    up with a reason naming the light and the pose."""
+
+    accept: bool
+    joints_rad: FloatArray | None = None
+    reason: str = ""
+
+
+def approach_pose(joints_rad: FloatArray, current_rad: FloatArray, limits_rad: FloatArray,
+                  still_rad: float = STILL_RAD) -> FloatArray:
+    """The pose to pass through on the way from `current_rad` to `joints_rad`: each joint that
+    has to move a little below its target (kept inside its limits), so that it arrives moving
+    upwards. Joints within `still_rad` of their target stay: a stepper commanded to the step it
+    is on does not move, and moving it would only add step errors."""
+    moving = np.abs(joints_rad - current_rad) > still_rad
+    below = np.maximum(joints_rad - APPROACH_RAD, limits_rad[:, 0])
+    return np.where(moving, below, joints_rad)
+
+
+def group_of(step: Step) -> str:
+    """'shoulder.twist.first' -> 'shoulder.twist'."""
+    return step.id.rsplit(".", 1)[0]
+
+
+class Centring:
+    def __init__(self, model: RobotModel, rig: Rig, plan: Plan) -> None:
+        self.model = model
+        self.rig = rig
+        self.plan = plan
+        self.taped = {t.id: t.position for t in rig.targets}
+        self.group_corrections: dict[str, FloatArray] = {}
+        self.step_corrections: dict[str, FloatArray] = {}
+
+    def planned_joints(self, step: Step) -> FloatArray:
+        return np.radians(self.plan.step(step.depends_on[0]).joints_deg)
+
+    def joints_for(self, step: Step) -> FloatArray:
+        """Planned joints plus the corrections learnt so far for this step's group."""
+        joints = self.planned_joints(step)
+        joints = joints + self.group_corrections.get(group_of(step), 0.0)
+        return joints + self.step_corrections.get(step.id, 0.0)
+
+    def expected_pixels(self, step: Step, target_ids: tuple[str, ...] | None = None,
+                        joints_rad: FloatArray | None = None) -> dict[str, FloatArray]:
+        """Where the nominal model puts the lights (default: the step's) at the planned pose
+        (or at `joints_rad`)."""
+        ids = step.targets if target_ids is None else target_ids
+        joints = self.planned_joints(step) if joints_rad is None else joints_rad
+        pose = forward(self.model, joints) @ self.rig.mount.transform()
+        points = np.array([self.taped[i] for i in ids])
+        pixels = self.rig.camera.project(world_to_camera(pose, points))
+        return dict(zip(ids, pixels, strict=True))
+
+    def _correctors(self, step: Step, first_of_group: bool) -> tuple[int | None, int | None]:
+        """(joint for horizontal offsets, joint for vertical offsets), None = leave as is."""
+        turned = AXIS_JOINT[step.axis]
+        if step.axis == "body":
+            return (0, WRIST_PITCH if first_of_group else None)
+        return (0 if first_of_group else None, turned)
+
+    def _image_jacobian(self, joints: FloatArray, target_ids: list[str],
+                        columns: list[int]) -> FloatArray:
+        """d(mean pixel of the targets) / d(joint) for the corrector joints, numerically."""
+        def mean_pixel(values: FloatArray) -> FloatArray:
+            pose = forward(self.model, values) @ self.rig.mount.transform()
+            points = np.array([self.taped[i] for i in target_ids])
+            return self.rig.camera.project(world_to_camera(pose, points)).mean(axis=0)
+
+        here = mean_pixel(joints)
+        jacobian = np.zeros((2, len(columns)))
+        for position, joint in enumerate(columns):
+            moved = joints.copy()
+            moved[joint] += _STEP_RAD
+            jacobian[:, position] = (mean_pixel(moved) - here) / _STEP_RAD
+        return jacobian
+
+    def recentre(self, step: Step, joints_used: FloatArray,
+                 labelled_px: dict[str, FloatArray]) -> FloatArray:
+        """Turn the correcting joints so that lights, labelled by a guess, come to where the
+        plan expects them: used to bring a line's hidden lights into view when the spots fit
+        the pattern in more than one way."""
+        expected = self.expected_pixels(step, tuple(labelled_px))
+        across, up = image_axes(self.model, self.rig, joints_used)
+        offset = np.mean([labelled_px[i] - expected[i] for i in labelled_px], axis=0)
+        horizontal, vertical = self._correctors(step, group_of(step) not in self.group_corrections)
+        columns = [j for j in (horizontal, vertical) if j is not None]
+        rows = [axis for axis, j in ((across, horizontal), (up, vertical)) if j is not None]
+        jacobian = self._image_jacobian(joints_used, list(labelled_px), columns)[rows, :]
+        delta = np.linalg.lstsq(jacobian, -offset[rows], rcond=None)[0]
+        corrected = joints_used.copy()
+        for joint, change in zip(columns, delta, strict=True):
+            corrected[joint] += change
+        return corrected
+
+    def judge(self, step: Step, joints_used: FloatArray, observation: Observation,
+              attempt: int) -> CentringVerdict:
+        """Decide on the picture taken at `joints_used` for `step`."""
+        expected = self.expected_pixels(step)
+        seen = [i for i in step.targets if i in observation.targets]
+        missing = [i for i in step.targets if i not in observation.targets]
+        pose_text = ", ".join(f"{v:.2f}" for v in np.degrees(joints_used))
+        if not seen:
+            return CentringVerdict(False, reason=(
+                f"{step.id}: light {', '.join(missing)} out of view at joints {pose_text} deg "
+                "(no expected light in the picture); check the rig and the nominal model"))
+        intrinsics = self.rig.camera.intrinsics
+        across, up = image_axes(self.model, self.rig, self.planned_joints(step))
+        pixel_offset = np.mean([observation.targets[i].pixel - expected[i] for i in seen], axis=0)
+        offset = pixel_offset[[across, up]]  # (across the view, along the vertical)
+        first_of_group = group_of(step) not in self.group_corrections
+        horizontal, vertical = self._correctors(step, first_of_group)
+        limits = np.array([intrinsics.width_px, intrinsics.height_px])[[across, up]]
+        limits = limits * TOLERANCE_FRACTION
+        needs = [horizontal is not None and abs(offset[0]) > limits[0],
+                 vertical is not None and abs(offset[1]) > limits[1]]
+        required = step.min_targets or len(step.targets)
+        if len(seen) >= required and not any(needs):
+            if first_of_group:
+                self.group_corrections[group_of(step)] = joints_used - self.planned_joints(step)
+            else:
+                self.step_corrections[step.id] = (joints_used - self.planned_joints(step)
+                                                  - self.group_corrections[group_of(step)])
+            return CentringVerdict(True)
+        if attempt >= MAX_ATTEMPTS:
+            what = (f"light {', '.join(missing)} out of view" if missing else
+                    f"lights {offset[0]:.0f}, {offset[1]:.0f} px from where they belong")
+            return CentringVerdict(False, reason=(
+                f"{step.id}: {what} at joints {pose_text} deg after {attempt} pictures; the "
+                "misalignment or the rig is too far from nominal for this plan"))
+        columns = [j for j in (horizontal, vertical) if j is not None]
+        rows = [axis for axis, j in ((0, horizontal), (1, vertical)) if j is not None]
+        if not columns:
+            return CentringVerdict(False, reason=(
+                f"{step.id}: light {', '.join(missing)} out of view at joints {pose_text} deg and "
+                "no joint may be turned for this picture"))
+        jacobian = self._image_jacobian(joints_used, seen, columns)[[across, up], :][rows, :]
+        delta = np.linalg.lstsq(jacobian, -offset[rows], rcond=None)[0]
+        corrected = joints_used.copy()
+        for joint, change in zip(columns, delta, strict=True):
+            corrected[joint] += change
+        if np.max(np.abs(corrected - joints_used)) > math.radians(15):
+            return CentringVerdict(False, reason=(
+                f"{step.id}: bringing the lights into view needs more than 15 deg of correction at "
+                f"joints {pose_text} deg; check the rig"))
+        return CentringVerdict(False, joints_rad=corrected)

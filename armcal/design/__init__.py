@@ -1,0 +1,1 @@
+"""Experiment design: poses chosen to minimise the predicted sigmas, cross-reference plans."""

@@ -1,0 +1,48 @@
+"""The Cramer-Rao prediction of a plan's least-squares sigmas before it runs."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from armcal.model.presets import camera_preset
+from armcal.model.rig import Rig
+from armcal.model.robot import RobotModel, axis_parameters
+from armcal.procedure.plan import Plan
+from armcal.sim.simulation import SimWorld, synthetic_observation
+from armcal.solve.lsq import LsqOptions, LsqSolver
+
+
+def predicted_document(nominal: RobotModel, rig: Rig, plan: Plan, camera: str) -> dict[str, Any]:
+    """The `armcal.prediction/1` document of a plan: the pictures the nominal arm would take,
+    the camera preset's frame noise, the plan's frames; each misalignment's sigma (deg)."""
+    world = SimWorld(nominal, rig, seed=None)
+    observations = {}
+    for step in plan.captures():
+        joints = np.radians(plan.step(step.depends_on[0]).joints_deg)
+        observations[step.id] = synthetic_observation(world, step.id, joints, step.targets,
+                                                      (0.0, 0.0), step.frames)
+    noise = camera_preset(camera).frame_noise_px
+    frames = max(step.frames for step in plan.captures())
+    solver = LsqSolver(nominal, rig, observations, LsqOptions(pixel_sigma_px=noise,
+                                                              frames=frames))
+    identifiable, covariance, unobservable = solver.predicted_covariance()
+    names = solver.problem.names
+    sigma = np.full(len(names), np.nan)
+    sigma[identifiable] = np.sqrt(np.clip(np.diag(covariance), 0, None))
+    by_name = dict(zip(names, sigma, strict=True))
+    seen = dict(zip(names, identifiable, strict=True))
+    table: dict[str, dict[str, float | None]] = {}
+    for axis, pair in axis_parameters(nominal).items():
+        table[axis] = {kind: (math.degrees(by_name[name]) if seen.get(name) else None)
+                       for kind, name in zip(("twist", "skew"), pair, strict=True)}
+    return {
+        "format": "armcal.prediction/1", "camera": camera, "pictures": len(observations),
+        "frames_per_picture": frames, "centroid_sigma_px": list(noise),
+        "misalignment_sigma_deg": table,
+        "parameters": [{"name": n, "sigma": (float(s) if seen[n] else None),
+                        "identifiable": bool(seen[n])} for n, s in zip(names, sigma, strict=True)],
+        "unobservable": [u.description for u in unobservable],
+    }

@@ -1,0 +1,89 @@
+"""Forward kinematics of the chain P = B D_1 ... D_n E (mm, radians).
+
+Frame names: "base" (after B, the frame of joint 1's axis), then one frame per link (after
+D_i), then "tool" (after E). Joint k rotates about the z axis of the frame before link k.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from armcal.base.transforms import FloatArray
+from armcal.model.robot import RobotModel
+
+
+@dataclass(frozen=True)
+class Frame:
+    """A named frame of the chain, as a 4 x 4 transform from the world (mm)."""
+
+    name: str
+    matrix: FloatArray
+
+
+def link_transforms(model: RobotModel, joints_rad: ArrayLike) -> list[FloatArray]:
+    """D_1 ... D_n for one joint vector."""
+    joints = model.check_joints(joints_rad)
+    return [link.transform(q) for link, q in zip(model.links, joints, strict=True)]
+
+
+def forward_frames(model: RobotModel, joints_rad: ArrayLike) -> list[Frame]:
+    """World frames: base, each link end, tool (n + 2 frames)."""
+    current = model.base.transform()
+    frames = [Frame("base", current)]
+    for link, transform in zip(model.links, link_transforms(model, joints_rad), strict=True):
+        current = current @ transform
+        frames.append(Frame(link.name, current))
+    frames.append(Frame("tool", current @ model.tool.transform()))
+    return frames
+
+
+def forward(model: RobotModel, joints_rad: ArrayLike, *, include_tool: bool = True) -> FloatArray:
+    """The tool pose (or the flange pose when `include_tool` is False), 4 x 4, mm."""
+    joints = model.check_joints(joints_rad)
+    pose = model.base.transform()
+    for link, joint in zip(model.links, joints.tolist(), strict=True):
+        angle = joint + link.theta_offset
+        c, s = math.cos(angle), math.sin(angle)
+        rotation = np.array(((c, -s, 0.0, 0.0), (s, c, 0.0, 0.0), (0.0, 0.0, 1.0, 0.0),
+                             (0.0, 0.0, 0.0, 1.0)))
+        pose = pose @ rotation @ link.fixed_transform()
+    return pose @ model.tool.transform() if include_tool else pose
+
+
+def forward_batch(
+    model: RobotModel, joints_rad: ArrayLike, *, include_tool: bool = True
+) -> FloatArray:
+    """Tool poses for N joint vectors (N, n) -> (N, 4, 4).
+
+    The running product is kept column by column, `columns[j]` holding column j's top three
+    rows for every pose as one contiguous (3, N) block. Each link is Rot(z, q) times a constant
+    matrix M: the rotation mixes only columns 0 and 1, and M is one (4 x 4) @ (4 x 3N) product
+    (the implicit bottom row 0 0 0 1 of the running product carries the position column).
+    """
+    joints = model.check_joints(np.atleast_2d(np.asarray(joints_rad, dtype=float)))
+    count = joints.shape[0]
+    start = model.base.transform()[:3, :]
+    columns = np.repeat(start.T[:, :, None], count, axis=2)  # (4, 3, N)
+    fixed = [link.fixed_transform() for link in model.links]
+    if include_tool:
+        fixed[-1] = fixed[-1] @ model.tool.transform()
+    for index, link in enumerate(model.links):
+        angle = joints[:, index] + link.theta_offset
+        c, s = np.cos(angle), np.sin(angle)
+        first = columns[0] * c + columns[1] * s
+        columns[1] = columns[1] * c - columns[0] * s
+        columns[0] = first
+        columns = (fixed[index].T @ columns.reshape(4, -1)).reshape(4, 3, count)
+    poses = np.zeros((count, 4, 4))
+    poses[:, :3, :] = columns.transpose(2, 1, 0)
+    poses[:, 3, 3] = 1.0
+    return poses
+
+
+def frame_positions(frames: list[Frame]) -> FloatArray:
+    """Origins of the frames, shape (len(frames), 3), mm."""
+    return np.array([frame.matrix[:3, 3] for frame in frames])

@@ -1,0 +1,472 @@
+"""The robot model: modified Denavit-Hartenberg links, a tilted base and a tool.
+
+Inside the code lengths are mm and angles radians; the JSON file (`armcal.robot/1`) holds mm
+and degrees. Loading validates everything and raises one `RobotFileError` naming the file, the
+field and the offending value.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from functools import cached_property
+from pathlib import Path
+from typing import Any, Final
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from armcal.base.errors import InputError
+from armcal.base.files import write_json_atomic
+from armcal.base.transforms import (
+    FloatArray,
+    rot_x,
+    rot_y,
+    rot_z,
+    rpy_to_transform,
+    trans,
+    trans_vec,
+)
+
+ROBOT_FORMAT: Final = "armcal.robot/1"
+LINK_PARAMETERS: Final = ("theta_offset", "r", "l", "alpha", "gamma")
+ANGULAR_LINK_PARAMETERS: Final = frozenset({"theta_offset", "alpha", "gamma"})
+# The last part of every angular parameter name (robot, base and camera mount): radians inside,
+# degrees in files and on screen.
+ANGULAR_NAMES: Final = frozenset({"twist", "skew", "roll", "pitch", "yaw"}
+                                 | ANGULAR_LINK_PARAMETERS)
+AXIS_NAMES: Final = ("body", "shoulder", "elbow", "wrist")
+BASE_PARAMETERS: Final = ("twist", "skew")
+# Digits kept when writing degrees, so that file -> model -> file is exact for any value
+# written with at most this many decimals, and the model changes by < 1e-12 deg.
+_DEGREE_DECIMALS: Final = 12
+
+
+def _read_only(matrix: FloatArray) -> FloatArray:
+    matrix.setflags(write=False)
+    return matrix
+
+
+class RobotFileError(InputError):
+    """A robot model file (or dictionary) that cannot be used, with where and why."""
+
+    def __init__(self, source: str, field_path: str, problem: str) -> None:
+        self.source = source
+        self.field_path = field_path
+        self.problem = problem
+        where = f"field '{field_path}': " if field_path else ""
+        super().__init__(f"{source}: {where}{problem}")
+
+
+class JointVectorError(InputError):
+    """A joint vector whose length or values do not fit the robot."""
+
+
+@dataclass(frozen=True)
+class Link:
+    """One modified-DH link: Rot(z, theta + theta_offset) Trans(0,0,r) Trans(l,0,0) Rot(x, alpha)
+    Rot(y, gamma). Lengths in mm, angles and limits in radians. `joint` names the joint whose
+    variable is this link's theta (the user's name for it, e.g. "shoulder")."""
+
+    name: str
+    theta_offset: float = 0.0
+    r: float = 0.0
+    l: float = 0.0
+    alpha: float = 0.0
+    gamma: float = 0.0
+    limits: tuple[float, float] = (-math.pi, math.pi)
+    joint: str = ""
+
+    def fixed_transform(self) -> FloatArray:
+        """Trans(0,0,r) Trans(l,0,0) Rot(x,alpha) Rot(y,gamma): the part not moved by the joint
+        (computed once per link; read-only)."""
+        return self._fixed
+
+    @cached_property
+    def _fixed(self) -> FloatArray:
+        return _read_only(trans(self.l, 0.0, self.r) @ rot_x(self.alpha) @ rot_y(self.gamma))
+
+    def transform(self, joint_rad: float) -> FloatArray:
+        """D_i for the joint reading `joint_rad` (radians)."""
+        return rot_z(joint_rad + self.theta_offset) @ self._fixed
+
+
+@dataclass(frozen=True)
+class Base:
+    """B = Trans(u) Rot(x, twist) Rot(y, skew) Trans(v), thesis (4-1). mm and radians."""
+
+    u: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    twist: float = 0.0
+    skew: float = 0.0
+    v: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def transform(self) -> FloatArray:
+        """The base transform (computed once; read-only)."""
+        return self._matrix
+
+    @cached_property
+    def _matrix(self) -> FloatArray:
+        return _read_only(trans_vec(self.u) @ rot_x(self.twist) @ rot_y(self.skew)
+                          @ trans_vec(self.v))
+
+
+@dataclass(frozen=True)
+class Tool:
+    """Flange to tool point: translation `xyz` (mm) and URDF roll-pitch-yaw `rpy` (radians)."""
+
+    xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def transform(self) -> FloatArray:
+        """Flange to tool (computed once; read-only)."""
+        return self._matrix
+
+    @cached_property
+    def _matrix(self) -> FloatArray:
+        return _read_only(rpy_to_transform(self.rpy, self.xyz))
+
+
+@dataclass(frozen=True)
+class RobotModel:
+    """A serial arm of revolute joints. Parameter names follow ARCHITECTURE.md:
+    `base.twist`, `base.skew`, `<link name>.<theta_offset|r|l|alpha|gamma>`."""
+
+    name: str
+    links: tuple[Link, ...]
+    base: Base = field(default_factory=Base)
+    tool: Tool = field(default_factory=Tool)
+    description: str = ""
+    source: str = ""
+
+    @property
+    def dof(self) -> int:
+        return len(self.links)
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return tuple(link.joint or f"joint{index + 1}" for index, link in enumerate(self.links))
+
+    @property
+    def limits_rad(self) -> FloatArray:
+        """Joint limits, shape (n, 2), radians."""
+        return np.array([link.limits for link in self.links], dtype=float)
+
+    def check_joints(self, joints_rad: ArrayLike, *, what: str = "joint vector") -> FloatArray:
+        """Return the joints as a float array, or raise JointVectorError naming the problem."""
+        joints = np.asarray(joints_rad, dtype=float)
+        if joints.ndim == 0 or joints.shape[-1] != self.dof:
+            count = 1 if joints.ndim == 0 else joints.shape[-1]
+            raise JointVectorError(
+                f"{what} has {count} value(s) but robot '{self.name}' has {self.dof} joints "
+                f"({', '.join(self.joint_names)}); give one angle per joint"
+            )
+        if not np.all(np.isfinite(joints)):
+            raise JointVectorError(f"{what} contains NaN or infinite values: {joints.tolist()}")
+        return joints
+
+    def limit_violations(self, joints_rad: ArrayLike) -> list[str]:
+        """One message per joint of `joints_rad` outside its limits (empty when all are inside)."""
+        joints = self.check_joints(joints_rad)
+        problems = []
+        for name, value, (low, high) in zip(self.joint_names, joints, self.limits_rad, strict=True):
+            if not low <= value <= high:
+                problems.append(
+                    f"joint '{name}' at {math.degrees(value):.3f} deg is outside its limits "
+                    f"[{math.degrees(low):.3f}, {math.degrees(high):.3f}] deg"
+                )
+        return problems
+
+    # --- named parameters -------------------------------------------------------------
+    def parameter_names(self, *, include_base: bool = True) -> list[str]:
+        names = [f"base.{p}" for p in BASE_PARAMETERS] if include_base else []
+        names += [f"{link.name}.{p}" for link in self.links for p in LINK_PARAMETERS]
+        return names
+
+    def parameter(self, name: str) -> float:
+        owner, attribute = self._split_parameter(name)
+        return float(getattr(self.base if owner is None else self.links[owner], attribute))
+
+    def with_parameters(self, values: Mapping[str, float]) -> RobotModel:
+        """A copy with the named parameters set (mm and radians)."""
+        base_changes: dict[str, Any] = {}
+        link_changes: dict[int, dict[str, Any]] = {}
+        for name, value in values.items():
+            owner, attribute = self._split_parameter(name)
+            if owner is None:
+                base_changes[attribute] = float(value)
+            else:
+                link_changes.setdefault(owner, {})[attribute] = float(value)
+        base = replace(self.base, **base_changes) if base_changes else self.base
+        links = list(self.links)
+        for index, changes in link_changes.items():
+            links[index] = replace(links[index], **changes)
+        return replace(self, base=base, links=tuple(links))
+
+    def with_parameter_deltas(self, deltas: Mapping[str, float]) -> RobotModel:
+        """A copy with the named parameters changed by `deltas` (mm and radians)."""
+        return self.with_parameters({n: self.parameter(n) + d for n, d in deltas.items()})
+
+    def link_index(self, link_name: str) -> int:
+        index = self._link_indices.get(link_name)
+        if index is None:
+            raise KeyError(f"robot '{self.name}' has no link named '{link_name}'")
+        return index
+
+    @cached_property
+    def _link_indices(self) -> dict[str, int]:
+        return {link.name: index for index, link in enumerate(self.links)}
+
+    def _split_parameter(self, name: str) -> tuple[int | None, str]:
+        owner, _, attribute = name.partition(".")
+        if owner == "base" and attribute in BASE_PARAMETERS:
+            return None, attribute
+        if attribute in LINK_PARAMETERS:
+            return self.link_index(owner), attribute
+        raise KeyError(
+            f"unknown parameter '{name}'; expected base.twist, base.skew or "
+            f"<link>.<{'|'.join(LINK_PARAMETERS)}> with links {[k.name for k in self.links]}"
+        )
+
+    # --- files ------------------------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        """The `armcal.robot/1` document: mm and degrees."""
+        return {
+            "format": ROBOT_FORMAT,
+            "name": self.name,
+            "description": self.description,
+            "source": self.source,
+            "base": {
+                "u": [float(x) for x in self.base.u],
+                "twist": _deg(self.base.twist),
+                "skew": _deg(self.base.skew),
+                "v": [float(x) for x in self.base.v],
+            },
+            "links": [
+                {
+                    "name": link.name,
+                    "joint": link.joint,
+                    "theta_offset": _deg(link.theta_offset),
+                    "r": float(link.r),
+                    "l": float(link.l),
+                    "alpha": _deg(link.alpha),
+                    "gamma": _deg(link.gamma),
+                    "limits": [_deg(link.limits[0]), _deg(link.limits[1])],
+                }
+                for link in self.links
+            ],
+            "tool": {
+                "xyz": [float(x) for x in self.tool.xyz],
+                "rpy": [_deg(a) for a in self.tool.rpy],
+            },
+        }
+
+    def save(self, path: str | Path) -> None:
+        """Write the model file atomically (a crash never leaves half a file)."""
+        write_json_atomic(path, self.to_dict())
+
+    @classmethod
+    def from_dict(cls, document: Any, *, source: str = "<robot model>") -> RobotModel:
+        return _RobotReader(source).read(document)
+
+    @classmethod
+    def load(cls, path: str | Path) -> RobotModel:
+        file_path = Path(path)
+        source = str(file_path)
+        try:
+            text = file_path.read_text(encoding="utf-8")
+        except FileNotFoundError:
+            raise RobotFileError(source, "", "file not found; check the path") from None
+        except (OSError, UnicodeDecodeError) as error:
+            raise RobotFileError(source, "", f"cannot be read: {error}") from None
+        try:
+            document = json.loads(text, parse_constant=_reject_constant)
+        except _NonFiniteConstantError as error:
+            raise RobotFileError(
+                source, "", f"contains the non-finite number {error.args[0]}; use a finite value"
+            ) from None
+        except json.JSONDecodeError as error:
+            raise RobotFileError(
+                source, "", f"is not valid JSON (line {error.lineno}, column {error.colno}: "
+                f"{error.msg})"
+            ) from None
+        return cls.from_dict(document, source=source)
+
+
+def is_angular(parameter_name: str) -> bool:
+    """Whether a parameter ('base.twist', 'link2.l', 'camera.yaw', ...) is an angle."""
+    return parameter_name.rpartition(".")[2] in ANGULAR_NAMES
+
+
+def axis_parameters(model: RobotModel) -> dict[str, tuple[str, str]]:
+    """Joint axis -> its (twist, skew) parameters: the body's are in the base transform B, the
+    axis of joint k >= 2 is in link k-1 (ARCHITECTURE.md)."""
+    axes = {"body": ("base.twist", "base.skew")}
+    for index, name in enumerate(AXIS_NAMES[1:]):
+        if index < model.dof - 1:
+            link = model.links[index].name
+            axes[name] = (f"{link}.alpha", f"{link}.gamma")
+    return axes
+
+
+def _deg(angle_rad: float) -> float:
+    return round(math.degrees(angle_rad), _DEGREE_DECIMALS) + 0.0
+
+
+class _NonFiniteConstantError(ValueError):
+    pass
+
+
+def _reject_constant(name: str) -> float:
+    raise _NonFiniteConstantError(name)
+
+
+class _RobotReader:
+    """Validates an `armcal.robot/1` document field by field."""
+
+    def __init__(self, source: str) -> None:
+        self.source = source
+
+    def fail(self, field_path: str, problem: str) -> RobotFileError:
+        return RobotFileError(self.source, field_path, problem)
+
+    def read(self, document: Any) -> RobotModel:
+        if not isinstance(document, dict):
+            raise self.fail("", f"expected a JSON object at the top, got {_describe(document)}")
+        file_format = self.require(document, "format", "format")
+        if file_format != ROBOT_FORMAT:
+            raise self.fail(
+                "format",
+                f"unknown format version {file_format!r}; this ArmCal reads {ROBOT_FORMAT!r}",
+            )
+        name = self.string(document, "name", "name", default="robot")
+        links_value = self.require(document, "links", "links")
+        if not isinstance(links_value, list) or not links_value:
+            raise self.fail("links", f"expected a non-empty list of links, got "
+                            f"{_describe(links_value)}")
+        links = tuple(self.link(entry, f"links[{i}]") for i, entry in enumerate(links_value))
+        seen: set[str] = set()
+        for index, link in enumerate(links):
+            if link.name in seen or link.name == "base":
+                raise self.fail(f"links[{index}].name",
+                                f"duplicate or reserved link name {link.name!r}; names must be "
+                                "unique and not 'base'")
+            seen.add(link.name)
+        base = self.base(document.get("base", {}), "base")
+        tool = self.tool(document.get("tool", {}), "tool")
+        return RobotModel(
+            name=name,
+            links=links,
+            base=base,
+            tool=tool,
+            description=self.string(document, "description", "description", default=""),
+            source=self.string(document, "source", "source", default=""),
+        )
+
+    def require(self, mapping: dict[str, Any], key: str, field_path: str) -> Any:
+        if key not in mapping:
+            raise self.fail(field_path, "missing field; add it (see resources/robots/rm101.json)")
+        return mapping[key]
+
+    def string(self, mapping: dict[str, Any], key: str, field_path: str, default: str) -> str:
+        value = mapping.get(key, default)
+        if not isinstance(value, str):
+            raise self.fail(field_path, f"expected a string, got {_describe(value)}")
+        return value
+
+    def number(self, mapping: dict[str, Any], key: str, field_path: str,
+               default: float | None = None) -> float:
+        if key not in mapping:
+            if default is None:
+                raise self.fail(field_path, "missing field; add a number")
+            return default
+        return self.finite(mapping[key], field_path)
+
+    def finite(self, value: Any, field_path: str) -> float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise self.fail(field_path, f"expected a number, got {_describe(value)}")
+        if not math.isfinite(value):
+            raise self.fail(field_path, f"expected a finite number, got {value!r}")
+        return float(value)
+
+    def vector3(self, mapping: dict[str, Any], key: str, field_path: str) -> tuple[float, ...]:
+        value = mapping.get(key, [0.0, 0.0, 0.0])
+        if not isinstance(value, list) or len(value) != 3:
+            raise self.fail(field_path, f"expected a list of 3 numbers, got {_describe(value)}")
+        return tuple(self.finite(x, f"{field_path}[{i}]") for i, x in enumerate(value))
+
+    def mapping(self, value: Any, field_path: str) -> dict[str, Any]:
+        if not isinstance(value, dict):
+            raise self.fail(field_path, f"expected a JSON object, got {_describe(value)}")
+        return value
+
+    def link(self, value: Any, path: str) -> Link:
+        entry = self.mapping(value, path)
+        name = self.require(entry, "name", f"{path}.name")
+        if not isinstance(name, str) or not name or "." in name:
+            raise self.fail(f"{path}.name", f"expected a non-empty name without '.', got "
+                            f"{_describe(name)}")
+        angles = {
+            key: math.radians(self.number(entry, key, f"{path}.{key}", default=0.0))
+            for key in ("theta_offset", "alpha", "gamma")
+        }
+        lengths = {key: self.number(entry, key, f"{path}.{key}", default=0.0) for key in ("r", "l")}
+        limits_value = self.require(entry, "limits", f"{path}.limits")
+        if not isinstance(limits_value, list) or len(limits_value) != 2:
+            raise self.fail(f"{path}.limits", "expected [min_deg, max_deg], got "
+                            f"{_describe(limits_value)}")
+        low = self.finite(limits_value[0], f"{path}.limits[0]")
+        high = self.finite(limits_value[1], f"{path}.limits[1]")
+        if low >= high:
+            raise self.fail(f"{path}.limits", f"inverted joint limits [{low}, {high}] deg; "
+                            "the minimum must be below the maximum")
+        return Link(
+            name=name,
+            joint=self.string(entry, "joint", f"{path}.joint", default=""),
+            limits=(math.radians(low), math.radians(high)),
+            r=lengths["r"],
+            l=lengths["l"],
+            **angles,
+        )
+
+    def base(self, value: Any, path: str) -> Base:
+        entry = self.mapping(value, path)
+        u, v = self.vector3(entry, "u", f"{path}.u"), self.vector3(entry, "v", f"{path}.v")
+        return Base(
+            u=(u[0], u[1], u[2]),
+            twist=math.radians(self.number(entry, "twist", f"{path}.twist", default=0.0)),
+            skew=math.radians(self.number(entry, "skew", f"{path}.skew", default=0.0)),
+            v=(v[0], v[1], v[2]),
+        )
+
+    def tool(self, value: Any, path: str) -> Tool:
+        entry = self.mapping(value, path)
+        xyz = self.vector3(entry, "xyz", f"{path}.xyz")
+        rpy = [math.radians(a) for a in self.vector3(entry, "rpy", f"{path}.rpy")]
+        return Tool(xyz=(xyz[0], xyz[1], xyz[2]), rpy=(rpy[0], rpy[1], rpy[2]))
+
+
+def _describe(value: Any) -> str:
+    text = json.dumps(value) if not isinstance(value, float) else repr(value)
+    if len(text) > 60:
+        text = text[:57] + "..."
+    return f"{type(value).__name__} {text}"
+
+
+def parse_joint_list_deg(text: str, model: RobotModel) -> FloatArray:
+    """Parse 'DEG,DEG,...' (the CLI's --joints) to radians, checked against the model."""
+    parts = [part.strip() for part in text.split(",") if part.strip()]
+    values: list[float] = []
+    for index, part in enumerate(parts):
+        try:
+            values.append(float(part))
+        except ValueError:
+            raise JointVectorError(
+                f"joint {index + 1} value {part!r} is not a number; give degrees like 0,45,-30"
+            ) from None
+    return model.check_joints(np.radians(values), what=f"--joints {text!r}")
+
+
+def joints_from_degrees(values_deg: Sequence[float], model: RobotModel) -> FloatArray:
+    return model.check_joints(np.radians(np.asarray(values_deg, dtype=float)))

@@ -1,0 +1,1 @@
+"""What leaves ArmCal: corrected robot files and tables, corrected programs, reports."""

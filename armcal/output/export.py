@@ -1,0 +1,207 @@
+"""What other tools read, from a calibration result: the calibrated robot file, the deltas
+table, URDF, the modified-DH table with gamma, and UR-style kinematics YAML.
+
+The chain T = B D_1 ... D_n E with D_i = Rot(z, q_i + theta_offset_i) S_i is regrouped as
+B Rot(z, q_1) [Rot(z, theta_offset_1) S_1] Rot(z, q_2) ... Rot(z, q_n) [Rot(z, theta_offset_n)
+S_n] E: each bracket is a fixed transform from one joint frame to the next, so URDF (a fixed
+origin, then the joint's rotation about its z axis) and UR's calibration segments reproduce the
+chain exactly, with the joint offsets folded into the following origin (no <calibration> tag:
+URDF's `rising` is a reference switch position, not an angle offset)."""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any, Final
+from xml.sax.saxutils import quoteattr
+
+from armcal.base.transforms import FloatArray, transform_to_rpy
+from armcal.model.robot import RobotModel, is_angular
+from armcal.output.result_tables import Table, parameter_table
+
+RESULT_FORMAT: Final = "armcal.result/1"
+# Result parameters that are not the robot's (the lsq solver identifies these as well).
+NON_ROBOT_PREFIXES: Final = ("camera", "target")
+UR_SEGMENTS: Final = ("shoulder", "upper_arm", "forearm", "wrist_1", "wrist_2", "wrist_3")
+URDF_EFFORT_NM: Final = 100.0  # URDF requires effort and velocity limits; ArmCal has neither
+URDF_VELOCITY_RAD_S: Final = 1.0
+
+
+class ExportError(ValueError):
+    """A result or model that cannot be exported as asked, with the reason."""
+
+
+class ResultDocumentError(ExportError):
+    """A result document that cannot be turned into a robot model of this robot."""
+
+
+def calibrated_model(nominal: RobotModel, document: Mapping[str, Any]) -> RobotModel:
+    """The robot model of an `armcal.result/1` document: `nominal` with every robot parameter
+    set to the document's identified `value` (degrees or mm, per its `unit`). Camera and
+    target parameters are not the robot's and are left out."""
+    if document.get("format") != RESULT_FORMAT:
+        raise ResultDocumentError(f"expected a {RESULT_FORMAT!r} document, got format "
+                                  f"{document.get('format')!r}")
+    known = set(nominal.parameter_names())
+    values: dict[str, float] = {}
+    for index, entry in enumerate(document.get("parameters", [])):
+        name = entry.get("name") if isinstance(entry, Mapping) else None
+        if not isinstance(name, str):
+            raise ResultDocumentError(f"parameters[{index}] has no name")
+        if name.partition(".")[0] in NON_ROBOT_PREFIXES:
+            continue
+        if name not in known:
+            raise ResultDocumentError(
+                f"parameter {name!r} is not one of robot '{nominal.name}'; the result is for "
+                "another robot: open the robot file it was solved with")
+        value, unit = entry.get("value"), entry.get("unit")
+        if isinstance(value, bool) or not isinstance(value, int | float) \
+                or not math.isfinite(value):
+            raise ResultDocumentError(f"parameter {name!r} has value {value!r}; expected a "
+                                      "finite number")
+        expected_unit = "deg" if is_angular(name) else "mm"
+        if unit != expected_unit:
+            raise ResultDocumentError(f"parameter {name!r} is in {unit!r}; expected "
+                                      f"{expected_unit!r}")
+        values[name] = math.radians(value) if expected_unit == "deg" else float(value)
+    if not values:
+        raise ResultDocumentError("the result has no robot parameters to apply; is it an "
+                                  "armcal.result/1 file of this robot?")
+    return nominal.with_parameters(values)
+
+
+def joint_origins(model: RobotModel) -> list[FloatArray]:
+    """The fixed transforms of the regrouped chain: base to joint 1, joint k to joint k + 1,
+    joint n to the flange, flange to the tool (n + 2 transforms, mm)."""
+    return [model.base.transform(), *[link.transform(0.0) for link in model.links],
+            model.tool.transform()]
+
+
+@dataclass(frozen=True)
+class Origin:
+    xyz_m: tuple[float, float, float]
+    rpy_rad: tuple[float, float, float]
+
+
+def origin(transform: FloatArray) -> Origin:
+    xyz = tuple(float(v) / 1000.0 for v in transform[:3, 3])
+    rpy = tuple(float(v) for v in transform_to_rpy(transform))
+    return Origin(xyz, rpy)  # type: ignore[arg-type]
+
+
+def _numbers(values: tuple[float, ...]) -> str:
+    return " ".join(repr(float(v)) for v in values)
+
+
+def urdf_text(model: RobotModel, robot_name: str | None = None) -> str:
+    """A URDF of the model: links base_link, <link names>, flange, tool0; one revolute joint
+    per link about z with its limits; the flange and tool as fixed joints."""
+    name = robot_name or model.name
+    links = ["base_link", *[link.name for link in model.links]]
+    origins = [origin(t) for t in joint_origins(model)]
+    lines = ['<?xml version="1.0"?>',
+             f"<!-- {name}: exported by ArmCal from the calibrated model; joint offsets are "
+             "folded into the joint origins. -->",
+             f"<robot name={quoteattr(name)}>"]
+    lines += [f"  <link name={quoteattr(link)}/>" for link in [*links, "flange", "tool0"]]
+    for index, link in enumerate(model.links):
+        placed = origins[index]
+        low, high = link.limits
+        lines += [
+            f"  <joint name={quoteattr(link.joint or f'joint{index + 1}')} type=\"revolute\">",
+            f"    <parent link={quoteattr(links[index])}/>",
+            f"    <child link={quoteattr(link.name)}/>",
+            f"    <origin xyz=\"{_numbers(placed.xyz_m)}\" rpy=\"{_numbers(placed.rpy_rad)}\"/>",
+            "    <axis xyz=\"0 0 1\"/>",
+            f"    <limit lower=\"{low!r}\" upper=\"{high!r}\" effort=\"{URDF_EFFORT_NM}\" "
+            f"velocity=\"{URDF_VELOCITY_RAD_S}\"/>",
+            "  </joint>"]
+    for parent, child, placed in ((links[-1], "flange", origins[-2]),
+                                  ("flange", "tool0", origins[-1])):
+        lines += [
+            f"  <joint name={quoteattr(f'{parent}-{child}')} type=\"fixed\">",
+            f"    <parent link={quoteattr(parent)}/>",
+            f"    <child link={quoteattr(child)}/>",
+            f"    <origin xyz=\"{_numbers(placed.xyz_m)}\" rpy=\"{_numbers(placed.rpy_rad)}\"/>",
+            "  </joint>"]
+    lines.append("</robot>")
+    return "\n".join(lines) + "\n"
+
+
+def mdh_table(model: RobotModel) -> Table:
+    """The modified-DH table with gamma (mm and degrees), the base and tool rows included."""
+    rows = [("base", "", "", "", f"{math.degrees(model.base.twist):.9f}",
+             f"{math.degrees(model.base.skew):.9f}", "",
+             f"u={_numbers(model.base.u)}; v={_numbers(model.base.v)}")]
+    for link in model.links:
+        rows.append((link.name, f"{math.degrees(link.theta_offset):.9f}", f"{link.r:.6f}",
+                     f"{link.l:.6f}", f"{math.degrees(link.alpha):.9f}",
+                     f"{math.degrees(link.gamma):.9f}",
+                     f"{math.degrees(link.limits[0]):.4f}..{math.degrees(link.limits[1]):.4f}",
+                     link.joint))
+    rows.append(("tool", "", "", "", "", "", "",
+                 f"xyz={_numbers(model.tool.xyz)} mm; rpy="
+                 f"{_numbers(tuple(math.degrees(a) for a in model.tool.rpy))} deg"))
+    return Table(("link", "theta_offset (deg)", "r (mm)", "l (mm)", "alpha (deg)",
+                  "gamma (deg)", "limits (deg)", "note"), tuple(rows))
+
+
+def is_ur_topology(model: RobotModel) -> bool:
+    """Six revolute joints with UR's axis layout: shoulder pan vertical, shoulder lift, elbow
+    and wrist 1 parallel, wrist 2 and wrist 3 turned by 90 deg."""
+    if model.dof != 6:
+        return False
+    alphas = [abs(math.remainder(link.alpha, math.pi)) for link in model.links]
+    right = math.pi / 2
+    pattern = [right, 0.0, 0.0, right, right, 0.0]
+    return all(abs(a - p) < math.radians(5.0) for a, p in zip(alphas, pattern, strict=True))
+
+
+def ur_yaml_text(model: RobotModel) -> str:
+    """UR-style kinematics (the calibration file of UR's ROS description): per segment the
+    transform from the previous joint frame to this joint's (x, y, z in m; roll, pitch, yaw in
+    rad, fixed axes). The last link's origin and the tool are not UR segments: the flange
+    and tool are written as comments for completeness."""
+    if not is_ur_topology(model):
+        raise ExportError(f"{model.name} does not have a UR arm's six-axis layout; export "
+                          "URDF or the modified-DH table instead")
+    origins = [origin(t) for t in joint_origins(model)]
+    lines = ["# UR-style kinematics exported by ArmCal from the calibrated model",
+             "kinematics:"]
+    for segment, placed in zip(UR_SEGMENTS, origins[:6], strict=True):
+        x, y, z = placed.xyz_m
+        roll, pitch, yaw = placed.rpy_rad
+        lines += [f"  {segment}:", f"    x: {x!r}", f"    y: {y!r}", f"    z: {z!r}",
+                  f"    roll: {roll!r}", f"    pitch: {pitch!r}", f"    yaw: {yaw!r}"]
+    flange = origins[6]
+    lines.append(f"# flange after wrist_3: xyz {_numbers(flange.xyz_m)} m, "
+                 f"rpy {_numbers(flange.rpy_rad)} rad")
+    return "\n".join(lines) + "\n"
+
+
+
+FORMATS: Final = ("robot", "urdf", "mdh-csv", "ur-yaml", "deltas-csv")
+SUFFIXES: Final = {"robot": ".json", "urdf": ".urdf", "mdh-csv": ".csv", "ur-yaml": ".yaml",
+                   "deltas-csv": ".csv"}
+
+
+def export_text(kind: str, nominal: RobotModel, document: dict[str, Any],
+                source: str = "the result") -> str:
+    """The text of one export format for a result document of `nominal`."""
+    if kind not in FORMATS:
+        raise ExportError(f"unknown export format {kind!r}; choose one of {', '.join(FORMATS)}")
+    model = calibrated_model(nominal, document)
+    if kind == "robot":
+        calibrated = model.to_dict()
+        calibrated["description"] = (f"{model.description} Calibrated by ArmCal "
+                                     f"({document.get('method')}) from {source}.").strip()
+        return json.dumps(calibrated, indent=2) + "\n"
+    if kind == "urdf":
+        return urdf_text(model)
+    if kind == "mdh-csv":
+        return mdh_table(model).to_csv()
+    if kind == "ur-yaml":
+        return ur_yaml_text(model)
+    return parameter_table(document).to_csv()

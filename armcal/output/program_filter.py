@@ -1,0 +1,282 @@
+"""Program filtering: joint targets computed off-line with the nominal model are replaced by the
+joints that make the calibrated robot reach the poses the nominal model intended.
+
+Each target is solved by nonlinear least squares (scipy) seeded by the nominal joints, within
+the joint limits: the tool position matched first (weight POSITION_WEIGHT per mm), the
+orientation as closely as the arm allows (per mrad). A target whose residual exceeds the
+tolerances (0.01 mm, 0.001 deg) is flagged as not reachable, one that needs a joint beyond its
+limits as such; none is dropped. An arm with fewer than six joints cannot match every
+orientation: its position is matched and its orientation residual reported."""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import re
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Final
+
+import numpy as np
+from scipy.optimize import least_squares
+from scipy.spatial.transform import Rotation
+
+from armcal.base.errors import InputError
+from armcal.base.transforms import FloatArray, rpy_to_transform
+from armcal.model.kinematics import forward
+from armcal.model.robot import RobotModel
+
+POSITION_TOLERANCE_MM: Final = 0.01
+ORIENTATION_TOLERANCE_DEG: Final = 0.001
+POSITION_WEIGHT: Final = 1000.0  # per mm, against 1 per mrad of orientation
+POSE_STARTS: Final = 16  # starting points tried for a Cartesian target beyond the seeds
+
+
+# progress(done, total): told before each target or line; it may raise to cancel the work.
+Progress = Callable[[int, int], None]
+
+
+def _report(progress: Progress | None, done: int, total: int) -> None:
+    if progress is not None:
+        progress(done, total)
+
+
+class ProgramError(InputError):
+    """A program or target file that cannot be read, naming the line and what was wrong."""
+
+
+@dataclass(frozen=True)
+class Correction:
+    joints_rad: FloatArray
+    position_error_mm: float
+    orientation_error_deg: float
+    ok: bool
+    reason: str = ""
+
+
+def pose_errors(model: RobotModel, joints_rad: FloatArray,
+                target: FloatArray) -> tuple[float, float]:
+    """(position error mm, orientation error deg) of `model` at `joints_rad` from `target`."""
+    pose = forward(model, joints_rad)
+    position = float(np.linalg.norm(pose[:3, 3] - target[:3, 3]))
+    relative = Rotation.from_matrix(target[:3, :3].T @ pose[:3, :3])
+    return position, math.degrees(float(np.linalg.norm(relative.as_rotvec())))
+
+
+def reach(model: RobotModel, target: FloatArray, seed_rad: FloatArray) -> Correction:
+    """The joints of `model` that put its tool at `target` (4 x 4, mm), from `seed_rad`."""
+    low, high = model.limits_rad[:, 0], model.limits_rad[:, 1]
+    start = np.clip(np.asarray(seed_rad, dtype=float), low, high)
+
+    def residuals(joints: FloatArray) -> FloatArray:
+        pose = forward(model, joints)
+        position = (pose[:3, 3] - target[:3, 3]) * POSITION_WEIGHT
+        rotation = Rotation.from_matrix(target[:3, :3].T @ pose[:3, :3]).as_rotvec() * 1000.0
+        return np.concatenate([position, rotation])
+
+    solution = least_squares(residuals, start, bounds=(low, high), xtol=1e-15, ftol=1e-15,
+                             gtol=1e-15, max_nfev=200 * model.dof, x_scale=1.0)
+    joints = np.asarray(solution.x)
+    position, orientation = pose_errors(model, joints, target)
+    at_limit = [i + 1 for i in range(model.dof)
+                if min(joints[i] - low[i], high[i] - joints[i]) < 1e-9]
+    if position <= POSITION_TOLERANCE_MM and orientation <= ORIENTATION_TOLERANCE_DEG:
+        return Correction(joints, position, orientation, True)
+    if at_limit:
+        reason = (f"needs joint(s) {', '.join(map(str, at_limit))} beyond the limits "
+                  f"(best: {position:.4f} mm, {orientation:.4f} deg off)")
+    elif position <= POSITION_TOLERANCE_MM:
+        reason = (f"orientation not reachable by this arm: {orientation:.4f} deg off "
+                  "(position matched)")
+    else:
+        reason = f"not reachable: {position:.4f} mm, {orientation:.4f} deg off"
+    return Correction(joints, position, orientation, False, reason)
+
+
+def reach_any(model: RobotModel, target: FloatArray, seeds: list[FloatArray],
+              extra_starts: int = POSE_STARTS) -> Correction:
+    """`reach` from each seed in turn, then from spread starting points within the limits
+    (deterministic), until one reaches the target; else the closest."""
+    rng = np.random.default_rng(0)
+    low, high = model.limits_rad[:, 0], model.limits_rad[:, 1]
+    starts = [*seeds, *(rng.uniform(low, high) for _ in range(extra_starts))]
+    best: Correction | None = None
+    for start in starts:
+        fix = reach(model, target, start)
+        if fix.ok:
+            return fix
+        if best is None or (fix.position_error_mm, fix.orientation_error_deg) < (
+                best.position_error_mm, best.orientation_error_deg):
+            best = fix
+    assert best is not None
+    return best
+
+
+def correct_joints(nominal: RobotModel, calibrated: RobotModel,
+                   nominal_joints_rad: FloatArray) -> Correction:
+    """The calibrated arm's joints for the pose the nominal model reaches at the given joints."""
+    return reach(calibrated, forward(nominal, nominal_joints_rad), nominal_joints_rad)
+
+
+# --- files --------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class FilterReport:
+    text: str  # the filtered file
+    corrected: int
+    flagged: list[str]  # "line N: reason"
+    malformed: list[str]
+
+
+def _csv_rows(text: str, source: str) -> tuple[list[str], list[tuple[int, list[str]]]]:
+    rows = list(csv.reader(io.StringIO(text)))
+    if not rows:
+        raise ProgramError(f"{source}: empty file; expected a header row and one target per row")
+    return rows[0], [(n, row) for n, row in enumerate(rows[1:], start=2) if row]
+
+
+def filter_joint_csv(nominal: RobotModel, calibrated: RobotModel, text: str,
+                     source: str = "<csv>", progress: Progress | None = None) -> FilterReport:
+    """Rows of joint targets in degrees (one column per joint, named in the header; other
+    columns are kept). Adds the residual and a status per row."""
+    header, rows = _csv_rows(text, source)
+    columns = _joint_columns(header, nominal.dof, source)
+    out = io.StringIO()
+    writer = csv.writer(out, lineterminator="\n")
+    writer.writerow([*header, "position_error_mm", "orientation_error_deg", "status"])
+    flagged, malformed, corrected = [], [], 0
+    for done, (line, row) in enumerate(rows):
+        _report(progress, done, len(rows))
+        try:
+            joints = np.radians([float(row[c]) for c in columns])
+            if not np.all(np.isfinite(joints)):
+                raise ValueError("not finite")
+        except (ValueError, IndexError):
+            malformed.append(f"line {line}: joint values are not numbers: {row}")
+            writer.writerow([*row, "", "", "malformed: kept as it was"])
+            continue
+        fix = correct_joints(nominal, calibrated, joints)
+        new = list(row)
+        for column, value in zip(columns, np.degrees(fix.joints_rad), strict=True):
+            new[column] = f"{value:.6f}"
+        status = "ok" if fix.ok else fix.reason
+        if fix.ok:
+            corrected += 1
+        else:
+            flagged.append(f"line {line}: {fix.reason}")
+        writer.writerow([*new, f"{fix.position_error_mm:.6f}",
+                         f"{fix.orientation_error_deg:.6f}", status])
+    return FilterReport(out.getvalue(), corrected, flagged, malformed)
+
+
+def _joint_columns(header: list[str], dof: int, source: str) -> list[int]:
+    names = [h.strip().lower() for h in header]
+    wanted = []
+    for index in range(1, dof + 1):
+        for candidate in (f"j{index}", f"joint{index}", f"a{index}", f"q{index}",
+                          f"j{index}_deg", f"joint{index}_deg"):
+            if candidate in names:
+                wanted.append(names.index(candidate))
+                break
+        else:
+            raise ProgramError(f"{source}: no column for joint {index} in the header "
+                               f"{header}; name the columns j1..j{dof} (degrees)")
+    return wanted
+
+
+POSE_COLUMNS: Final = ("x_mm", "y_mm", "z_mm", "roll_deg", "pitch_deg", "yaw_deg")
+
+
+def filter_pose_csv(calibrated: RobotModel, text: str, source: str = "<csv>",
+                    progress: Progress | None = None) -> FilterReport:
+    """Rows of Cartesian tool poses (x_mm, y_mm, z_mm, roll_deg, pitch_deg, yaw_deg; URDF
+    fixed-axis angles): the calibrated arm's joints for each, seeded by the previous row's
+    solution (the first by the middle of the joint ranges)."""
+    header, rows = _csv_rows(text, source)
+    names = [h.strip().lower() for h in header]
+    missing = [c for c in POSE_COLUMNS if c not in names]
+    if missing:
+        raise ProgramError(f"{source}: missing column(s) {', '.join(missing)}; a pose file has "
+                           f"{', '.join(POSE_COLUMNS)}")
+    columns = [names.index(c) for c in POSE_COLUMNS]
+    out = io.StringIO()
+    writer = csv.writer(out, lineterminator="\n")
+    writer.writerow([*header, *[f"j{i + 1}" for i in range(calibrated.dof)],
+                     "position_error_mm", "orientation_error_deg", "status"])
+    seed = calibrated.limits_rad.mean(axis=1)
+    flagged, malformed, corrected = [], [], 0
+    for done, (line, row) in enumerate(rows):
+        _report(progress, done, len(rows))
+        try:
+            x, y, z, roll, pitch, yaw = (float(row[c]) for c in columns)
+        except (ValueError, IndexError):
+            malformed.append(f"line {line}: pose values are not numbers: {row}")
+            writer.writerow([*row, *[""] * (calibrated.dof + 2), "malformed: kept as it was"])
+            continue
+        target = rpy_to_transform(np.radians([roll, pitch, yaw]), (x, y, z))
+        fix = reach_any(calibrated, target, [seed, calibrated.limits_rad.mean(axis=1)])
+        if fix.ok:
+            seed, corrected = fix.joints_rad, corrected + 1
+        else:
+            flagged.append(f"line {line}: {fix.reason}")
+        writer.writerow([*row, *[f"{v:.6f}" for v in np.degrees(fix.joints_rad)],
+                         f"{fix.position_error_mm:.6f}", f"{fix.orientation_error_deg:.6f}",
+                         "ok" if fix.ok else fix.reason])
+    return FilterReport(out.getvalue(), corrected, flagged, malformed)
+
+
+_MOVEJ = re.compile(r"(movej\s*\(\s*)\[([^\]]*)\]")
+
+
+def filter_urscript(nominal: RobotModel, calibrated: RobotModel, text: str,
+                    progress: Progress | None = None) -> FilterReport:
+    """A UR script program: every `movej([q1, ..., q6], ...)` with joint angles in radians gets
+    the calibrated joints; everything else, including pose targets `movej(p[...])`, stays as it
+    was. A movej whose list cannot be read is reported with its line number and kept."""
+    lines = text.splitlines(keepends=True)
+    flagged, malformed, corrected = [], [], 0
+    for number, line in enumerate(lines, start=1):
+        _report(progress, number - 1, len(lines))
+        code = line.split("#", 1)[0]
+        if "movej" not in code:
+            continue
+        match = _MOVEJ.search(code)
+        if match is None:
+            if re.search(r"movej\s*\(\s*p\s*\[", code) is None:
+                malformed.append(f"line {number}: a movej without a joint list: "
+                                 f"{line.strip()}")
+            continue
+        try:
+            values = [float(v) for v in match.group(2).split(",")]
+        except ValueError:
+            malformed.append(f"line {number}: movej joint values are not numbers: "
+                             f"{line.strip()}")
+            continue
+        if len(values) != nominal.dof or not all(math.isfinite(v) for v in values):
+            malformed.append(f"line {number}: movej has {len(values)} joint values, the robot "
+                             f"{nominal.dof}: {line.strip()}")
+            continue
+        fix = correct_joints(nominal, calibrated, np.array(values))
+        if not fix.ok:
+            flagged.append(f"line {number}: {fix.reason}; written with the best joints")
+        else:
+            corrected += 1
+        joint_text = ", ".join(f"{v:.8f}" for v in fix.joints_rad)
+        start, end = match.span(2)
+        lines[number - 1] = line[:start] + joint_text + line[end:]
+    return FilterReport("".join(lines), corrected, flagged, malformed)
+
+
+def filter_program_text(nominal: RobotModel, calibrated: RobotModel, text: str,
+                        source: str, progress: Progress | None = None) -> FilterReport:
+    """Filter by kind of file: a UR script (.script), a pose CSV (an x_mm column) or a
+    joint-target CSV."""
+    if nominal.dof != calibrated.dof:
+        raise ProgramError(f"the nominal model has {nominal.dof} joints, the calibrated one "
+                           f"{calibrated.dof}")
+    if source.lower().endswith((".script", ".urscript")):
+        return filter_urscript(nominal, calibrated, text, progress)
+    header = text.splitlines()[0].lower() if text.strip() else ""
+    if "x_mm" in header:
+        return filter_pose_csv(calibrated, text, source, progress)
+    return filter_joint_csv(nominal, calibrated, text, source, progress)

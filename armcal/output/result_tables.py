@@ -1,0 +1,86 @@
+"""The tables of a result document (armcal.result/1) as rows of text, for the GUI's results
+panel, its copy and CSV buttons, and reports: misalignments per joint axis with sigma, every
+parameter nominal vs identified, and what is not observable with the reason."""
+
+from __future__ import annotations
+
+import csv
+import io
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, Final
+
+MISALIGNMENT_HEADER: Final = ("joint axis", "twist (deg)", "twist sigma (deg)", "skew (deg)",
+                              "skew sigma (deg)")
+PARAMETER_HEADER: Final = ("parameter", "unit", "nominal", "identified", "difference", "sigma",
+                           "identifiable")
+UNOBSERVABLE_HEADER: Final = ("what", "why")
+
+
+@dataclass(frozen=True)
+class Table:
+    header: tuple[str, ...]
+    rows: tuple[tuple[str, ...], ...]
+
+    def to_csv(self) -> str:
+        buffer = io.StringIO()
+        writer = csv.writer(buffer, lineterminator="\n")
+        writer.writerow(self.header)
+        writer.writerows(self.rows)
+        return buffer.getvalue()
+
+    def to_tsv(self) -> str:
+        """Tab-separated, as spreadsheets paste it."""
+        return "\n".join("\t".join(row) for row in (self.header, *self.rows)) + "\n"
+
+
+def _number(value: Any, digits: int) -> str:
+    return "" if value is None else f"{float(value):.{digits}f}"
+
+
+def misalignment_table(document: dict[str, Any]) -> Table:
+    """One row per joint axis; "not observable" where the solver gave no value."""
+    sigmas = document.get("misalignment_sigma") or {}
+    rows = []
+    for axis, kinds in document.get("misalignments", {}).items():
+        row = [axis]
+        for kind in ("twist", "skew"):
+            value = kinds.get(kind)
+            row.append("not observable" if value is None else _number(value, 4))
+            row.append(_number((sigmas.get(axis) or {}).get(kind), 4))
+        rows.append(tuple(row))
+    return Table(MISALIGNMENT_HEADER, tuple(rows))
+
+
+def parameter_table(document: dict[str, Any]) -> Table:
+    rows = []
+    for entry in document.get("parameters", []):
+        nominal, value = entry.get("nominal"), entry.get("value")
+        difference = None if nominal is None or value is None else value - nominal
+        digits = 5 if entry.get("unit") == "deg" else 4
+        rows.append((str(entry["name"]), str(entry.get("unit", "")), _number(nominal, digits),
+                     _number(value, digits), _number(difference, digits),
+                     _number(entry.get("sigma"), digits),
+                     "yes" if entry.get("identifiable") else "no"))
+    return Table(PARAMETER_HEADER, tuple(rows))
+
+
+def unobservable_table(document: dict[str, Any]) -> Table:
+    """Each unobservable misalignment with its reason, then each unobservable combination."""
+    rows = [(str(name), str(reason)) for name, reason in
+            (document.get("unobservable") or {}).items()]
+    for combination in document.get("unobservable_combinations") or []:
+        rows.append((" + ".join(combination.get("parameters", [])),
+                     str(combination.get("description", ""))))
+    return Table(UNOBSERVABLE_HEADER, tuple(rows))
+
+
+def all_tables(document: dict[str, Any]) -> dict[str, Table]:
+    return {"misalignments": misalignment_table(document),
+            "parameters": parameter_table(document),
+            "unobservable": unobservable_table(document)}
+
+
+def tables_csv(tables: Sequence[tuple[str, Table]]) -> str:
+    """Several tables in one CSV file, each under a line with its name."""
+    return "\n".join(f"# {name}\n{table.to_csv()}" for name, table in tables)

@@ -1,0 +1,333 @@
+"""The one calibration service: what `calibrate`, `demo`, `solve`, the window's run and the
+scripted window run all call. It loads the set-up, makes the plan, keeps the session's
+options typed, parses the driver specs, opens the devices (real, or over the simulated rig),
+runs the acquisition, resumes, and solves.
+
+Qt-free and print-free: progress goes to a plain callback (`RunEvent`), failures come back
+as values (`CalibrationRun.ok` / `.reason`) or as `InputError`s for bad input."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field, replace
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any, Final, Literal
+
+import numpy as np
+
+from armcal.acquisition.device_interfaces import Camera, Robot
+from armcal.acquisition.registry import create
+from armcal.acquisition.runner import RunControl, RunEvent, Runner, RunResult
+from armcal.acquisition.session import Session
+from armcal.base.errors import InputError
+from armcal.imaging.observation import Observation
+from armcal.model.presets import (
+    CALIBRATION_FRAMES,
+    CAMERA_NAMES,
+    DEFAULT_CAMERA,
+    DEFAULT_ROBOT,
+    THESIS_FRAMES,
+    camera_model,
+    camera_preset,
+)
+from armcal.model.rig import Rig
+from armcal.model.robot import RobotModel
+from armcal.procedure.plan import Plan, PlanOptions, make_plan
+from armcal.sim.simulation import Mechanics, SimWorld, perturbed_rig
+from armcal.solve.methods import DEFAULT_METHOD, METHODS, MethodError, solve_observations
+from armcal.solve.result import CalibrationResult
+
+SIMULATED_DRIVER: Final = "sim"
+
+
+class SetupError(InputError):
+    """A set-up the user asked for that cannot be built (unknown preset, method, ...)."""
+
+
+@dataclass(frozen=True)
+class Setup:
+    nominal: RobotModel
+    rig: Rig
+    camera: str
+    # The files it was read from, so a later change can keep the rest; "" for one built
+    # otherwise (a session's copy, an edited rig).
+    robot_file: str = ""
+    rig_file: str = ""
+
+
+def load_setup(robot: str | Path | None, rig: str | Path | None, camera: str | None) -> Setup:
+    """The nominal model and the rig; `camera` picks the preset (and its default rig)."""
+    robot_file = Path(robot or DEFAULT_ROBOT)
+    nominal = RobotModel.load(robot_file)
+    if rig is None:
+        try:
+            preset = camera_preset(camera or DEFAULT_CAMERA)
+        except InputError as error:
+            raise SetupError(str(error)) from None
+        return Setup(nominal, Rig.load(preset.rig_file), preset.name, str(robot_file),
+                     str(preset.rig_file))
+    loaded = Rig.load(rig)
+    if camera is not None:
+        loaded = loaded.with_camera(camera_model(camera), camera)
+    return Setup(nominal, loaded, loaded.camera_preset or loaded.camera.name, str(robot_file),
+                 str(rig))
+
+
+def plan_for(setup: Setup, *, neighbours: bool = True, frames: int = CALIBRATION_FRAMES) -> Plan:
+    """The calibration plan for the setup: the thesis's poses, whose horizontal pictures also
+    record the line's other lights in view where that lowers the errors (PlanOptions.neighbours;
+    `neighbours=False`: one light each, as the thesis), each picture averaging `frames`."""
+    if frames < 1:
+        raise SetupError(f"a picture averages at least one frame, not {frames}")
+    sigma = planning_sigma_px(setup)
+    return make_plan(setup.nominal, setup.rig,
+                     PlanOptions(centroid_sigma_px=sigma, neighbours=neighbours,
+                                 frames_per_picture=frames))
+
+
+def planning_sigma_px(setup: Setup) -> float:
+    """The plan builder's centroid sigma for the set-up's camera: its preset's; a camera of
+    its own (a rig's armcal.camera/1 object) is planned with the thesis camera's figure, the
+    larger of the two, so that no light pair is chosen on an optimistic noise."""
+    name = setup.camera if setup.camera in CAMERA_NAMES else DEFAULT_CAMERA
+    return camera_preset(name).planning_sigma_px
+
+
+def thesis_plan_for(setup: Setup) -> Plan:
+    """The thesis's own pictures: its poses, one light each, ten frames averaged (the shim
+    study, the Monte Carlo study and the pose design's reference)."""
+    return plan_for(setup, neighbours=False, frames=THESIS_FRAMES)
+
+
+@dataclass(frozen=True)
+class DriverSpec:
+    """A driver as the user names it, DRIVER[:ADDRESS]: 'scp1:/dev/ttyACM0', 'sim'. Without
+    an address a driver runs over the simulated rig when there is one."""
+
+    name: str
+    address: str | None = None
+
+    @classmethod
+    def parse(cls, text: str | None, default: str = SIMULATED_DRIVER) -> DriverSpec:
+        name, _, address = (text or default).strip().partition(":")
+        if not name:
+            raise SetupError(f"a driver is DRIVER[:ADDRESS], got {text!r}; see armcal devices")
+        return cls(name, address or None)
+
+    def __str__(self) -> str:
+        return self.name if self.address is None else f"{self.name}:{self.address}"
+
+
+@dataclass(frozen=True)
+class SessionOptions:
+    """How a calibration runs, as its session records it (`options` of session.json)."""
+
+    camera: str
+    seed: int = 0
+    method: str = DEFAULT_METHOD
+    backlash_deg: float = 0.0  # simulated gear backlash per joint
+    steps_per_deg: float | None = None  # simulated stepper resolution
+    robot_driver: DriverSpec = field(default_factory=lambda: DriverSpec(SIMULATED_DRIVER))
+    camera_driver: DriverSpec = field(default_factory=lambda: DriverSpec(SIMULATED_DRIVER))
+    truth: RobotModel | None = None  # the simulated arm's true geometry
+    truth_file: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise MethodError(f"unknown method {self.method!r}; choose one of "
+                              f"{', '.join(METHODS)}")
+
+    def to_dict(self) -> dict[str, Any]:
+        document: dict[str, Any] = {
+            "camera": self.camera, "seed": self.seed, "method": self.method,
+            "backlash_deg": self.backlash_deg, "steps_per_deg": self.steps_per_deg,
+            "robot_driver": str(self.robot_driver), "camera_driver": str(self.camera_driver)}
+        if self.truth is not None:
+            document["truth"] = self.truth.to_dict()
+            if self.truth_file is not None:
+                document["truth_file"] = self.truth_file
+        return document
+
+    @classmethod
+    def from_dict(cls, options: Mapping[str, Any], *, source: str) -> SessionOptions:
+        """A session's options, as any earlier version wrote them (missing keys: defaults)."""
+        truth = options.get("truth")
+        return cls(
+            camera=str(options.get("camera", DEFAULT_CAMERA)),
+            seed=int(options.get("seed") or 0),
+            method=str(options.get("method") or DEFAULT_METHOD),
+            backlash_deg=float(options.get("backlash_deg") or 0.0),
+            steps_per_deg=(float(options["steps_per_deg"]) if options.get("steps_per_deg")
+                           else None),
+            robot_driver=DriverSpec.parse(options.get("robot_driver")),
+            camera_driver=DriverSpec.parse(options.get("camera_driver")),
+            truth=(RobotModel.from_dict(truth, source=f"{source} (truth)")
+                   if truth is not None else None),
+            truth_file=options.get("truth_file"),
+        )
+
+
+def make_world(truth: RobotModel, rig: Rig, seed: int, *, backlash_deg: float = 0.0,
+               steps_per_deg: float | None = None) -> SimWorld:
+    """The simulated rig: the truth arm, and the rig as it really is (the camera mounted a bit
+    off, the lights where they really hang), both drawn from `seed`."""
+    true_rig = perturbed_rig(rig, np.random.default_rng(seed))
+    mechanics = Mechanics(
+        backlash_rad=math.radians(backlash_deg),
+        steps_per_rad=math.degrees(1.0) * steps_per_deg if steps_per_deg else None,
+    )
+    return SimWorld(truth, true_rig, mechanics=mechanics, seed=seed)
+
+
+def world_for(options: SessionOptions, rig: Rig) -> SimWorld | None:
+    """The simulated rig of a session's options (None without a truth: real devices)."""
+    if options.truth is None:
+        return None
+    return make_world(options.truth, rig, options.seed, backlash_deg=options.backlash_deg,
+                      steps_per_deg=options.steps_per_deg)
+
+
+def open_device(kind: Literal["robot", "camera"], spec: DriverSpec, world: SimWorld | None, *,
+                realtime_factor: float = 0.0) -> Any:
+    """A robot or camera driver from the registry: at its address, or over the simulated rig
+    (`world`) without one. `realtime_factor` paces the simulated robot (0: as fast as it can)."""
+    settings: dict[str, Any] = {}
+    if spec.address is not None:
+        settings["address"] = spec.address
+    elif world is not None:
+        settings["world"] = world
+        if kind == "robot" and spec.name == SIMULATED_DRIVER and realtime_factor:
+            settings["realtime_factor"] = realtime_factor
+    elif spec.name == SIMULATED_DRIVER:
+        raise SetupError(f"the sim {kind} driver drives the simulated rig: add --sim "
+                         "(and --truth)")
+    return create(kind, spec.name, **settings)
+
+
+def open_devices(options: SessionOptions, world: SimWorld | None, *,
+                 realtime_factor: float = 0.0) -> tuple[Robot, Camera]:
+    """The session's robot and camera drivers (see `open_device`)."""
+    robot = open_device("robot", options.robot_driver, world, realtime_factor=realtime_factor)
+    try:
+        camera = open_device("camera", options.camera_driver, world)
+    except Exception:
+        robot.close()
+        raise
+    return robot, camera
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """A calibration ready to run: its set-up, plan and options, and its session on disk."""
+
+    setup: Setup
+    plan: Plan
+    options: SessionOptions
+    session: Session
+
+    @property
+    def resumed(self) -> bool:
+        return bool(self.session.observations(strict=False))
+
+
+def new_session_folder(root: str | Path = ".") -> Path:
+    return Path(root) / f"armcal-session-{datetime.now(UTC):%Y%m%d-%H%M%S-%f}"
+
+
+def start(setup: Setup, plan: Plan, options: SessionOptions,
+          folder: str | Path | None = None) -> Calibration:
+    """A new session for the calibration (a new dated folder unless `folder` is given)."""
+    if options.truth is not None and options.truth.dof != setup.nominal.dof:
+        raise SetupError(f"the truth file has {options.truth.dof} joints, the nominal model "
+                         f"{setup.nominal.dof}")
+    session = Session.create(folder or new_session_folder(), robot=setup.nominal,
+                             rig=setup.rig, plan=plan, options=options.to_dict())
+    return Calibration(setup, plan, options, session)
+
+
+def resume(folder: str | Path, *, robot_driver: str | None = None,
+           camera_driver: str | None = None, method: str | None = None) -> Calibration:
+    """A recorded session, to take the pictures it lacks: its own robot, rig, plan and options
+    (drivers and method may be named anew: a real arm reconnects on another port)."""
+    session = Session.open(folder)
+    options = SessionOptions.from_dict(session.options, source=str(folder))
+    changes: dict[str, Any] = {}
+    if robot_driver:
+        changes["robot_driver"] = DriverSpec.parse(robot_driver)
+    if camera_driver:
+        changes["camera_driver"] = DriverSpec.parse(camera_driver)
+    if method:
+        changes["method"] = method
+    options = replace(options, **changes)
+    setup = Setup(session.robot, session.rig, options.camera)
+    return Calibration(setup, session.plan, options, session)
+
+
+@dataclass(frozen=True)
+class CalibrationRun:
+    """A run and, when every picture was taken, its solve."""
+
+    run: RunResult
+    result: CalibrationResult | None
+
+    @property
+    def ok(self) -> bool:
+        return self.run.ok and self.result is not None and self.result.ok
+
+    @property
+    def reason(self) -> str:
+        if not self.run.ok:
+            return self.run.reason
+        return self.result.reason if self.result is not None else ""
+
+
+DeviceWrapper = Callable[[Robot, Camera], tuple[Robot, Camera]]
+
+
+def run(calibration: Calibration, *, world: SimWorld | None = None,
+        on_event: Callable[[RunEvent], None] | None = None, control: RunControl | None = None,
+        realtime_factor: float = 0.0, wrap_devices: DeviceWrapper | None = None,
+        ) -> CalibrationRun:
+    """Take the pictures the session lacks, then solve them by the options' method. The
+    devices are opened here and always closed; the runner leaves the robot stopped on any
+    failure. `world` is the simulated rig (default: the options' own, from their truth);
+    `wrap_devices` lets a caller watch the devices (the window shows every frame)."""
+    world = world if world is not None else world_for(calibration.options,
+                                                      calibration.setup.rig)
+    robot, camera = open_devices(calibration.options, world, realtime_factor=realtime_factor)
+    if wrap_devices is not None:
+        robot, camera = wrap_devices(robot, camera)
+    runner = Runner(calibration.plan, robot, camera, calibration.session,
+                    nominal=calibration.setup.nominal, rig=calibration.setup.rig,
+                    on_event=on_event, control=control)
+    try:
+        outcome = runner.run()
+    finally:
+        robot.close()
+        camera.close()
+    if not outcome.ok:
+        return CalibrationRun(outcome, None)
+    result = solve_pictures(calibration.session, outcome.observations,
+                            calibration.options.method)
+    return CalibrationRun(outcome, result)
+
+
+def solve_pictures(session: Session, observations: Mapping[str, Observation],
+                   method: str) -> CalibrationResult:
+    """Solve a session's pictures with `method`; the result names its session."""
+    result = solve_observations(session.robot, session.rig, session.plan, observations, method)
+    return replace(result, session=str(session.folder))
+
+
+def solve_session(folder: str | Path, method: str = DEFAULT_METHOD) -> CalibrationResult:
+    """Solve a recorded session again; one that lacks pictures is a `SetupError` naming the
+    first missing one."""
+    session = Session.open(folder)
+    observations = session.observations()
+    missing = [s.id for s in session.plan.captures() if s.id not in observations]
+    if missing:
+        raise SetupError(f"session {folder} lacks {len(missing)} picture(s), first "
+                         f"{missing[0]}; finish it with calibrate --resume")
+    return solve_pictures(session, observations, method)

@@ -1,0 +1,355 @@
+"""The simulated world behind the simulated rig: the true arm, the true rig and a clock.
+
+The simulated robot and camera drivers (devices/sim) both read one `SimWorld`, so a picture
+always shows what the true arm's camera sees. The world holds:
+
+- the *truth* robot model (the geometry the arm really has) and the *true* rig (the camera's
+  real mount and the lights where they really hang, which differ from the taped values);
+- the arm's mechanical imperfections: stepper quantisation of commands, gear backlash,
+  a home-position error (the true zero of each joint differs from the controller's), a
+  random step repeatability, and move time;
+- faults as switches: dropped frames, lights off, a disconnect after N moves;
+- a simulated clock (seconds), advanced by moves and exposures, never by sleeping.
+
+Joint readings are what the controller knows: the commanded, quantised angle. The true joint
+angle adds the home error, the backlash lag and the repeatability error.
+"""
+
+from __future__ import annotations
+
+import threading
+import zlib
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from typing import Final
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from armcal.acquisition.centring import Centring, approach_pose
+from armcal.base.transforms import FloatArray
+from armcal.imaging.binary_spots import measure_picture
+from armcal.imaging.detection import associate
+from armcal.imaging.observation import Observation, TargetMeasurement
+from armcal.imaging.render import LightImage, nominal_flux_e_per_ms, render_frame
+from armcal.model.camera import CameraModel, CameraMount, world_to_camera
+from armcal.model.kinematics import forward
+from armcal.model.rig import Rig
+from armcal.model.robot import RobotModel
+from armcal.model.targets import Reference, Target
+from armcal.procedure.plan import Plan
+
+REFERENCE_DISTANCE_MM: Final = 2500.0  # a light gives the nominal flux at this distance
+NAMING_GATE_PX: Final = 3.0  # a detected spot is a light's when this close to its true centre
+# How far off a camera mounted by eye is (1 sigma per axis), as perturbed_rig draws it.
+MOUNT_SIGMA_MM: Final = 2.0
+MOUNT_SIGMA_RAD: Final = 0.01
+
+
+@dataclass(frozen=True)
+class Mechanics:
+    """Imperfections of the simulated arm, per joint where arrays (radians, seconds)."""
+
+    steps_per_rad: float | None = None  # None: no quantisation
+    backlash_rad: float = 0.0  # total lost motion on reversal
+    home_error_rad: tuple[float, ...] = ()  # true zero minus controller zero, per joint
+    repeatability_rad: float = 0.0  # 1-sigma random error of each move
+    speed_rad_s: float = 1.0
+    settle_s: float = 0.2
+
+
+@dataclass
+class Faults:
+    """Switches that make the rig misbehave, for tests and teaching."""
+
+    drop_frames: int = 0  # the next N grabs return no frame
+    lights_off: set[str] = field(default_factory=set)  # target ids that are dark
+    disconnect_after_moves: int | None = None  # the robot goes away after this many moves
+
+
+@dataclass(frozen=True)
+class ProjectedLight:
+    """Where a light's centre lands in the true camera (px), and how bright it is."""
+
+    target_id: str
+    x_px: float
+    y_px: float
+    distance_mm: float
+    in_view: bool
+
+
+class SimWorld:
+    """The one truth that the simulated drivers share. Thread-safe."""
+
+    def __init__(
+        self,
+        truth: RobotModel,
+        rig: Rig,
+        *,
+        mechanics: Mechanics | None = None,
+        seed: int | None = 0,
+        light_flux_scale: float = 1.0,
+    ) -> None:
+        self.truth = truth
+        self.rig = rig
+        self.mechanics = mechanics or Mechanics()
+        self.faults = Faults()
+        self.seed = seed
+        self.rng = np.random.default_rng(seed)
+        self.light_flux_scale = light_flux_scale
+        self.time_s = 0.0
+        self.moves = 0
+        self._lock = threading.RLock()
+        dof = truth.dof
+        home = np.asarray(self.mechanics.home_error_rad or np.zeros(dof), dtype=float)
+        if home.shape != (dof,):
+            raise ValueError(f"home_error_rad has {home.size} values for {dof} joints")
+        self._home_error = home
+        self._commanded = np.zeros(dof)
+        # The side each joint's gear last pushed against: -1, 0 (unknown, centred), +1.
+        self._last_direction = np.zeros(dof)
+        self._repeat_error = np.zeros(dof)
+        self._visits: dict[int, int] = {}  # pose key -> times commanded
+
+    # --- the arm ------------------------------------------------------------------------
+    @property
+    def camera(self) -> CameraModel:
+        return self.rig.camera
+
+    def quantise(self, joints_rad: ArrayLike) -> FloatArray:
+        """The angle the stepper controller can actually command (nearest whole step)."""
+        joints = np.asarray(joints_rad, dtype=float)
+        steps = self.mechanics.steps_per_rad
+        return joints if steps is None else np.round(joints * steps) / steps
+
+    def command(self, joints_rad: ArrayLike) -> float:
+        """Move the arm to `joints_rad` (controller angles); returns the move time in s."""
+        with self._lock:
+            target = self.quantise(self.truth.check_joints(joints_rad))
+            if self.seed is not None:
+                # Noise depends on the pose and on how often the arm has been sent there, not
+                # on the rest of the history: a resumed run sees the same pictures as an
+                # uninterrupted one (unless it revisits a pose first visited before the
+                # interruption). Each visit draws afresh: two pictures of one pose (a plan may
+                # take them, e.g. an aiming picture and a measuring one) have independent
+                # noise, as a real camera's would; with one key per pose they were identical,
+                # and a solver counting them as two measurements understated its sigmas.
+                pose_key = zlib.crc32(np.round(target, 9).tobytes())
+                visit = self._visits.get(pose_key, 0)
+                self._visits[pose_key] = visit + 1
+                self.rng = np.random.default_rng(
+                    [self.seed, pose_key] if visit == 0 else [self.seed, pose_key, visit])
+            delta = target - self._commanded
+            moving = np.abs(delta) > 1e-12
+            self._last_direction = np.where(moving, np.sign(delta), self._last_direction)
+            noise = self.mechanics.repeatability_rad
+            self._repeat_error = np.where(
+                moving, self.rng.normal(0.0, noise, target.size) if noise > 0 else 0.0,
+                self._repeat_error)
+            duration = float(np.max(np.abs(delta))) / self.mechanics.speed_rad_s
+            duration += self.mechanics.settle_s if np.any(moving) else 0.0
+            self._commanded = target
+            self.time_s += duration
+            self.moves += 1
+            return duration
+
+    def readings(self) -> FloatArray:
+        """What the controller reports: the commanded, quantised joint angles (radians)."""
+        with self._lock:
+            return self._commanded.copy()
+
+    def true_joints(self) -> FloatArray:
+        """The joint angles the arm really has (radians, in the truth model's convention)."""
+        with self._lock:
+            backlash = -0.5 * self.mechanics.backlash_rad * self._last_direction
+            return self._commanded + self._home_error + backlash + self._repeat_error
+
+    def camera_pose(self) -> FloatArray:
+        """The true camera frame in the world (4 x 4, mm)."""
+        return forward(self.truth, self.true_joints()) @ self.rig.mount.transform()
+
+    # --- what the camera sees ---------------------------------------------------------
+    def project_lights(self, camera_pose: ArrayLike | None = None) -> list[ProjectedLight]:
+        """Every light of the true rig projected into the true camera."""
+        pose = self.camera_pose() if camera_pose is None else np.asarray(camera_pose)
+        return project_lights(self.rig, pose)
+
+    def flux_scale(self, distance_mm: float) -> float:
+        """Brightness relative to the nominal flux: inverse square from the reference distance."""
+        return self.light_flux_scale * (REFERENCE_DISTANCE_MM / max(distance_mm, 1.0)) ** 2
+
+    def advance(self, seconds: float) -> None:
+        with self._lock:
+            self.time_s += seconds
+
+
+def project_lights(rig: Rig, camera_pose: ArrayLike) -> list[ProjectedLight]:
+    """Every light of `rig` projected into its camera at `camera_pose` (4 x 4, mm); in view:
+    in front of the camera and inside the picture."""
+    targets = rig.targets
+    if not targets:
+        return []
+    pose = np.asarray(camera_pose, dtype=float)
+    points = world_to_camera(pose, np.array([t.position_mm for t in targets]))
+    pixels = rig.camera.project(points)
+    inside = rig.camera.intrinsics.contains(np.nan_to_num(pixels, nan=-1e9))
+    return [
+        ProjectedLight(t.id, float(px[0]), float(px[1]), float(np.linalg.norm(p)),
+                       bool(ok and p[2] > 0))
+        for t, px, p, ok in zip(targets, pixels, points, inside, strict=True)
+    ]
+
+
+def perturbed_rig(rig: Rig, rng: np.random.Generator, *, mount_sigma_mm: float = MOUNT_SIGMA_MM,
+                  mount_sigma_rad: float = MOUNT_SIGMA_RAD, tape: bool = True) -> Rig:
+    """A 'true' rig made from a nominal one: the camera mounted a little off and, with `tape`,
+    each light displaced by its taped uncertainty (one draw per light; plumb lines stay
+    vertical, so all lights of a line share the line's x, y error)."""
+    mount = rig.mount
+    x, y, z = (float(v) for v in np.asarray(mount.offset_mm) + rng.normal(0.0, mount_sigma_mm, 3))
+    true_mount = CameraMount(
+        (x, y, z),
+        mount.roll + rng.normal(0.0, mount_sigma_rad),
+        mount.pitch + rng.normal(0.0, mount_sigma_rad),
+        mount.yaw + rng.normal(0.0, mount_sigma_rad),
+    )
+    references = rig.references
+    if tape:
+        references = tuple(_perturb_reference(reference, rng) for reference in references)
+    return replace(rig, mount=true_mount, references=references)
+
+
+def _perturb_reference(reference: Reference, rng: np.random.Generator) -> Reference:
+    first = reference.targets[0]
+    line_shift = rng.normal(0.0, 1.0, 2) * np.array(first.sigma_mm[:2])
+    moved = []
+    for target in reference.targets:
+        shift = np.zeros(3)
+        if target.role == "vertical":
+            shift[:2] = line_shift
+        else:
+            shift[:2] = rng.normal(0.0, 1.0, 2) * np.array(target.sigma_mm[:2])
+        shift[2] = rng.normal(0.0, target.sigma_mm[2])
+        px, py, pz = (float(v) for v in np.array(target.position_mm) + shift)
+        moved.append(Target(target.id, (px, py, pz), target.sigma_mm, target.reference,
+                            target.role))
+    return replace(reference, targets=tuple(moved))
+
+
+def rendered_observation(world: SimWorld, step_id: str, joints_rad: ArrayLike,
+                         target_ids: tuple[str, ...], frames: int = 1,
+                         gate_px: float = NAMING_GATE_PX) -> Observation:
+    """A picture step with rendered pictures: move, render `frames` pictures and measure them
+    with the runner's detector (binary_spots.measure_picture). Each averaged spot is named
+    by the light whose true centre it lies on, as the thesis's operator told the lights apart
+    by looking at the plumb line; the runner instead names them from the nominal model's
+    expectation (associate_with_offset), which a pattern shifted by a whole light spacing can
+    fool. Lights not found are missing from the observation."""
+    world.command(joints_rad)
+    averaged = measure_picture(world.camera, [simulated_picture(world) for _ in range(frames)])
+    truth = {light.target_id: (light.x_px, light.y_px) for light in world.project_lights()
+             if light.target_id in target_ids and light.in_view}
+    named = associate(list(averaged.targets), truth, gate_px=gate_px).by_id()
+    return Observation(step_id, tuple(float(v) for v in world.readings()),
+                       {target_id: TargetMeasurement.from_spot(spot)
+                        for target_id, spot in named.items()},
+                       timestamp_s=world.time_s,
+                       commanded_rad=tuple(float(v) for v in np.asarray(joints_rad)))
+
+
+def synthetic_observation(world: SimWorld, step_id: str, joints_rad: ArrayLike,
+                          target_ids: tuple[str, ...], pixel_sigma_px: tuple[float, float],
+                          frames: int = 1) -> Observation:
+    """A picture step without rendering: move, read the joints, and measure each light at its
+    true projection plus Gaussian centroid noise of `pixel_sigma_px` per frame, averaged over
+    `frames` (the fast path of studies and tests; the simulated camera renders real pictures).
+    Lights out of view or switched off are missing from the observation."""
+    world.command(joints_rad)
+    lights = {light.target_id: light for light in world.project_lights()}
+    measured: dict[str, TargetMeasurement] = {}
+    sigma_x, sigma_y = pixel_sigma_px
+    for target_id in target_ids:
+        light = lights.get(target_id)
+        if light is None or not light.in_view or target_id in world.faults.lights_off:
+            continue
+        noise = world.rng.normal(0.0, 1.0, (frames, 2)) * (sigma_x, sigma_y)
+        x, y = np.array([light.x_px, light.y_px]) + noise.mean(axis=0)
+        measured[target_id] = TargetMeasurement(float(x), float(y), sigma_x, sigma_y, frames)
+    return Observation(step_id, tuple(float(v) for v in world.readings()), measured,
+                       timestamp_s=world.time_s,
+                       commanded_rad=tuple(float(v) for v in np.asarray(joints_rad)))
+
+
+# One picture step on the simulated rig: (world, step id, joints, lights, frames) -> observation.
+Observe = Callable[[SimWorld, str, ArrayLike, tuple[str, ...], int], Observation]
+
+
+def acquire(world: SimWorld, plan: Plan, nominal: RobotModel, rig: Rig,
+            observe: Observe, approach: bool = True) -> dict[str, Observation]:
+    """Every picture of the plan through `observe`, aimed like the runner aims (see
+    armcal.acquisition.centring). Raises AcquisitionError naming the step, light and pose when a
+    picture
+    cannot be made."""
+    centring = Centring(nominal, rig, plan)
+    observations: dict[str, Observation] = {}
+    for step in plan.captures():
+        joints = centring.joints_for(step)
+        attempt = 1
+        while True:
+            if approach:
+                target = world.quantise(np.asarray(joints, dtype=float))
+                world.command(approach_pose(target, world.readings(), world.truth.limits_rad,
+                                            still_rad=1e-9))
+            observation = observe(world, step.id, joints, step.targets, step.frames)
+            verdict = centring.judge(step, joints, observation, attempt)
+            if verdict.accept:
+                observations[step.id] = observation
+                break
+            if verdict.joints_rad is None:
+                raise AcquisitionError(verdict.reason)
+            joints, attempt = verdict.joints_rad, attempt + 1
+    return observations
+
+
+def acquire_synthetic(world: SimWorld, plan: Plan, nominal: RobotModel, rig: Rig,
+                      pixel_sigma_px: tuple[float, float]) -> dict[str, Observation]:
+    """Every picture of the plan through `synthetic_observation` (see `acquire`)."""
+    def observe(world: SimWorld, step_id: str, joints: ArrayLike, target_ids: tuple[str, ...],
+                frames: int) -> Observation:
+        return synthetic_observation(world, step_id, joints, target_ids, pixel_sigma_px, frames)
+
+    return acquire(world, plan, nominal, rig, observe)
+
+
+def acquire_rendered(world: SimWorld, plan: Plan, nominal: RobotModel,
+                     rig: Rig) -> dict[str, Observation]:
+    """Every picture of the plan through `rendered_observation` (see `acquire`)."""
+    return acquire(world, plan, nominal, rig, rendered_observation)
+
+
+class AcquisitionError(RuntimeError):
+    """A picture step that could not be completed, with the reason."""
+
+
+def light_images(world: SimWorld, camera_pose: ArrayLike | None = None) -> list[LightImage]:
+    """The lights the true camera sees now (in front of it and switched on), with their true
+    pixel centres and brightness; the renderer crops those cut by the image edge."""
+    nominal = nominal_flux_e_per_ms(world.camera)
+    lights = []
+    for light in world.project_lights(camera_pose):
+        if light.target_id in world.faults.lights_off or not np.isfinite(light.x_px):
+            continue
+        lights.append(LightImage(light.x_px, light.y_px,
+                                 nominal * world.flux_scale(light.distance_mm), light.target_id))
+    return lights
+
+
+def simulated_picture(world: SimWorld, *, exposure_ms: float | None = None,
+                      noise: bool = True) -> np.ndarray:
+    """One picture of the true camera at the arm's true pose (advances the clock by the
+    exposure)."""
+    exposure = world.camera.sensor.exposure_ms if exposure_ms is None else exposure_ms
+    picture = render_frame(world.camera, light_images(world), exposure_ms=exposure,
+                           rng=world.rng, noise=noise)
+    world.advance(exposure / 1000.0)
+    return picture

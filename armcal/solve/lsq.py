@@ -1,0 +1,691 @@
+"""Least-squares identification over every picture of a session, with identifiability and
+honest uncertainty (beyond the thesis: its chapters 5-7 ask for more targets solved by least
+squares; modern calibration identifies everything identifiable at once).
+
+Unknowns (deltas from the nominal model and rig; mm and radians inside):
+- robot: the joint-axis orientations (`base.twist`, `base.skew`, every link's `alpha` and
+  `gamma`), the joint offsets (`theta_offset`), optionally chosen lengths;
+- camera: the mount (`camera.x|y|z` mm, `camera.roll|pitch|yaw`), optionally the intrinsics
+  (`camera.fx|fy|cx|cy` px);
+- targets: where each plumb line hangs (`target.<line>.x|y`) and each light's height
+  (`target.<id>.z`), with their taped sigmas as priors; a horizontal light of a cross
+  reference has its own x, y, z.
+
+Residuals are (predicted - measured pixel) / sigma per axis, sigma the light's repeatability
+over the picture's frames (floored), plus the priors: the targets' taped sigmas and, when
+given, the lengths' tolerance and the by-eye mount's sigmas. The scaled Jacobian's singular values
+tell what the pictures cannot see: those parameters are held at nominal, each such combination
+named in a user's terms, and no sigma is given for them. The covariance of the rest comes from
+the same noise model (it is the Cramer-Rao bound when evaluated for a plan before it runs).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Final, Literal
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from armcal.base.transforms import FloatArray
+from armcal.imaging.observation import Observation
+from armcal.model.camera import CameraMount, Intrinsics
+from armcal.model.error_model import parameter_jacobian_batch
+from armcal.model.kinematics import forward_batch
+from armcal.model.presets import LENGTH_SIGMA_MM, MOUNT_SIGMA_MM, MOUNT_SIGMA_RAD
+from armcal.model.rig import Rig
+from armcal.model.robot import RobotModel, axis_parameters, is_angular
+from armcal.procedure.plan import Plan
+from armcal.solve.result import (
+    CalibrationResult,
+    ParameterEstimate,
+    PictureResidual,
+    UnobservableCombination,
+    degrees_or_none,
+    robot_fingerprint,
+)
+
+MOUNT_PARAMETERS: Final = ("x", "y", "z", "roll", "pitch", "yaw")
+INTRINSIC_PARAMETERS: Final = ("fx", "fy", "cx", "cy")
+# A unit Jacobian column this close to the span of the others is not observed.
+RELATIVE_SINGULAR_LIMIT: Final = 1e-6
+# An unknown whose Cramer-Rao sigma exceeds this is not measured by the pictures either: the
+# misalignments the linear error model is for are fractions of a degree, and a fit free to
+# move an unknown by degrees only follows the noise along a nearly flat valley (the thesis
+# camera's 15 pictures: wrist skew against camera pitch, sigma 24 deg) far from nominal.
+SIGMA_LIMIT_RAD: Final = math.radians(2.0)
+SIGMA_LIMIT_MM: Final = 20.0  # and px for the intrinsics
+PIXEL_SIGMA_FLOOR_PX: Final = 0.01
+METHOD: Final = "lsq"
+Loss = Literal["linear", "soft_l1", "huber", "cauchy"]
+
+
+@dataclass(frozen=True)
+class LsqOptions:
+    orientations: bool = True  # base twist/skew and every link's alpha/gamma
+    joint_offsets: bool = True
+    lengths: tuple[str, ...] = ()  # e.g. ("link2.l", "link3.l")
+    # The lengths' prior: how well they are known before calibrating (mm, 1 sigma; the
+    # manufacturer's tolerance). None: free, determined by the pictures alone.
+    length_sigma_mm: float | None = None
+    mount: bool = True
+    # The mount's prior: how well it is known before calibrating, (mm, rad) 1 sigma per axis
+    # (a camera mounted by eye: a few mm and about half a degree). None: free.
+    mount_sigma: tuple[float, float] | None = None
+    intrinsics: bool = False
+    targets: bool = True
+    loss: Loss = "linear"
+    loss_scale: float = 3.0  # in sigmas, for the robust losses
+    pixel_sigma_px: tuple[float, float] | None = None  # None: the recorded repeatability
+    frames: int | None = None  # frames per picture for the noise model (None: as recorded)
+    # "analytic": the chained analytic Jacobian everywhere; "numeric": central differences
+    # for identifiability and covariance and scipy's 2-point differences in the solve (the
+    # first implementation, kept as the check and the benchmarks' baseline; much slower).
+    jacobian: Literal["analytic", "numeric"] = "analytic"
+
+
+@dataclass(frozen=True)
+class Unobservable:
+    """A combination of parameters the pictures cannot see, in a user's terms."""
+
+    parameters: tuple[str, ...]
+    weights: tuple[float, ...]
+    description: str
+
+
+@dataclass(frozen=True)
+class LsqResult:
+    ok: bool
+    reason: str
+    names: tuple[str, ...]  # every unknown
+    nominal: FloatArray  # nominal values (mm, rad, px)
+    values: FloatArray  # identified values (nominal where not identifiable)
+    sigma: FloatArray  # NaN where not identifiable
+    identifiable: tuple[bool, ...]
+    unobservable: tuple[Unobservable, ...]
+    covariance: FloatArray  # over the identifiable unknowns, in their order
+    model: RobotModel
+    mount: CameraMount
+    residual_rms_px: float
+    chi2_per_dof: float
+    images: int
+    measurements: int
+    iterations: int
+    solve_time_s: float
+    misalignments: dict[str, dict[str, tuple[float | None, float | None]]] = field(
+        default_factory=dict)  # axis -> kind -> (value rad, sigma rad)
+
+
+def user_label(name: str, model: RobotModel) -> str:
+    """A parameter in words: 'link1.gamma' -> 'shoulder axis skew (link1.gamma)'."""
+    owner, _, what = name.partition(".")
+    if owner == "base":
+        return f"body axis {what} ({name})"
+    if owner == "camera":
+        return f"camera mount {what}" if what in MOUNT_PARAMETERS else f"camera {what}"
+    if owner == "target":
+        line, _, axis = what.partition(".")
+        return f"position of line {line} ({axis})" if axis in ("x", "y") and len(line) == 1 \
+            else f"height of light {line}"
+    index = model.link_index(owner)
+    joints = model.joint_names
+    if what in ("alpha", "gamma"):
+        axis = joints[index + 1] if index + 1 < len(joints) else f"{owner} end"
+        return f"{axis} axis {'twist' if what == 'alpha' else 'skew'} ({name})"
+    if what == "theta_offset":
+        return f"{joints[index]} joint offset ({name})"
+    return f"{owner} length {what} ({name})"
+
+
+class _Problem:
+    """The residual function over a session's observations."""
+
+    def __init__(self, nominal: RobotModel, rig: Rig, observations: Mapping[str, Observation],
+                 options: LsqOptions) -> None:
+        self.nominal = nominal
+        self.rig = rig
+        self.options = options
+        self.observations = [o for o in observations.values() if o.ok and o.targets]
+        self.names: list[str] = []
+        self.nominal_values: list[float] = []
+        self.prior_sigma: list[float] = []  # inf: no prior
+        self._build_unknowns()
+        self._build_measurements()
+        self._prepare()
+
+    def _add(self, name: str, value: float, prior: float = math.inf) -> None:
+        self.names.append(name)
+        self.nominal_values.append(value)
+        self.prior_sigma.append(prior)
+
+    def _build_unknowns(self) -> None:
+        model, options = self.nominal, self.options
+        if options.orientations:
+            self._add("base.twist", model.base.twist)
+            self._add("base.skew", model.base.skew)
+        for link in model.links:
+            if options.joint_offsets:
+                self._add(f"{link.name}.theta_offset", link.theta_offset)
+            if options.orientations:
+                self._add(f"{link.name}.alpha", link.alpha)
+                self._add(f"{link.name}.gamma", link.gamma)
+        length_prior = math.inf if options.length_sigma_mm is None else options.length_sigma_mm
+        for name in options.lengths:
+            self._add(name, model.parameter(name), length_prior)
+        self.robot_count = len(self.names)
+        mount = self.rig.mount
+        if options.mount:
+            sigma_mm, sigma_rad = options.mount_sigma or (math.inf, math.inf)
+            for axis, value in zip(MOUNT_PARAMETERS, (*mount.offset_mm, mount.roll, mount.pitch,
+                                                       mount.yaw), strict=True):
+                self._add(f"camera.{axis}", value,
+                          sigma_rad if is_angular(f"camera.{axis}") else sigma_mm)
+        k = self.rig.camera.intrinsics
+        if options.intrinsics:
+            for axis in INTRINSIC_PARAMETERS:
+                self._add(f"camera.{axis}", float(getattr(k, axis)))
+        self.target_index: dict[str, tuple[int | None, int | None, int | None]] = {}
+        for reference in self.rig.references:
+            line_x = line_y = None
+            for target in reference.targets:
+                x, y, z = target.position_mm
+                sx, sy, sz = target.sigma_mm
+                if not options.targets:
+                    self.target_index[target.id] = (None, None, None)
+                    continue
+                if target.role == "vertical":
+                    if line_x is None:
+                        line_x, line_y = len(self.names), len(self.names) + 1
+                        self._add(f"target.{reference.name}.x", x, sx)
+                        self._add(f"target.{reference.name}.y", y, sy)
+                    ix, iy = line_x, line_y
+                else:
+                    ix, iy = len(self.names), len(self.names) + 1
+                    self._add(f"target.{target.id}.x", x, sx)
+                    self._add(f"target.{target.id}.y", y, sy)
+                iz = len(self.names)
+                self._add(f"target.{target.id}.z", z, sz)
+                self.target_index[target.id] = (ix, iy, iz)
+        self.taped = {t.id: np.array(t.position_mm, dtype=float) for t in self.rig.targets}
+
+    def _build_measurements(self) -> None:
+        picture, target, measured, sigma = [], [], [], []
+        ids = list(self.taped)
+        floor = PIXEL_SIGMA_FLOOR_PX
+        for index, observation in enumerate(self.observations):
+            for target_id, m in observation.targets.items():
+                if target_id not in self.taped:
+                    continue
+                frames = self.options.frames or max(m.frames, 1)
+                if self.options.pixel_sigma_px is not None:
+                    sx, sy = self.options.pixel_sigma_px
+                else:
+                    sx, sy = m.sigma_x_px, m.sigma_y_px
+                picture.append(index)
+                target.append(ids.index(target_id))
+                measured.append((m.x_px, m.y_px))
+                sigma.append((max(sx, floor) / math.sqrt(frames),
+                              max(sy, floor) / math.sqrt(frames)))
+        self.target_ids = ids
+        self.picture = np.array(picture, dtype=int)
+        self.target = np.array(target, dtype=int)
+        self.measured = np.array(measured, dtype=float).reshape(-1, 2)
+        self.sigma = np.array(sigma, dtype=float).reshape(-1, 2)
+        self.joints = np.array([o.joints_rad for o in self.observations], dtype=float)
+        self.priors = np.array([math.isfinite(s) for s in self.prior_sigma])
+        self.prior_scale = np.array([s if math.isfinite(s) else 1.0 for s in self.prior_sigma])
+        # The rows identify() judges by: every picture and every prior except the mount's.
+        # The mount's prior only keeps the fit near a camera mounted by eye (a far minimum
+        # along a curved valley: the elbow turned by tens of degrees, the mount swung to
+        # match); what the pictures cannot tell the mount from (the wrist's offsets) stays
+        # held at nominal and named, as without it.
+        mount_prior = np.array([name.startswith("camera.") and name.split(".")[1]
+                                in MOUNT_PARAMETERS for name in self.names])
+        self.identifying_rows = np.concatenate([
+            np.ones(2 * len(self.measured), dtype=bool), ~mount_prior[self.priors]])
+
+    # --- evaluation -------------------------------------------------------------------
+    def _prepare(self) -> None:
+        """Index arrays for the evaluation: robot unknowns as columns of the parameter
+        Jacobian, mount and intrinsic columns, and each target's coordinate columns."""
+        model_names = {name: i for i, name in enumerate(self.nominal.parameter_names())}
+        self.robot_columns = np.array([model_names[n] for n in self.names[: self.robot_count]],
+                                      dtype=int)
+        where = {name: i for i, name in enumerate(self.names)}
+        self.mount_columns = np.array([where[f"camera.{a}"] for a in MOUNT_PARAMETERS]
+                                      if self.options.mount else [], dtype=int)
+        self.intrinsic_columns = np.array([where[f"camera.{a}"] for a in INTRINSIC_PARAMETERS]
+                                          if self.options.intrinsics else [], dtype=int)
+        self.taped_points = np.array([self.taped[i] for i in self.target_ids],
+                                     dtype=float).reshape(-1, 3)
+        self.target_columns = np.array(
+            [[-1 if i is None else i for i in self.target_index.get(t, (None, None, None))]
+             for t in self.target_ids], dtype=int).reshape(-1, 3)
+        self.nominal_array = np.array(self.nominal_values, dtype=float)
+
+    def unpack(self, values: FloatArray) -> tuple[RobotModel, CameraMount, Intrinsics,
+                                                  FloatArray]:
+        named = dict(zip(self.names, values.tolist(), strict=True))
+        model = self.nominal.with_parameters(
+            {n: named[n] for n in self.names[: self.robot_count]})
+        mount = self.rig.mount
+        if self.options.mount:
+            mount = CameraMount((named["camera.x"], named["camera.y"], named["camera.z"]),
+                                named["camera.roll"], named["camera.pitch"], named["camera.yaw"])
+        intrinsics = self.rig.camera.intrinsics
+        if self.options.intrinsics:
+            intrinsics = replace(intrinsics, **{a: named[f"camera.{a}"]
+                                                for a in INTRINSIC_PARAMETERS})
+        points = self.taped_points.copy()
+        free = self.target_columns >= 0
+        points[free] = values[self.target_columns[free]]
+        return model, mount, intrinsics, points
+
+    def _cameras(self, model: RobotModel, mount: CameraMount, points: FloatArray
+                 ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """(tool poses (N, 4, 4), camera rotation (M, 3, 3), light in camera (M, 3)) per
+        measurement."""
+        tools = forward_batch(model, self.joints)
+        cameras = tools @ mount.transform()
+        rotation = cameras[self.picture, :3, :3]
+        origin = cameras[self.picture, :3, 3]
+        in_camera = np.einsum("mji,mj->mi", rotation, points[self.target] - origin)
+        return tools, rotation, in_camera
+
+    def predict(self, values: FloatArray) -> FloatArray:
+        """Predicted pixels of every measurement, (M, 2)."""
+        model, mount, intrinsics, points = self.unpack(values)
+        _, _, in_camera = self._cameras(model, mount, points)
+        return self.rig.camera.with_intrinsics(intrinsics).project(in_camera)
+
+    def residuals(self, values: FloatArray) -> FloatArray:
+        pixels = (self.predict(values) - self.measured) / self.sigma
+        prior = ((values - self.nominal_array) / self.prior_scale)[self.priors]
+        data = np.nan_to_num(pixels.ravel(), nan=1e6)  # a point behind the camera: far off
+        return np.concatenate([data, prior])
+
+    def jacobian(self, values: FloatArray, step: FloatArray | None = None) -> FloatArray:
+        """d residuals / d unknowns, (residuals, unknowns): analytic, or central differences
+        with the given per-unknown steps (the check of the analytic one).
+
+        The camera frame is C = T M (tool pose T, mount M) and a light P is seen at
+        p = R_C^T (P - o_C). A change of the robot parameters moves the tool by dT (position
+        d, small rotation delta, world axes: `parameter_jacobian_batch`), so the camera moves
+        rigidly with it and p changes by -R_C^T (d + delta x (P - o_T)). The mount enters as
+        p = R_M^T (R_T^T (P - o_T) - m), a light's coordinates as R_C^T dP, and the pixel
+        follows through the derivative of the projection (pinhole and distortion).
+        """
+        if step is not None:
+            return self._central_differences(values, step)
+        model, mount, intrinsics, points = self.unpack(values)
+        tools, rotation, in_camera = self._cameras(model, mount, points)
+        pixels, projection = self.rig.camera.with_intrinsics(intrinsics).project_jacobian(
+            in_camera)
+        count = len(in_camera)
+        jacobian = np.zeros((count, 2, len(self.names)))
+        # d pixel / d light position in world axes.
+        to_pixel = np.einsum("mij,mkj->mik", projection, rotation)
+        lights = points[self.target]
+        if self.robot_count:
+            pose = parameter_jacobian_batch(model, self.joints, frame="world")
+            pose = pose[:, :, self.robot_columns][self.picture]
+            lever = (lights - tools[self.picture, :3, 3])[:, :, None]
+            moved = pose[:, :3] - np.cross(lever, pose[:, 3:], axis=1)
+            jacobian[:, :, : self.robot_count] = -to_pixel @ moved
+        if self.options.mount:
+            mount_rotation = mount.transform()[:3, :3]
+            in_tool = np.einsum("mji,mj->mi", tools[self.picture, :3, :3],
+                                lights - tools[self.picture, :3, 3]) - mount.offset_mm
+            offset = -projection @ mount_rotation.T
+            angles = np.einsum("ajk,mj->mka", mount.rotation_derivatives(), in_tool)
+            jacobian[:, :, self.mount_columns[:3]] = offset
+            jacobian[:, :, self.mount_columns[3:]] = projection @ angles
+        if self.options.intrinsics:
+            fx, fy, cx, cy = self.intrinsic_columns
+            jacobian[:, 0, fx] = (pixels[:, 0] - intrinsics.cx) / intrinsics.fx
+            jacobian[:, 1, fy] = (pixels[:, 1] - intrinsics.cy) / intrinsics.fy
+            jacobian[:, 0, cx] = jacobian[:, 1, cy] = 1.0
+        columns = self.target_columns[self.target]
+        for axis in range(3):
+            rows = np.flatnonzero(columns[:, axis] >= 0)
+            jacobian[rows, :, columns[rows, axis]] = to_pixel[rows, :, axis]
+        data = np.nan_to_num(jacobian / self.sigma[:, :, None], nan=0.0)
+        prior = np.diag(1.0 / self.prior_scale)[self.priors]
+        return np.concatenate([data.reshape(2 * count, -1), prior])
+
+    def derivative(self, values: FloatArray) -> FloatArray:
+        """The Jacobian the options ask for (analytic, or central differences)."""
+        if self.options.jacobian == "numeric":
+            return self.jacobian(values, _steps(self.names))
+        return self.jacobian(values)
+
+    def _central_differences(self, values: FloatArray, step: FloatArray) -> FloatArray:
+        columns = []
+        for index, h in enumerate(step):
+            ahead, behind = values.copy(), values.copy()
+            ahead[index] += h
+            behind[index] -= h
+            columns.append((self.residuals(ahead) - self.residuals(behind)) / (2 * h))
+        return np.array(columns).T
+
+
+def _steps(names: Sequence[str]) -> FloatArray:
+    """Finite-difference steps per unknown: 1e-6 rad for angles, 1e-4 mm or px otherwise."""
+    return np.array([1e-6 if is_angular(name) else 1e-4 for name in names])
+
+
+def _priority(name: str) -> int:
+    """Which unknown to keep when several explain the same: lower is kept first. Skews go
+    last, so that an unobservable combination is reported as the skew, e.g. "the shoulder
+    skew is the same as a body joint offset"."""
+    what = name.split(".")[-1]
+    if name.startswith("target."):
+        return 0
+    if name.startswith("camera."):
+        return 1  # the mount is arbitrary anyway: keep it, drop the wrist's equivalents
+    if what == "theta_offset":
+        return 2
+    if what in ("twist", "alpha", "l", "r"):
+        return 3
+    return 4  # skew, gamma
+
+
+def covariance_of(jacobian: FloatArray) -> FloatArray:
+    """(J^T J)^-1 for residuals in sigmas, computed on unit-scaled columns.
+
+    The unknowns span many orders of magnitude (a plumb line's position is known from the tape
+    measure to 5 mm while a misalignment is seen to micro-radians): unscaled, the normal matrix
+    has a condition number beyond 1e16, and a pseudo-inverse would silently drop the weakly
+    determined directions, understating every sigma correlated with them.
+    """
+    norms = np.linalg.norm(jacobian, axis=0)
+    norms = np.where(norms > 0, norms, 1.0)
+    scaled = jacobian / norms
+    inverse = np.linalg.pinv(scaled.T @ scaled, rcond=1e-12, hermitian=True)
+    return np.asarray(inverse / np.outer(norms, norms), dtype=float)
+
+
+def _ratio(coefficient: float, dropped: str, kept: str) -> str:
+    """A coefficient in the users' units: '+1 x', '-0.035 deg/mm x'."""
+    if is_angular(dropped) == is_angular(kept):
+        return f"{coefficient:+.3g} x"
+    if is_angular(dropped):
+        return f"{math.degrees(coefficient):+.3g} deg/mm x"
+    return f"{math.radians(coefficient):+.3g} mm/deg x"
+
+
+def identify(jacobian: FloatArray, names: Sequence[str], model: RobotModel
+             ) -> tuple[np.ndarray, tuple[Unobservable, ...]]:
+    """Which unknowns the pictures determine. Columns are scaled to unit length and taken in
+    order of preference; a column is kept when it adds a direction the kept ones do not span
+    (relative part above RELATIVE_SINGULAR_LIMIT). Each dropped unknown is written as
+    the combination of kept ones it equals. The rows being in sigmas, an unknown the kept
+    ones leave with a sigma over SIGMA_LIMIT_RAD (angles) or SIGMA_LIMIT_MM (mm, px) is
+    dropped too, the least preferred first, as "not determined by these pictures"."""
+    norms = np.linalg.norm(jacobian, axis=0)
+    scaled = jacobian / np.where(norms > 0, norms, 1.0)
+    order = sorted(range(len(names)), key=lambda i: (_priority(names[i]), i))
+    kept: list[int] = []
+    basis = np.zeros((scaled.shape[0], 0))
+    identifiable = np.zeros(len(names), dtype=bool)
+    dropped: list[int] = []
+    threshold = RELATIVE_SINGULAR_LIMIT
+    for index in order:
+        column = scaled[:, index]
+        if norms[index] == 0:
+            dropped.append(index)
+            continue
+        rest = column - basis @ (basis.T @ column)
+        if np.linalg.norm(rest) > threshold:
+            kept.append(index)
+            identifiable[index] = True
+            basis = np.column_stack([basis, rest / np.linalg.norm(rest)])
+        else:
+            dropped.append(index)
+    # Rows are in sigmas, so (J^T J)^-1 is the covariance: drop the least preferred unknown
+    # whose sigma is over its limit and look again, until none is.
+    weak: dict[int, float] = {}
+    while True:
+        columns = [k for k in order if identifiable[k]]
+        sub = jacobian[:, columns]
+        sigma = np.sqrt(np.clip(np.diag(covariance_of(sub)), 0.0, None))
+        over = [(k, float(v)) for k, v in zip(columns, sigma, strict=True)
+                if v > (SIGMA_LIMIT_RAD if is_angular(names[k]) else SIGMA_LIMIT_MM)]
+        if not over:
+            break
+        index, value = over[-1]
+        identifiable[index] = False
+        weak[index] = value
+    kept = [k for k in kept if identifiable[k]]
+    combinations: list[Unobservable] = []
+    for index, value in weak.items():
+        amount = f"{math.degrees(value):.3g} deg" if is_angular(names[index]) else f"{value:.3g}"
+        combinations.append(Unobservable(
+            (names[index],), (1.0,),
+            f"{user_label(names[index], model)} is not determined by these pictures "
+            f"(sigma {amount})"))
+    for index in dropped:
+        label = user_label(names[index], model)
+        if norms[index] == 0:
+            combinations.append(Unobservable((names[index],), (1.0,),
+                                             f"{label} does not change any picture"))
+            continue
+        # Say it with robot and camera parameters when they suffice (the users' terms: "the
+        # shoulder skew is the same as a body joint offset"), else with the targets too.
+        # The sparsest good explanation first: one parameter, then all of them.
+        candidates = [k for k in kept if not names[k].startswith("target.")]
+        target = jacobian[:, index]
+        singles = [([k], np.array([jacobian[:, k] @ target / (jacobian[:, k] @ jacobian[:, k])]))
+                   for k in candidates]
+        tolerance = 0.05 * norms[index]
+        choice: tuple[list[int], FloatArray] | None = None
+        for columns, coefficients in sorted(
+                singles, key=lambda c: float(np.linalg.norm(jacobian[:, c[0]] @ c[1] - target))):
+            if np.linalg.norm(jacobian[:, columns] @ coefficients - target) <= tolerance:
+                choice = (columns, coefficients)
+            break
+        if choice is None:
+            for columns in (candidates, kept):
+                coefficients = np.linalg.lstsq(jacobian[:, columns], target, rcond=None)[0]
+                if np.linalg.norm(jacobian[:, columns] @ coefficients - target) <= tolerance:
+                    break
+            choice = (columns, coefficients)
+        columns, coefficients = choice
+        weight = np.abs(coefficients) * norms[columns] / norms[index]
+        significant = [k for k in np.argsort(-weight) if weight[k] > 0.05][:4]
+        terms = [f"{_ratio(coefficients[k], names[index], names[columns[k]])} "
+                 f"{user_label(names[columns[k]], model)}" for k in significant]
+        combinations.append(Unobservable(
+            (names[index], *(names[columns[k]] for k in significant)),
+            (1.0, *(float(coefficients[k]) for k in significant)),
+            f"{label} is the same as {' '.join(terms)}" if terms else
+            f"{label} is not seen by these pictures"))
+    return identifiable, tuple(combinations)
+
+
+class LsqSolver:
+    def __init__(self, nominal: RobotModel, rig: Rig, observations: Mapping[str, Observation],
+                 options: LsqOptions | None = None) -> None:
+        self.problem = _Problem(nominal, rig, observations, options or LsqOptions())
+
+    def predicted_covariance(self, values: FloatArray | None = None
+                             ) -> tuple[np.ndarray, FloatArray, tuple[Unobservable, ...]]:
+        """(identifiable mask, covariance of the identifiable unknowns, unobservable) at
+        `values` (default nominal): the Cramer-Rao bound for these poses and this noise."""
+        problem = self.problem
+        at = problem.nominal_array if values is None else values
+        jacobian = problem.derivative(at)
+        identifiable, unobservable = identify(jacobian[problem.identifying_rows], problem.names,
+                                              problem.nominal)
+        sub = jacobian[:, identifiable]
+        covariance = covariance_of(sub)
+        return identifiable, covariance, unobservable
+
+    def solve(self) -> LsqResult:
+        start = time.perf_counter()
+        problem = self.problem
+        names = problem.names
+        nominal = np.array(problem.nominal_values)
+        if len(problem.measured) == 0:
+            return self._failed("no light was measured in any picture", start)
+        jacobian = problem.derivative(nominal)
+        identifiable, unobservable = identify(jacobian[problem.identifying_rows], names,
+                                              problem.nominal)
+        free = np.flatnonzero(identifiable)
+
+        def residuals(x: FloatArray) -> FloatArray:
+            values = nominal.copy()
+            values[free] = x
+            return problem.residuals(values)
+
+        def jacobian_of(x: FloatArray) -> FloatArray:
+            values = nominal.copy()
+            values[free] = x
+            return problem.jacobian(values)[:, free]
+
+        options = problem.options
+        try:
+            # Levenberg-Marquardt for the plain loss (fast on small, well-posed problems);
+            # the trust-region method where a robust loss needs it.
+            method = "lm" if options.loss == "linear" else "trf"
+            solution = least_squares(
+                residuals, nominal[free], method=method,
+                jac="2-point" if options.jacobian == "numeric" else jacobian_of, x_scale="jac",
+                loss=options.loss, f_scale=options.loss_scale,
+                xtol=1e-10, ftol=1e-12, gtol=1e-10, max_nfev=100 * (len(free) + 1))
+        except (ValueError, np.linalg.LinAlgError) as error:
+            return self._failed(f"least squares failed: {error}", start)
+        values = nominal.copy()
+        values[free] = solution.x
+        final = problem.derivative(values)[:, free]
+        covariance = covariance_of(final)
+        sigma = np.full(len(names), np.nan)
+        sigma[free] = np.sqrt(np.clip(np.diag(covariance), 0.0, None))
+        pixels = problem.predict(values) - problem.measured
+        # Chi-square of the fit, priors included: each free unknown with a prior brings its
+        # own row, so the degrees of freedom are data + priors - unknowns (without the priors'
+        # rows, a length pinned by its prior would wrongly count as fitted by the pictures).
+        prior = problem.priors & identifiable
+        chi2 = float(np.sum(np.square(pixels / problem.sigma))) + float(np.sum(np.square(
+            ((values - nominal) / problem.prior_scale)[prior])))
+        dof = max(pixels.size + int(np.count_nonzero(prior)) - len(free), 1)
+        model, mount, _, _ = problem.unpack(values)
+        result = LsqResult(
+            ok=bool(solution.success), reason="" if solution.success else solution.message,
+            names=tuple(names), nominal=nominal, values=values, sigma=sigma,
+            identifiable=tuple(bool(v) for v in identifiable), unobservable=unobservable,
+            covariance=covariance, model=model, mount=mount,
+            residual_rms_px=float(np.sqrt(np.mean(np.square(pixels)))),
+            chi2_per_dof=chi2 / dof, images=len(problem.observations),
+            measurements=len(problem.measured), iterations=int(solution.nfev),
+            solve_time_s=time.perf_counter() - start)
+        return replace(result, misalignments=misalignments(result, problem.nominal))
+
+    def _failed(self, reason: str, start: float) -> LsqResult:
+        problem = self.problem
+        count = len(problem.names)
+        nominal = np.array(problem.nominal_values)
+        return LsqResult(False, reason, tuple(problem.names), nominal, nominal,
+                         np.full(count, np.nan), (False,) * count, (), np.zeros((0, 0)),
+                         problem.nominal, problem.rig.mount, float("nan"), float("nan"),
+                         len(problem.observations), 0, 0, time.perf_counter() - start)
+
+
+def misalignments(result: LsqResult, nominal: RobotModel
+                  ) -> dict[str, dict[str, tuple[float | None, float | None]]]:
+    """Per joint axis: (true-minus-nominal value, sigma) in radians, None where not seen."""
+    index = {name: i for i, name in enumerate(result.names)}
+    table: dict[str, dict[str, tuple[float | None, float | None]]] = {}
+    for axis, pair in axis_parameters(nominal).items():
+        table[axis] = {}
+        for kind, name in zip(("twist", "skew"), pair, strict=True):
+            i = index.get(name)
+            if i is None or not result.identifiable[i]:
+                table[axis][kind] = (None, None)
+                continue
+            table[axis][kind] = (float(result.values[i] - result.nominal[i]),
+                                 float(result.sigma[i]))
+    return table
+
+
+def to_result(result: LsqResult, nominal: RobotModel,
+              residuals: tuple[PictureResidual, ...] | None = None) -> CalibrationResult:
+    """The `CalibrationResult` of a least-squares identification (mm and degrees)."""
+    def unit(name: str) -> tuple[str, float]:
+        if is_angular(name):
+            return "deg", math.degrees(1.0)
+        return ("px", 1.0) if name.split(".")[-1] in INTRINSIC_PARAMETERS else ("mm", 1.0)
+
+    parameters = []
+    for i, name in enumerate(result.names):
+        label, scale = unit(name)
+        seen = result.identifiable[i]
+        parameters.append(ParameterEstimate(
+            name=name, nominal=float(result.nominal[i] * scale),
+            value=float(result.values[i] * scale),
+            sigma=float(result.sigma[i] * scale) if seen else None,
+            unit=label, identifiable=seen))
+    table: dict[str, dict[str, float | None]] = {}
+    sigmas: dict[str, dict[str, float | None]] = {}
+    reasons: dict[str, str] = {}
+    by_parameter = {p: u for u in result.unobservable for p in u.parameters}
+    for axis, kinds in result.misalignments.items():
+        table[axis], sigmas[axis] = {}, {}
+        for kind, (value, sigma) in kinds.items():
+            table[axis][kind] = degrees_or_none(value)
+            sigmas[axis][kind] = degrees_or_none(sigma)
+            if value is None:
+                name = axis_parameters(nominal)[axis][kind == "skew"]
+                combination = by_parameter.get(name)
+                reasons[f"{axis}.{kind}"] = (
+                    f"not observable: {combination.description}" if combination else
+                    "not observable with these pictures")
+    return CalibrationResult(
+        method=METHOD, ok=result.ok, reason=result.reason,
+        misalignments=table, misalignment_sigma=sigmas, unobservable=reasons,
+        unobservable_combinations=tuple(
+            UnobservableCombination(u.parameters, u.weights, u.description)
+            for u in result.unobservable),
+        parameters=tuple(parameters),
+        residual_rms_px=result.residual_rms_px, chi2_per_dof=result.chi2_per_dof,
+        images=result.images, measurements=result.measurements,
+        solver={"evaluations": result.iterations, "converged": result.ok},
+        solve_time_s=result.solve_time_s, residuals=residuals,
+        robot_fingerprint=robot_fingerprint(nominal))
+
+
+def calibration_options(nominal: RobotModel) -> LsqOptions:
+    """The least-squares options of a calibration: every link's r and l identified with the
+    LENGTH_SIGMA_MM prior, the mount with the by-eye prior (without them a length held at
+    nominal biases the misalignments, most with designed poses that see it strongly)."""
+    lengths = tuple(f"{link.name}.{p}" for link in nominal.links for p in ("r", "l"))
+    return LsqOptions(lengths=lengths, length_sigma_mm=LENGTH_SIGMA_MM,
+                      mount_sigma=(MOUNT_SIGMA_MM, MOUNT_SIGMA_RAD))
+
+
+class LeastSquaresMethod:
+    """The `Solver` by least squares over every picture, with sigmas (`calibration_options`
+    unless other options are given)."""
+
+    method = METHOD
+
+    def __init__(self, options: LsqOptions | None = None) -> None:
+        self.options = options
+
+    def solve(self, nominal: RobotModel, rig: Rig, plan: Plan,
+              observations: Mapping[str, Observation]) -> CalibrationResult:
+        solver = LsqSolver(nominal, rig, observations,
+                           self.options or calibration_options(nominal))
+        result = solver.solve()
+        residuals = None
+        if result.ok:
+            problem = solver.problem
+            offsets = problem.predict(result.values) - problem.measured
+            residuals = tuple(
+                PictureResidual(problem.observations[int(p)].step_id,
+                                problem.target_ids[int(t)], float(d[0]), float(d[1]))
+                for p, t, d in zip(problem.picture, problem.target, offsets, strict=True))
+        return to_result(result, nominal, residuals)

@@ -1,0 +1,78 @@
+"""What the camera panel draws over a picture, computed here: the detected lights with their
+ids, the spots not taken with the reason, where the model expects each light, and the fitted
+vertical through the labelled lights. Pixels."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from armcal.imaging.detection import DetectionResult, fit_line
+from armcal.model.kinematics import forward
+from armcal.model.rig import Rig
+from armcal.model.robot import RobotModel
+from armcal.sim.simulation import project_lights
+
+
+class _Located(Protocol):
+    @property
+    def x(self) -> float: ...
+
+    @property
+    def y(self) -> float: ...
+
+
+@dataclass(frozen=True)
+class PictureOverlay:
+    labelled: tuple[tuple[str, float, float], ...]  # (light id, x, y)
+    unlabelled: tuple[tuple[float, float], ...]
+    rejected: tuple[tuple[float, float, str], ...]  # (x, y, reason)
+    expected: tuple[tuple[str, float, float], ...]
+    vertical: tuple[tuple[float, float], tuple[float, float]] | None  # two points across
+    note: str = ""
+
+
+def picture_overlay(detection: DetectionResult | None,
+                    labels: Mapping[str, _Located] | None = None,
+                    expected: Mapping[str, np.ndarray] | None = None,
+                    size_px: tuple[int, int] = (0, 0)) -> PictureOverlay:
+    """The overlay of one picture; `labels` maps light ids to measured spots (the runner's
+    association), `expected` light ids to the model's pixels. The vertical is fitted through
+    the labelled lights (three or more) and drawn across the picture (`size_px`: width,
+    height); a camera turned on its side sees the plumb line along the image's x axis."""
+    labels = labels or {}
+    labelled = tuple((i, float(s.x), float(s.y)) for i, s in sorted(labels.items()))
+    taken = {(round(x, 3), round(y, 3)) for _, x, y in labelled}
+    spots = detection.spots if detection is not None else ()
+    unlabelled = tuple((float(s.x), float(s.y)) for s in spots
+                       if (round(s.x, 3), round(s.y, 3)) not in taken)
+    rejected = tuple((float(r.x), float(r.y), r.reason)
+                     for r in (detection.rejected if detection is not None else ()))
+    predicted = tuple((i, float(p[0]), float(p[1])) for i, p in sorted((expected or {}).items())
+                      if np.all(np.isfinite(p)))
+    vertical = None
+    if len(labelled) >= 3:
+        points = np.array([[x, y] for _, x, y in labelled])
+        sideways = float(np.ptp(points[:, 0])) > float(np.ptp(points[:, 1]))
+        order = [1, 0] if sideways else [0, 1]
+        fit = fit_line(points[:, order])
+        if fit.ok:
+            (x0, y0), (dx, dy) = fit.point_px, fit.direction
+            span = max(float(size_px[0] if sideways else size_px[1]), 1.0)
+            t0, t1 = (0.0 - y0) / dy, (span - y0) / dy
+            ends = ((x0 + t0 * dx, 0.0), (x0 + t1 * dx, span))
+            vertical = ((ends[0][order[0]], ends[0][order[1]]),
+                        (ends[1][order[0]], ends[1][order[1]]))
+    note = detection.reason if detection is not None and not detection.ok else ""
+    return PictureOverlay(labelled, unlabelled, rejected, predicted, vertical, note)
+
+
+def expected_pixels(model: RobotModel, rig: Rig, joints_rad: np.ndarray) -> dict[str, np.ndarray]:
+    """Where `model` puts every light of the rig in the picture at `joints_rad` (px), for the
+    lights in front of the camera and inside the picture."""
+    pose = forward(model, joints_rad) @ rig.mount.transform()
+    return {light.target_id: np.array([light.x_px, light.y_px])
+            for light in project_lights(rig, pose) if light.in_view}

@@ -1,0 +1,233 @@
+"""What the 3-D view draws, computed here so that the view only draws it: the arm's links,
+joint axes and flange from forward kinematics, the camera and its field of view, the
+references and their lights; a model with its misalignments exaggerated for display, the
+calibrated model of a result document; where to put the viewer's camera (preset views, fit)
+and the floor grid. World frame, mm."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Final
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from armcal.base.transforms import FloatArray
+from armcal.model.camera import CameraModel, CameraMount
+from armcal.model.kinematics import forward_frames, frame_positions
+from armcal.model.rig import Rig
+from armcal.model.robot import RobotModel, is_angular
+
+AXIS_LENGTH_MM: Final = 120.0  # drawn length of a joint axis, either side of the joint
+FRUSTUM_DEPTH_MM: Final = 400.0  # how far the drawn field of view reaches
+TRIAD_LENGTH_MM: Final = 60.0  # drawn length of each axis of the flange frame
+FIT_MARGIN: Final = 1.1  # "fit" leaves this much room around the scene's bounding sphere
+FLOOR_SPACING_MM: Final = 250.0
+
+
+@dataclass(frozen=True)
+class ViewAngles:
+    """Where the viewer's camera looks from: elevation above the floor and azimuth about the
+    world z axis from +x, degrees (the camera sits at centre + d (cos e cos a, cos e sin a,
+    sin e), pyqtgraph's convention)."""
+
+    elevation_deg: float
+    azimuth_deg: float
+
+
+# front: from +x, where the arm reaches at zero joints; side: from -y, x to the right; top:
+# straight down, x to the right; iso: from behind the base, above, towards the references.
+VIEW_PRESETS: Final[Mapping[str, ViewAngles]] = {
+    "front": ViewAngles(0.0, 0.0),
+    "side": ViewAngles(0.0, -90.0),
+    "top": ViewAngles(90.0, -90.0),
+    "iso": ViewAngles(30.0, -135.0),
+}
+
+
+@dataclass(frozen=True)
+class ArmScene:
+    """Points (N, 3) mm. `links`: base, each joint, flange, tool point; `axes`: one segment
+    (2, 3) per joint along its z axis; `frustum`: the camera centre and the four corners of
+    the view at FRUSTUM_DEPTH_MM, (5, 3)."""
+
+    links: FloatArray
+    axes: tuple[FloatArray, ...]
+    flange: FloatArray  # 4 x 4
+    camera_pose: FloatArray  # 4 x 4
+    frustum: FloatArray
+
+    @property
+    def axis_segments(self) -> FloatArray:
+        """The joint axes as consecutive point pairs (2 n, 3), one line per pair."""
+        return np.vstack(self.axes)
+
+    @property
+    def frustum_segments(self) -> FloatArray:
+        """The field of view as point pairs (16, 3): centre to each corner, then the edges of
+        the picture at FRUSTUM_DEPTH_MM."""
+        return frustum_segments(self.frustum)
+
+    @property
+    def flange_triad(self) -> FloatArray:
+        """The flange frame's x, y and z axes as point pairs (6, 3), TRIAD_LENGTH_MM long."""
+        return triad(self.flange, TRIAD_LENGTH_MM)
+
+    @property
+    def points(self) -> FloatArray:
+        """Every drawn point (N, 3): what "fit" must keep in view."""
+        return np.vstack([self.links, self.axis_segments, self.frustum])
+
+    @property
+    def reach_mm(self) -> float:
+        """The length of the chain of links from the base to the tool point: the same at any
+        joint readings (each piece is rigid), and no point of the arm is farther from the
+        base."""
+        return float(np.sum(np.linalg.norm(np.diff(self.links, axis=0), axis=1)))
+
+
+@dataclass(frozen=True)
+class RigScene:
+    """The references as segments (2, 3): each plumb line from the floor to above its top
+    light, and each cross reference's horizontal bar through its pair of lights; every light
+    (N, 3) with its id."""
+
+    lines: tuple[FloatArray, ...]
+    light_ids: tuple[str, ...]
+    lights: FloatArray
+
+    @property
+    def line_segments(self) -> FloatArray:
+        """The lines as consecutive point pairs (2 m, 3); (0, 3) without references."""
+        return np.vstack(self.lines) if self.lines else np.empty((0, 3))
+
+    @property
+    def points(self) -> FloatArray:
+        """Every drawn point (N, 3)."""
+        return np.vstack([self.line_segments, self.lights])
+
+
+def arm_scene(model: RobotModel, joints_rad: ArrayLike, camera: CameraModel,
+              mount: CameraMount) -> ArmScene:
+    frames = forward_frames(model, joints_rad)  # base, each link's end, tool
+    links = frame_positions(frames)
+    flange, tool = frames[-2].matrix, frames[-1].matrix
+    axes = []
+    # Joint k turns about the z axis of the frame before link k (the base's for joint 1).
+    for frame in frames[:model.dof]:
+        origin, direction = frame.matrix[:3, 3], frame.matrix[:3, 2]
+        axes.append(np.array([origin - AXIS_LENGTH_MM * direction,
+                              origin + AXIS_LENGTH_MM * direction]))
+    camera_pose = tool @ mount.transform()
+    return ArmScene(links, tuple(axes), flange, camera_pose,
+                    frustum(camera, camera_pose, FRUSTUM_DEPTH_MM))
+
+
+def frustum_segments(frustum_points: FloatArray) -> FloatArray:
+    """`frustum`'s five points as the eight lines that draw it, point pairs (16, 3)."""
+    centre, corners = frustum_points[0], frustum_points[1:5]
+    pairs = [(centre, corner) for corner in corners]
+    pairs += [(corners[i], corners[(i + 1) % 4]) for i in range(4)]
+    return np.array([point for pair in pairs for point in pair])
+
+
+def triad(pose: FloatArray, length_mm: float) -> FloatArray:
+    """A frame's x, y and z axes from its origin, point pairs (6, 3), world mm."""
+    origin = pose[:3, 3]
+    return np.array([point for column in range(3)
+                     for point in (origin, origin + length_mm * pose[:3, column])])
+
+
+def frustum(camera: CameraModel, camera_pose: FloatArray, depth_mm: float) -> FloatArray:
+    """The camera centre and the corners of the picture at `depth_mm` along the optical axis
+    (world, mm)."""
+    size = camera.intrinsics
+    corners = np.array([[0.0, 0.0], [size.width_px, 0.0], [size.width_px, size.height_px],
+                        [0.0, size.height_px]])
+    rays = camera.rays(corners)
+    local = rays / rays[:, 2:3] * depth_mm
+    world = local @ camera_pose[:3, :3].T + camera_pose[:3, 3]
+    return np.vstack([camera_pose[:3, 3], world])
+
+
+def rig_scene(rig: Rig, overshoot_mm: float = 100.0) -> RigScene:
+    lines = []
+    for reference in rig.references:
+        vertical = [t.position for t in reference.vertical_targets] or \
+            [t.position for t in reference.targets]
+        top = max(p[2] for p in vertical) + overshoot_mm
+        x, y = vertical[0][0], vertical[0][1]
+        lines.append(np.array([[x, y, 0.0], [x, y, top]]))
+        horizontal = [t.position for t in reference.targets if t.role == "horizontal"]
+        if len(horizontal) == 2:
+            lines.append(np.array(horizontal))
+    targets = rig.targets
+    lights = np.array([t.position_mm for t in targets], dtype=float).reshape(-1, 3)
+    return RigScene(tuple(lines), tuple(t.id for t in targets), lights)
+
+
+def exaggerated(nominal: RobotModel, calibrated: RobotModel, factor: float) -> RobotModel:
+    """`nominal` plus `factor` times each angular difference (lengths as calibrated), so
+    that a 0.1 deg misalignment is visible: factor 1 is the calibrated model itself."""
+    changes = {}
+    for name in nominal.parameter_names():
+        before, after = nominal.parameter(name), calibrated.parameter(name)
+        changes[name] = before + factor * (after - before) if is_angular(name) else after
+    return nominal.with_parameters(changes)
+
+
+@dataclass(frozen=True)
+class SceneBounds:
+    """A sphere holding every drawn point: centre (3,) and radius, mm."""
+
+    centre_mm: FloatArray
+    radius_mm: float
+
+
+def scene_bounds(*point_sets: ArrayLike, minimum_radius_mm: float = 1.0) -> SceneBounds:
+    """The sphere about the centre of the points' bounding box through the farthest point
+    (at least `minimum_radius_mm`, so that a single point still has a size)."""
+    points = np.vstack([np.asarray(p, dtype=float).reshape(-1, 3) for p in point_sets])
+    if points.size == 0:
+        raise ValueError("scene_bounds needs at least one point")
+    centre = 0.5 * (points.min(axis=0) + points.max(axis=0))
+    radius = float(np.max(np.linalg.norm(points - centre, axis=1)))
+    return SceneBounds(centre, max(radius, minimum_radius_mm))
+
+
+def fit_distance_mm(radius_mm: float, horizontal_fov_deg: float, width_px: int,
+                    height_px: int, margin: float = FIT_MARGIN) -> float:
+    """How far from the centre a perspective camera with the horizontal field of view
+    `horizontal_fov_deg` on a `width_px` x `height_px` view must be for a sphere of
+    `radius_mm` to fit in the narrower direction, with `margin` to spare."""
+    half_horizontal = 0.5 * math.radians(horizontal_fov_deg)
+    aspect = height_px / width_px if width_px > 0 and height_px > 0 else 1.0
+    half_vertical = math.atan(math.tan(half_horizontal) * aspect)
+    return margin * radius_mm / math.sin(min(half_horizontal, half_vertical))
+
+
+@dataclass(frozen=True)
+class FloorGrid:
+    """The floor (z = 0) grid under the scene: centre (x, y), size along x and y, spacing;
+    mm, sizes whole multiples of the spacing."""
+
+    centre_mm: tuple[float, float]
+    size_mm: tuple[float, float]
+    spacing_mm: float
+
+
+def floor_grid(rig: RigScene, arm: ArmScene, spacing_mm: float = FLOOR_SPACING_MM
+               ) -> FloorGrid:
+    """A grid under every reference and light and everywhere the arm can reach (a square
+    about its base, the reach being the length of the chain of links, whatever the joints),
+    one spacing beyond."""
+    base, reach = arm.links[0], arm.reach_mm
+    corners = base + np.array([[-reach, -reach, 0.0], [reach, reach, 0.0]])
+    xy = np.vstack([rig.points, corners])[:, :2]
+    low = np.floor(xy.min(axis=0) / spacing_mm) * spacing_mm - spacing_mm
+    high = np.ceil(xy.max(axis=0) / spacing_mm) * spacing_mm + spacing_mm
+    centre, size = 0.5 * (low + high), high - low
+    return FloorGrid((float(centre[0]), float(centre[1])), (float(size[0]), float(size[1])),
+                     float(spacing_mm))
