@@ -34,7 +34,8 @@ from armcal.model.presets import (
 )
 from armcal.model.rig import Rig
 from armcal.model.robot import RobotModel
-from armcal.procedure.plan import Plan, PlanOptions, make_plan
+from armcal.procedure.plan import Plan, PlanOptions
+from armcal.procedure.thesis_plan import make_plan
 from armcal.sim.simulation import Mechanics, SimWorld, perturbed_rig
 from armcal.solve.methods import DEFAULT_METHOD, METHODS, MethodError, solve_observations
 from armcal.solve.result import CalibrationResult

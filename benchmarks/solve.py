@@ -27,7 +27,7 @@ from armcal.imaging.observation import Observation
 from armcal.model.presets import camera_preset
 from armcal.model.rig import Rig
 from armcal.model.robot import RobotModel
-from armcal.procedure.plan import make_plan
+from armcal.procedure.thesis_plan import make_plan
 from armcal.sim.simulation import SimWorld, acquire_synthetic, perturbed_rig, synthetic_observation
 from armcal.solve.lsq import LsqOptions, LsqSolver
 

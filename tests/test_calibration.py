@@ -16,7 +16,8 @@ from armcal.model.kinematics import forward
 from armcal.model.presets import CALIBRATION_FRAMES, camera_preset
 from armcal.model.rig import Rig
 from armcal.model.robot import RobotModel
-from armcal.procedure.plan import PlanOptions, make_plan
+from armcal.procedure.plan import PlanOptions
+from armcal.procedure.thesis_plan import make_plan
 from armcal.service import make_world
 from armcal.sim.simulation import SimWorld, acquire_synthetic, perturbed_rig
 from armcal.sim.studies import random_truth

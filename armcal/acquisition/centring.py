@@ -25,7 +25,8 @@ from armcal.model.camera import world_to_camera
 from armcal.model.kinematics import forward
 from armcal.model.rig import Rig
 from armcal.model.robot import RobotModel
-from armcal.procedure.plan import WRIST_PITCH, Plan, Step, image_axes
+from armcal.procedure.plan import Plan, Step
+from armcal.procedure.view_geometry import WRIST_PITCH, image_axes
 
 AXIS_JOINT: Final = {"body": 0, "shoulder": 1, "elbow": 2, "wrist": 3}
 MAX_ATTEMPTS: Final = 4

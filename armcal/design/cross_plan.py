@@ -6,8 +6,8 @@ between a picture of the lower and one of the upper light, the two must share th
 coordinate (eq. 4-13). The vertical (body) axis had no such pair, so the thesis fitted the
 orientation of the line in the image instead. A cross reference gives it one: turning the body
 alone between a picture of each light of the horizontal pair, the two must share the base z
-coordinate. `cross_plan` is the thesis plan (`armcal.procedure.plan.make_plan`) plus these two
-pictures
+coordinate. `cross_plan` is the thesis plan (`armcal.procedure.thesis_plan.make_plan`) plus
+these two pictures
 for every cross reference of the rig; the least-squares solver (`--method lsq`, `armcal predict`)
 uses them with all the others. The thesis solver's equations do not: no solve step depends on
 them.
@@ -26,15 +26,9 @@ from armcal.model.kinematics import forward
 from armcal.model.rig import Rig
 from armcal.model.robot import RobotModel
 from armcal.model.targets import Reference
-from armcal.procedure.plan import (
-    Plan,
-    PlanError,
-    PlanOptions,
-    Step,
-    image_axes,
-    lights_in_view,
-    make_plan,
-)
+from armcal.procedure.plan import Plan, PlanError, PlanOptions, Step
+from armcal.procedure.thesis_plan import make_plan
+from armcal.procedure.view_geometry import image_axes, lights_in_view
 
 _BODY: Final = 0
 _STEP_RAD: Final = 1e-6

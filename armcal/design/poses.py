@@ -39,8 +39,8 @@ uses every picture for every unknown at once, so the poses can be chosen for the
    as many pictures from the same candidates, repeats allowed, does better.
 
 The reference pose set is the thesis's at the same picture count: the pictures of
-`armcal.procedure.plan.make_plan` (15, with the same frames), taken in turn until the count is
-reached
+`armcal.procedure.thesis_plan.make_plan` (15, with the same frames), taken in turn until the
+count is reached
 (60 pictures: each thesis pose four times), `repeated_plan`.
 """
 
@@ -60,15 +60,8 @@ from armcal.imaging.observation import Observation, TargetMeasurement
 from armcal.model.presets import camera_preset
 from armcal.model.rig import Rig
 from armcal.model.robot import RobotModel, axis_parameters, is_angular
-from armcal.procedure.plan import (
-    WRIST_PITCH,
-    Plan,
-    PlanError,
-    Step,
-    camera_points,
-    lights_in_view,
-    visible,
-)
+from armcal.procedure.plan import Plan, PlanError, Step
+from armcal.procedure.view_geometry import WRIST_PITCH, camera_points, lights_in_view, visible
 from armcal.solve.lsq import (
     SIGMA_LIMIT_MM,
     SIGMA_LIMIT_RAD,

@@ -403,6 +403,7 @@ class ThesisSolver:
         self._last_roll: dict[str, float] = {}
         self._slopes: dict[str, tuple[float, float]] = {}
         self._roll_coupling: _RollCoupling | None = None
+        self._picture_ids: dict[tuple[str, str, tuple[str, ...]], tuple[str, ...]] = {}
 
     def _with(self, model: RobotModel, axis: str, twist: float, skew: float) -> RobotModel:
         twist_name, skew_name = _parameter_names(model, axis)
@@ -414,11 +415,19 @@ class ThesisSolver:
     def _targets(self, step_id: str) -> list[str]:
         return list(self.plan.step(step_id).targets)
 
+    def _pictures(self, axis: str, kind: str, roles: tuple[str, ...]) -> tuple[str, ...]:
+        """The step ids of an equation's pictures, as the plan names them."""
+        key = (axis, kind, roles)
+        if key not in self._picture_ids:
+            self._picture_ids[key] = tuple(self.plan.picture_id(axis, kind, role)
+                                           for role in roles)
+        return self._picture_ids[key]
+
     # --- body: two z-equations, line fit and PY at each reference --------------------
     def _body_residual(self, model: RobotModel, kind: str) -> float:
-        prefix = f"body.{kind}"
-        line_ids = self._targets(f"{prefix}.vertical")
-        first_id, second_id = f"{prefix}.first", f"{prefix}.second"
+        vertical_id, first_id, second_id = self._pictures("body", kind,
+                                                          ("vertical", "first", "second"))
+        line_ids = self._targets(vertical_id)
         # The thesis records one light; every light seen in both pictures adds an equation
         # (4-5) and the residual is their mean.
         lights = [i for i in self.geometry.seen(first_id, self._targets(first_id))
@@ -434,14 +443,14 @@ class ThesisSolver:
 
     def _body_mount(self, model: RobotModel, kind: str) -> CameraMount:
         """The camera's roll, pitch and yaw from a body equation's line fit and PY."""
-        prefix = f"body.{kind}"
-        line_ids = self._targets(f"{prefix}.vertical")
-        first_id, second_id = f"{prefix}.first", f"{prefix}.second"
+        vertical_id, first_id, second_id = self._pictures("body", kind,
+                                                          ("vertical", "first", "second"))
+        line_ids = self._targets(vertical_id)
         py_light = self._targets(first_id)[len(self._targets(first_id)) // 2]
-        if py_light not in self.geometry.observations[f"{prefix}.vertical"].targets:
-            py_light = self.geometry.seen(f"{prefix}.vertical", line_ids)[0]
+        if py_light not in self.geometry.observations[vertical_id].targets:
+            py_light = self.geometry.seen(vertical_id, line_ids)[0]
         return self.geometry.solve_roll_pitch_yaw(
-            model, self.mount, f"{prefix}.vertical", line_ids, py_light,
+            model, self.mount, vertical_id, line_ids, py_light,
             ((first_id, line_ids), (second_id, line_ids)))
 
     def _couple_roll(self, model: RobotModel) -> None:
@@ -469,18 +478,17 @@ class ThesisSolver:
 
     # --- horizontal axes: y-equations with PY ----------------------------------------
     def _horizontal_residual(self, model: RobotModel, axis: str, kind: str) -> float:
-        prefix = f"{axis}.{kind}"
+        py_id, first_id, second_id = self._pictures(axis, kind, ("py", "first", "second"))
         coupling = self._roll_coupling
         mount = (self.mount if coupling is None
                  else replace(self.mount, roll=coupling.roll_at(model)))
-        mount = self.geometry.solve_pitch_yaw(model, mount, f"{prefix}.py",
-                                              self._lights_seen(f"{prefix}.py"))
+        mount = self.geometry.solve_pitch_yaw(model, mount, py_id, self._lights_seen(py_id))
         # The thesis records one light per picture; every light of the line seen adds to the
         # mean (all hang on one vertical).
-        lower, upper = (self._mean_reconstruction(model, mount, f"{prefix}.{role}")
-                        for role in ("first", "second"))
+        lower, upper = (self._mean_reconstruction(model, mount, step_id)
+                        for step_id in (first_id, second_id))
         # Base y for a line facing base x; in general the horizontal across the view.
-        across = self._across_direction(model, mount, f"{prefix}.py")
+        across = self._across_direction(model, mount, py_id)
         return float(np.dot(lower - upper, across))
 
     def _lights_seen(self, step_id: str) -> tuple[str, ...]:
@@ -554,7 +562,7 @@ class ThesisSolver:
 
     def _solves_skew(self, axis: str) -> bool:
         """Whether the plan has pictures for the axis's skew equation."""
-        return any(s.id == f"{axis}.skew.py" for s in self.plan.steps)
+        return self.plan.picture(axis, "skew", "py") is not None
 
     def _axes_in_plan(self) -> list[str]:
         return [axis for axis in ("body", "shoulder", "elbow", "wrist")

@@ -150,11 +150,9 @@ def turn_pair(plan: Plan, step: Step) -> tuple[Step, Step] | None:
     capture = _capture_after(plan, step)
     if capture is None or capture.role not in ("first", "second"):
         return None
-    group = capture.id.rsplit(".", 1)[0]
-    try:
-        return plan.step(f"{group}.first"), plan.step(f"{group}.second")
-    except KeyError:
-        return None
+    first = plan.picture(capture.axis, capture.misalignment, "first", capture.reference)
+    second = plan.picture(capture.axis, capture.misalignment, "second", capture.reference)
+    return (first, second) if first is not None and second is not None else None
 
 
 def turning_joint(plan: Plan, step: Step) -> tuple[int, FloatArray, FloatArray] | None:

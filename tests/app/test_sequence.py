@@ -23,7 +23,8 @@ from app.panels.sequence import (
 )
 from app.state import RUN_STATES, STEP_STATES, AppState
 from armcal.acquisition.session import Session
-from armcal.procedure.plan import PlanOptions, make_plan
+from armcal.procedure.plan import PlanOptions
+from armcal.procedure.thesis_plan import make_plan
 from armcal.views.flowchart import run_controls
 from armcal.views.teaching import lesson
 

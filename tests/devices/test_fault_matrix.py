@@ -18,7 +18,8 @@ from armcal.acquisition.runner import RunEvent, Runner
 from armcal.acquisition.session import Session
 from armcal.model.presets import TRUTH_EXAMPLE, camera_preset
 from armcal.model.robot import RobotModel
-from armcal.procedure.plan import PlanOptions, make_plan
+from armcal.procedure.plan import PlanOptions
+from armcal.procedure.thesis_plan import make_plan
 from armcal.service import load_setup
 from armcal.sim.simulation import SimWorld
 from devices.scp1.driver import Scp1Robot

@@ -14,7 +14,7 @@ from armcal.imaging.detection import detect_spots
 from armcal.model.presets import camera_preset
 from armcal.model.rig import Rig
 from armcal.model.robot import RobotModel
-from armcal.procedure.plan import make_plan
+from armcal.procedure.thesis_plan import make_plan
 from armcal.sim.simulation import SimWorld, perturbed_rig, simulated_picture
 from devices.protocols import Camera, CameraSettings
 from devices.sim.camera import SimCamera

@@ -10,7 +10,7 @@ from armcal.model.camera import world_to_camera
 from armcal.model.kinematics import forward
 from armcal.model.rig import Rig
 from armcal.model.robot import RobotModel
-from armcal.procedure.plan import make_plan
+from armcal.procedure.thesis_plan import make_plan
 from armcal.sim.simulation import Mechanics, SimWorld, perturbed_rig, synthetic_observation
 from tests.conftest import ROOT
 

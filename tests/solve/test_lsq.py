@@ -15,7 +15,7 @@ from armcal.model.camera import CameraModel, Intrinsics
 from armcal.model.presets import MOUNT_SIGMA_MM, MOUNT_SIGMA_RAD, camera_preset
 from armcal.model.rig import Rig
 from armcal.model.robot import RobotModel
-from armcal.procedure.plan import make_plan
+from armcal.procedure.thesis_plan import make_plan
 from armcal.sim.simulation import SimWorld, acquire_synthetic, perturbed_rig
 from armcal.sim.studies import random_truth
 from armcal.solve.lsq import LsqOptions, LsqSolver, _steps, to_result

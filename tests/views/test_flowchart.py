@@ -10,7 +10,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from armcal.procedure.plan import Plan, PlanOptions, Step, make_plan
+from armcal.procedure.plan import Plan, PlanOptions, Step
+from armcal.procedure.thesis_plan import make_plan
 from armcal.service import load_setup, plan_for
 from armcal.views.flowchart import (
     BASE_OUT,

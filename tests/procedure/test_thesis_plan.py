@@ -14,15 +14,10 @@ from armcal.model.kinematics import forward, forward_frames
 from armcal.model.presets import camera_preset
 from armcal.model.rig import Rig
 from armcal.model.robot import RobotModel
-from armcal.procedure.plan import (
-    Plan,
-    PlanOptions,
-    _facing,
-    _PlanBuilder,
-    horizontal_covariance,
-    horizontal_sensitivity,
-    make_plan,
-)
+from armcal.procedure.equation_covariance import horizontal_covariance, horizontal_sensitivity
+from armcal.procedure.plan import Plan, PlanOptions
+from armcal.procedure.thesis_plan import _PlanBuilder, make_plan
+from armcal.procedure.view_geometry import facing
 from armcal.sim.simulation import SimWorld, acquire_synthetic
 from armcal.solve.thesis_solver import ThesisSolver
 from tests.conftest import ROBOT_FILES
@@ -93,7 +88,7 @@ def test_the_thesis_poses_leak_the_other_unknown_by_the_pairs_height_over_the_de
                                     ("skew", (0, 90, -90, 0, 0), "link2.gamma", "link2.alpha")):
         ids = tuple(plan.step(f"elbow.{kind}.{role}").targets[0]
                     for role in ("py", "first", "second"))
-        base = _facing(nominal, rig, "A", np.radians(start))
+        base = facing(nominal, rig, "A", np.radians(start))
         poses = builder.centred(base, 2, ids)
         pictures = tuple(zip(poses, ids, strict=True))
         leak = (horizontal_sensitivity(nominal, rig, pictures, other)

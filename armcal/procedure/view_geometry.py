@@ -1,0 +1,152 @@
+"""What the nominal camera sees at a pose: pixels of lights and points, which lights are in
+view, the image axes across the view and along the vertical, and the joint angle that puts a
+light at a chosen pixel (the thesis plan's and the pose design's poses are found with these)."""
+
+from __future__ import annotations
+
+import math
+from typing import Final
+
+import numpy as np
+from scipy.optimize import brentq
+
+from armcal.base.transforms import FloatArray
+from armcal.model.camera import world_to_camera
+from armcal.model.kinematics import forward, forward_batch
+from armcal.model.rig import Rig
+from armcal.model.robot import RobotModel
+from armcal.procedure.plan import PlanError
+
+
+def pixel_at(model: RobotModel, rig: Rig, joints_rad: np.ndarray,
+           target: str | tuple[float, float, float]) -> np.ndarray:
+    """Nominal pixel of a light (by id) or of a point (mm) at `joints_rad`."""
+    point = next(t for t in rig.targets if t.id == target).position_mm if isinstance(
+        target, str) else target
+    pose = forward(model, joints_rad) @ rig.mount.transform()
+    return rig.camera.project(world_to_camera(pose, [point]))[0]
+
+
+def grid_pixels(model: RobotModel, rig: Rig, joints: np.ndarray,
+                 point: np.ndarray) -> np.ndarray:
+    """Nominal pixels (N, 2) of one point (mm) for N joint vectors; NaN behind the camera."""
+    poses = forward_batch(model, joints) @ rig.mount.transform()
+    in_camera = np.einsum("nji,nj->ni", poses[:, :3, :3], point[None, :] - poses[:, :3, 3])
+    pixels = rig.camera.project(in_camera)
+    return np.where(in_camera[:, 2:3] > 0, pixels, np.nan)
+
+
+def solve_joint(
+    model: RobotModel, rig: Rig, base_joints: np.ndarray, joint: int,
+    target_id: str | tuple[float, float, float], axis: int, goal_px: float, around_rad: float,
+    span_rad: float = math.radians(30),
+) -> np.ndarray:
+    """Joint `joint` turned (near `around_rad`) so that `target_id` lands at pixel coordinate
+    `goal_px` along image `axis` (0 = x, 1 = y)."""
+
+    def offset(angle: float) -> float:
+        joints = base_joints.copy()
+        joints[joint] = angle
+        value = pixel_at(model, rig, joints, target_id)[axis]
+        return float(value - goal_px) if np.isfinite(value) else float("nan")
+
+    grid = np.linspace(around_rad - span_rad, around_rad + span_rad, 241)
+    trials = np.repeat(base_joints[None, :], len(grid), axis=0)
+    trials[:, joint] = grid
+    point = np.array(next(t for t in rig.targets if t.id == target_id).position_mm
+                     if isinstance(target_id, str) else target_id, dtype=float)
+    values = grid_pixels(model, rig, trials, point)[:, axis] - goal_px
+    for index in np.argsort(np.abs(grid - around_rad)):
+        if index + 1 < len(grid) and np.isfinite(values[index]) and np.isfinite(values[index + 1]) \
+                and values[index] * values[index + 1] <= 0:
+            angle = brentq(offset, grid[index], grid[index + 1], xtol=1e-12)
+            joints = base_joints.copy()
+            joints[joint] = angle
+            return joints
+    raise PlanError(
+        f"no angle of joint {joint + 1} ({model.joint_names[joint]}) within "
+        f"{math.degrees(around_rad - span_rad):.0f}..{math.degrees(around_rad + span_rad):.0f} deg "
+        f"brings light {target_id} to pixel {'xy'[axis]} = {goal_px:.0f}; check the rig "
+        f"(reference positions, light heights, camera mount)")
+
+
+WRIST_PITCH: Final = 3
+
+
+def image_axes(model: RobotModel, rig: Rig, joints: np.ndarray) -> tuple[int, int]:
+    """(image axis across the view, image axis along the world vertical) at `joints`: 0 is
+    pixel x, 1 pixel y. The camera may be mounted in landscape or portrait."""
+    pose = forward(model, joints) @ rig.mount.transform()
+    ahead = pose[:3, 3] + 1000.0 * pose[:3, 2]
+    pixels = rig.camera.project(world_to_camera(pose, [ahead, ahead + np.array([0.0, 0.0, 100.0])]))
+    change = np.abs(pixels[1] - pixels[0])
+    vertical = int(np.argmax(change))
+    return 1 - vertical, vertical
+
+
+def facing(model: RobotModel, rig: Rig, reference: str, start: np.ndarray, *,
+            aim_wrist: bool = False) -> np.ndarray:
+    """The body angle that centres the reference's lights horizontally; with `aim_wrist`,
+    also the wrist pitch that centres the line's middle vertically."""
+    line = rig.reference(reference).vertical_targets
+    low, high = line[0].position_mm, line[-1].position_mm
+    middle = (low[0], low[1], 0.5 * (low[2] + high[2]))
+    azimuth = math.atan2(middle[1], middle[0])
+    centre = (np.array([rig.camera.intrinsics.width_px, rig.camera.intrinsics.height_px]) - 1) / 2
+    joints = start.copy()
+    joints[0] = azimuth
+    across, vertical = image_axes(model, rig, joints)
+    for _ in range(3):  # the two joints interact a little; alternate until both are centred
+        joints = solve_joint(model, rig, joints, 0, middle, across, centre[across], azimuth)
+        if not aim_wrist:
+            return joints
+        joints = solve_joint(model, rig, joints, WRIST_PITCH, middle, vertical,
+                              centre[vertical], joints[WRIST_PITCH])
+        azimuth = joints[0]
+    return joints
+
+
+def camera_points(model: RobotModel, rig: Rig, joints: FloatArray, points: FloatArray
+                   ) -> FloatArray:
+    """World points (N, 3) or (N, M, 3) in the nominal camera frame of N joint vectors."""
+    poses = forward_batch(model, joints) @ rig.mount.transform()
+    rotation, origin = poses[:, :3, :3], poses[:, :3, 3]
+    if points.ndim == 2:
+        return np.einsum("nji,nj->ni", rotation, points - origin)
+    return np.einsum("nji,nmj->nmi", rotation, points - origin[:, None, :])
+
+
+def visible(model: RobotModel, rig: Rig, joints: FloatArray, reference: str,
+            margin_px: float | tuple[float, float]) -> np.ndarray:
+    """(N, lights) mask: which lights of `reference` the nominal camera sees at each of N
+    joint vectors, in front of it and `margin_px` (one for both image axes, or x and y) inside
+    the image."""
+    joints = np.atleast_2d(joints)
+    points = rig.reference(reference).positions()
+    in_camera = camera_points(model, rig, joints,
+                               np.broadcast_to(points, (len(joints), *points.shape)))
+    pixels = np.nan_to_num(rig.camera.project(in_camera.reshape(-1, 3)), nan=-1e9)
+    k = rig.camera.intrinsics
+    margin = np.broadcast_to(np.asarray(margin_px, dtype=float), (2,))
+    size = np.array([k.width_px, k.height_px], dtype=float)
+    inside = np.all((pixels >= -0.5 + margin) & (pixels <= size - 0.5 - margin), axis=1)
+    return inside.reshape(in_camera.shape[:2]) & (in_camera[:, :, 2] > 0)
+
+
+def lights_in_view(model: RobotModel, rig: Rig, joints: FloatArray, reference: str,
+                   margin_px: float | tuple[float, float]) -> tuple[str, ...]:
+    """The lights of `reference` the nominal camera sees at `joints`, `margin_px` inside."""
+    seen = visible(model, rig, joints[None, :], reference, margin_px)[0]
+    return tuple(t.id for t, ok in zip(rig.reference(reference).targets, seen, strict=True) if ok)
+
+
+def check_in_view(model: RobotModel, rig: Rig, joints: np.ndarray, ids: tuple[str, ...],
+                   what: str) -> None:
+    for target_id in ids:
+        pixel = pixel_at(model, rig, joints, target_id)
+        if not (np.all(np.isfinite(pixel)) and rig.camera.intrinsics.contains(pixel, 3.0)[0]):
+            raise PlanError(
+                f"{what}: light {target_id} is out of view at joints "
+                f"{', '.join(f'{v:.1f}' for v in np.degrees(joints))} deg (nominal model); "
+                "move the reference or change the light heights")
+

@@ -1,0 +1,90 @@
+"""Files the previous version (armcal 0.1.0, before the core became layer subpackages) wrote
+still load and give the same numbers: a plan, a cross plan, a prediction, a session (one frame
+a picture) and its results by both methods, in tests/fixtures/armcal-0.1.0/."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from armcal.acquisition.session import Session
+from armcal.cli import main
+from armcal.procedure.plan import Plan
+from armcal.service import SessionOptions, solve_session
+from armcal.solve.result import CalibrationResult
+
+OLD = Path(__file__).resolve().parent / "fixtures" / "armcal-0.1.0"
+RESULT_KEYS = set(CalibrationResult("thesis", True, "", {}).to_document())
+
+
+def _read(name: str) -> Any:
+    return json.loads((OLD / name).read_text(encoding="utf-8"))
+
+
+@pytest.fixture
+def session_folder(tmp_path: Path) -> Path:
+    folder = tmp_path / "session"
+    shutil.copytree(OLD / "session", folder)
+    return folder
+
+
+@pytest.mark.parametrize("name", ["plan.json", "cross-plan.json"])
+def test_old_plans_load_and_name_their_equations_pictures(name: str) -> None:
+    plan = Plan.from_dict(_read(name), source=name)
+    assert plan.captures()
+    for kind in ("twist", "skew"):
+        assert plan.picture_id("body", kind, "first") == f"body.{kind}.first"
+    assert plan.picture_id("elbow", "skew", "py") == "elbow.skew.py"
+    assert plan.picture("shoulder", "skew", "py") is None
+    assert Plan.from_dict(plan.to_dict()) == plan
+
+
+@pytest.mark.parametrize("method", ["thesis", "lsq"])
+def test_an_old_result_loads_and_an_old_session_solves_to_it(session_folder: Path,
+                                                             method: str) -> None:
+    old = CalibrationResult.from_document(_read(f"result-{method}.json"))
+    assert old.ok and old.method == method and set(old.to_document()) == RESULT_KEYS
+    again = solve_session(session_folder, method)
+    assert again.ok
+    assert set(again.misalignments) == set(old.misalignments)
+    for axis, kinds in old.misalignments.items():
+        for kind, value in kinds.items():
+            if value is None:
+                assert again.misalignments[axis][kind] is None
+            else:
+                assert again.misalignments[axis][kind] == pytest.approx(value, abs=1e-9)
+
+
+def test_an_old_session_opens_with_typed_options(session_folder: Path) -> None:
+    session = Session.open(session_folder)
+    options = SessionOptions.from_dict(session.options, source=str(session_folder))
+    assert options.camera == "thesis" and options.method == "thesis"
+    assert options.truth is not None and str(options.robot_driver) == "sim"
+    assert len(session.observations()) == len(session.plan.captures())
+
+
+def test_old_results_export_and_report(tmp_path: Path, session_folder: Path) -> None:
+    for method in ("thesis", "lsq"):
+        result = OLD / f"result-{method}.json"
+        out = tmp_path / f"{method}.json"
+        assert main(["export", str(result), "--format", "robot", "--out", str(out)]) == 0
+        assert json.loads(out.read_text())["format"] == "armcal.robot/1"
+    html = tmp_path / "report.html"
+    assert main(["report", str(OLD / "result-thesis.json"), "--session", str(session_folder),
+                 "--html", str(html)]) == 0
+    assert "Image residuals" in html.read_text(encoding="utf-8")
+
+
+def test_an_old_prediction_is_predicted_again(tmp_path: Path) -> None:
+    out = tmp_path / "prediction.json"
+    assert main(["predict", "--frames", "1", "--json", str(out)]) == 0
+    new, old = json.loads(out.read_text()), _read("prediction.json")
+    assert new["unobservable"] == old["unobservable"]
+    for axis, kinds in old["misalignment_sigma_deg"].items():
+        for kind, sigma in kinds.items():
+            assert new["misalignment_sigma_deg"][axis][kind] == (
+                None if sigma is None else pytest.approx(sigma, rel=1e-9))
