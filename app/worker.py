@@ -24,7 +24,8 @@ from armcal.acquisition.device_interfaces import (
     MoveStatus,
     Robot,
 )
-from armcal.acquisition.runner import RunControl, RunEvent, RunResult, label_by_shift
+from armcal.acquisition.labelling import label_by_shift
+from armcal.acquisition.runner import RunControl, RunEvent, RunResult
 from armcal.base.transforms import FloatArray
 from armcal.imaging.detection import average_detections, detect_spots
 from armcal.model.rig import Rig

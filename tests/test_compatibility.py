@@ -13,6 +13,7 @@ import pytest
 
 from armcal.acquisition.session import Session
 from armcal.cli import main
+from armcal.model.presets import TRUTH_EXAMPLE
 from armcal.procedure.plan import Plan
 from armcal.service import SessionOptions, solve_session
 from armcal.solve.result import CalibrationResult
@@ -88,3 +89,15 @@ def test_an_old_prediction_is_predicted_again(tmp_path: Path) -> None:
         for kind, sigma in kinds.items():
             assert new["misalignment_sigma_deg"][axis][kind] == (
                 None if sigma is None else pytest.approx(sigma, rel=1e-9))
+
+
+def test_the_same_calibration_run_again_gives_the_old_numbers(tmp_path: Path) -> None:
+    """The fixtures' session was `calibrate --sim --truth rm101-truth-example.json --frames 1`:
+    the pictures are taken again (rendered, detected, re-aimed) to the same misalignments."""
+    out = tmp_path / "result.json"
+    assert main(["calibrate", "--sim", "--truth", str(TRUTH_EXAMPLE), "--frames", "1",
+                 "--session", str(tmp_path / "session"), "--json", str(out)]) == 0
+    new = json.loads(out.read_text(encoding="utf-8"))["misalignments"]
+    for axis, kinds in _read("result-thesis.json")["misalignments"].items():
+        for kind, value in kinds.items():
+            assert new[axis][kind] == (None if value is None else pytest.approx(value, abs=1e-9))

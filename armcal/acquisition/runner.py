@@ -15,18 +15,19 @@ from __future__ import annotations
 import math
 import threading
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Final
 
 import numpy as np
 
-from armcal.acquisition.centring import MAX_ATTEMPTS, Centring, approach_pose, group_of
+from armcal.acquisition.centring import Centring, approach_pose
 from armcal.acquisition.device_interfaces import Camera, MoveState, Robot
+from armcal.acquisition.labelling import LightLabeller
+from armcal.acquisition.loop import AcquisitionError, Picture, acquire_step
 from armcal.acquisition.session import Session
 from armcal.base.transforms import FloatArray
 from armcal.imaging.binary_spots import measure_picture
-from armcal.imaging.detection import AveragedSpot, associate
 from armcal.imaging.observation import Observation, TargetMeasurement
 from armcal.model.rig import Rig
 from armcal.model.robot import RobotModel
@@ -34,9 +35,6 @@ from armcal.procedure.plan import Plan, Step
 
 MOVE_TIMEOUT_S: Final = 60.0
 GRAB_TIMEOUT_S: Final = 5.0
-ASSOCIATION_GATE_PX: Final = 12.0
-DEEP_INSIDE_FRACTION: Final = 0.2
-TRACKING_GATE_FRACTION: Final = 0.04  # of the picture's size, for lights tracked in a group
 
 
 @dataclass(frozen=True)
@@ -91,101 +89,6 @@ class RunControl:
         self._running.wait()
 
 
-class StepFailedError(Exception):
-    """Ends the run at a step, with a reason the user can act on."""
-
-
-class LightLabeller:
-    """Which spot is which light.
-
-    Within a group of pictures (e.g. `shoulder.twist.*`) the arm moves by a known small amount,
-    so each light is predicted from where it was in the group's previous picture plus the
-    nominal model's change of its image: robust even when the nominal model is off by a light
-    spacing. The first picture of a group has no such reference: every shift of the nominal
-    pattern onto the spots is tried, and when two shifts explain the spots equally well the
-    picture is declared ambiguous (the runner then re-centres without labels and retakes).
-    """
-
-    def __init__(self, centring: Centring, rig: Rig) -> None:
-        self.centring = centring
-        self.rig = rig
-        intrinsics = rig.camera.intrinsics
-        self.size = (intrinsics.width_px, intrinsics.height_px)
-        self.tracking_gate_px = TRACKING_GATE_FRACTION * max(self.size)
-        self.references: dict[str, tuple[FloatArray, dict[str, FloatArray]]] = {}
-        self.by_line: dict[str, tuple[FloatArray, dict[str, FloatArray]]] = {}
-
-    def line(self, step: Step) -> tuple[str, ...]:
-        return tuple(t.id for t in self.rig.reference(step.reference).targets)
-
-    def label(self, step: Step, joints: FloatArray, spots: list[AveragedSpot]
-              ) -> tuple[dict[str, AveragedSpot], list[dict[str, AveragedSpot]]]:
-        """(labels, the equally good labellings when they are ambiguous, else [])."""
-        line = self.line(step)
-        now = self.centring.expected_pixels(step, line, joints)
-        # The group's previous picture, else the latest picture of the same line: the arm has
-        # moved little since, so the nominal model predicts the change of the image well.
-        reference = self.references.get(group_of(step)) or self.by_line.get(step.reference)
-        if reference is not None:
-            reference_joints, reference_pixels = reference
-            before = self.centring.expected_pixels(step, line, reference_joints)
-            offset = np.mean([reference_pixels[i] - before[i] for i in reference_pixels], axis=0)
-            predicted = {i: (reference_pixels[i] if i in reference_pixels else before[i] + offset)
-                         + now[i] - before[i] for i in line}
-            moved = {i: (float(p[0]), float(p[1])) for i, p in predicted.items()}
-            tracked = associate(spots, moved, gate_px=self.tracking_gate_px).by_id()
-            if len(tracked) == len(spots):
-                return tracked, []
-        # No reference, or the arm moved too far for tracking (e.g. into Fig. 4-4's pose).
-        return label_by_shift(spots, now, self.size)
-
-    def remember(self, step: Step, joints: FloatArray, labels: Mapping[str, AveragedSpot]) -> None:
-        self.remember_pixels(step, joints, {i: np.array([s.x, s.y]) for i, s in labels.items()})
-
-    def remember_pixels(self, step: Step, joints: FloatArray,
-                        pixels: Mapping[str, FloatArray]) -> None:
-        if not pixels:
-            return
-        entry = (joints.copy(), dict(pixels))
-        self.references[group_of(step)] = entry
-        self.by_line[step.reference] = entry
-
-
-def label_by_shift(spots: list[AveragedSpot], expected: Mapping[str, FloatArray],
-                   size: tuple[int, int]
-                   ) -> tuple[dict[str, AveragedSpot], list[dict[str, AveragedSpot]]]:
-    """Which spot is which light when the model may be off by more than a light spacing:
-    every shift of the expected pattern onto a spot is tried; the shift explaining the most
-    spots (and contradicted by the fewest lights expected deep inside the picture, `size`
-    width and height px) wins, the smallest of equals. (labels, the equally good labellings
-    when they disagree and some lights are unseen, else [])."""
-    width, height = size
-    margin_x, margin_y = DEEP_INSIDE_FRACTION * width, DEEP_INSIDE_FRACTION * height
-    candidates: list[tuple[tuple[int, int], float, dict[str, AveragedSpot]]] = []
-    for spot in spots:
-        for centre in expected.values():
-            shift = np.array([spot.x, spot.y]) - centre
-            moved = {key: (float(v[0] + shift[0]), float(v[1] + shift[1]))
-                     for key, v in expected.items()}
-            matched = associate(spots, moved, gate_px=ASSOCIATION_GATE_PX).by_id()
-            # A light predicted well inside the picture but not seen contradicts a shift.
-            unseen_inside = sum(
-                1 for key, (x, y) in moved.items() if key not in matched
-                and margin_x <= x < width - margin_x and margin_y <= y < height - margin_y)
-            candidates.append(((len(matched), -unseen_inside), float(np.hypot(*shift)),
-                               matched))
-    if not candidates:
-        return {}, []
-    best_key = max(key for key, _, _ in candidates)
-    best = sorted((c for c in candidates if c[0] == best_key), key=lambda c: c[1])
-    distinct: dict[tuple[tuple[str, int], ...], dict[str, AveragedSpot]] = {}
-    for _, _, matched in best:
-        distinct.setdefault(tuple(sorted((k, id(v)) for k, v in matched.items())), matched)
-    if len(distinct) > 1 and len(spots) < len(expected):
-        return {}, list(distinct.values())
-    return best[0][2], []
-
-
 class Runner:
     def __init__(
         self,
@@ -237,7 +140,7 @@ class Runner:
                 step_id = step.id
                 self._pause_point(step)
                 self._take(step)
-        except StepFailedError as failure:
+        except AcquisitionError as failure:
             return self._fail(step_id, str(failure))
         except _AbortedError:
             self._stop_robot()
@@ -287,7 +190,8 @@ class Runner:
         for device, what in ((self.robot, "robot"), (self.camera, "camera")):
             result = device.connect()
             if not result.ok:
-                raise StepFailedError(f"cannot connect the {what} ({device.name}): {result.reason}")
+                raise AcquisitionError(
+                    f"cannot connect the {what} ({device.name}): {result.reason}")
 
     def _pause_point(self, step: Step) -> None:
         if self.control.aborted:
@@ -308,43 +212,19 @@ class Runner:
         line = self.labeller.line(step) if step.reference else step.targets
         self._emit("step_started", step.id, step.explanation,
                    expected=self.centring.expected_pixels(step, line, joints))
-        attempt, empty_pictures, guesses_tried = 1, 0, 0
-        while True:
-            self._move(step, joints)
-            observation, labels, guesses = self._picture(step, joints)
-            if guesses:
-                # Part of the line is hidden and the spots fit the pattern more than one way:
-                # aim by one guess after the other until every light is in view.
-                if attempt >= MAX_ATTEMPTS:
-                    line = self.labeller.line(step)
-                    raise StepFailedError(
-                        f"{step.id}: lights of line {step.reference} ({', '.join(line)}) out of "
-                        f"view at joints {', '.join(f'{v:.2f}' for v in np.degrees(joints))} deg: "
-                        f"the {len(guesses[0])} in view fit the line in {len(guesses)} ways; "
-                        "check the rig and the nominal model")
-                guess = guesses[guesses_tried % len(guesses)]
-                guesses_tried += 1
-                self._emit("retake", step.id, "part of the line is hidden; aiming again")
-                pixels = {i: np.array([spot.x, spot.y]) for i, spot in guess.items()}
-                joints, attempt = self.centring.recentre(step, joints, pixels), attempt + 1
-                continue
-            if not observation.targets:
-                empty_pictures += 1
-                if empty_pictures == 1:
-                    self._emit("retake", step.id, "no light in the picture; taking it again")
-                    continue
-            verdict = self.centring.judge(step, joints, observation, attempt)
-            if verdict.accept:
-                self.labeller.remember(step, joints, labels)
-                break
-            if verdict.joints_rad is None:
-                raise StepFailedError(verdict.reason)
-            self._emit("retake", step.id, "re-aiming the camera at the lights")
-            joints, attempt = verdict.joints_rad, attempt + 1
+        observation = acquire_step(step, self.centring, self, labeller=self.labeller,
+                                   on_retake=lambda reason: self._emit("retake", step.id, reason))
         self.session.append(observation)
         self._observations[step.id] = observation
         self.session.log_event("step_finished", step.id)
         self._emit("step_finished", step.id, f"{len(observation.targets)} light(s) measured")
+
+    # --- PictureTaker: how the runner moves and takes a picture on its devices ----------
+    def move(self, step: Step, joints_rad: FloatArray) -> None:
+        self._move(step, joints_rad)
+
+    def take(self, step: Step, joints_rad: FloatArray) -> Picture:
+        return self._picture(step, joints_rad)
 
     def _move(self, step: Step, joints: FloatArray) -> None:
         problems = self.nominal.limit_violations(joints)
@@ -355,27 +235,25 @@ class Runner:
                                 f"the robot's limits [{math.degrees(low):.1f}, "
                                 f"{math.degrees(high):.1f}] deg")
         if problems:
-            raise StepFailedError(f"{step.id}: refusing to move: {'; '.join(problems)}")
+            raise AcquisitionError(f"{step.id}: refusing to move: {'; '.join(problems)}")
         # Through a pose just below, so that every moving joint arrives moving the same way.
         reading = self.robot.read_joints()
         if not reading.ok or reading.joints_rad is None:
-            raise StepFailedError(f"{step.id}: cannot read the joints: {reading.reason}")
+            raise AcquisitionError(f"{step.id}: cannot read the joints: {reading.reason}")
         lower = np.maximum(limits, self.nominal.limits_rad)
         for pose in (approach_pose(joints, reading.joints_rad, lower), joints):
             status = self.robot.move_to(pose)
             state = status.wait(self.move_timeout_s)
             if state is not MoveState.DONE:
-                raise StepFailedError(
+                raise AcquisitionError(
                     f"{step.id}: the move failed ({state.value}): {status.reason}")
 
-    def _picture(self, step: Step, commanded: FloatArray
-                 ) -> tuple[Observation, dict[str, AveragedSpot],
-                            list[dict[str, AveragedSpot]]]:
+    def _picture(self, step: Step, commanded: FloatArray) -> Picture:
         """The averaged, labelled picture; also every light's label and, when the labels are
         ambiguous, the equally good labellings."""
         reading = self.robot.read_joints()
         if not reading.ok or reading.joints_rad is None:
-            raise StepFailedError(f"{step.id}: cannot read the joints: {reading.reason}")
+            raise AcquisitionError(f"{step.id}: cannot read the joints: {reading.reason}")
         frames, images = [], []
         for frame_index in range(step.frames):
             if self.control.aborted:
@@ -384,7 +262,8 @@ class Runner:
             if not frame.ok or frame.image is None:
                 frame = self.camera.grab(self.grab_timeout_s)  # one retry for a lost frame
                 if not frame.ok or frame.image is None:
-                    raise StepFailedError(f"{step.id}: no picture from the camera: {frame.reason}")
+                    raise AcquisitionError(
+                        f"{step.id}: no picture from the camera: {frame.reason}")
             images.append(self.session.save_image(step.id, frame_index, frame.image))
             frames.append(frame.image)
         settings = self.camera.settings()
@@ -403,7 +282,7 @@ class Runner:
             images=tuple(images),
             camera_settings={"exposure_ms": settings.exposure_ms, "gain_db": settings.gain_db},
         )
-        return observation, matched, guesses
+        return Picture(observation, matched, tuple(guesses))
 
 
 class _AbortedError(Exception):

@@ -27,6 +27,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from armcal.acquisition.centring import Centring, approach_pose
+from armcal.acquisition.loop import Picture, acquire_step
 from armcal.base.transforms import FloatArray
 from armcal.imaging.binary_spots import measure_picture
 from armcal.imaging.detection import associate
@@ -37,7 +38,7 @@ from armcal.model.kinematics import forward
 from armcal.model.rig import Rig
 from armcal.model.robot import RobotModel
 from armcal.model.targets import Reference, Target
-from armcal.procedure.plan import Plan
+from armcal.procedure.plan import Plan, Step
 
 REFERENCE_DISTANCE_MM: Final = 2500.0  # a light gives the nominal flux at this distance
 NAMING_GATE_PX: Final = 3.0  # a detected spot is a light's when this close to its true centre
@@ -284,31 +285,35 @@ def synthetic_observation(world: SimWorld, step_id: str, joints_rad: ArrayLike,
 Observe = Callable[[SimWorld, str, ArrayLike, tuple[str, ...], int], Observation]
 
 
+class _WorldTaker:
+    """The fast path's `PictureTaker`: the simulated world moved directly (through the pose
+    just below, as the runner moves) and each picture made by `observe`, its lights named by
+    where they truly are."""
+
+    def __init__(self, world: SimWorld, observe: Observe, approach: bool) -> None:
+        self.world = world
+        self.observe = observe
+        self.approach = approach
+
+    def move(self, step: Step, joints_rad: FloatArray) -> None:
+        if self.approach:
+            world = self.world
+            target = world.quantise(np.asarray(joints_rad, dtype=float))
+            world.command(approach_pose(target, world.readings(), world.truth.limits_rad,
+                                        still_rad=1e-9))
+
+    def take(self, step: Step, joints_rad: FloatArray) -> Picture:
+        return Picture(self.observe(self.world, step.id, joints_rad, step.targets, step.frames))
+
+
 def acquire(world: SimWorld, plan: Plan, nominal: RobotModel, rig: Rig,
             observe: Observe, approach: bool = True) -> dict[str, Observation]:
-    """Every picture of the plan through `observe`, aimed like the runner aims (see
-    armcal.acquisition.centring). Raises AcquisitionError naming the step, light and pose when a
-    picture
-    cannot be made."""
+    """Every picture of the plan through `observe`, aimed, judged and retaken by the runner's
+    own loop (armcal.acquisition.loop). Raises AcquisitionError naming the step, light and
+    pose when a picture cannot be made."""
     centring = Centring(nominal, rig, plan)
-    observations: dict[str, Observation] = {}
-    for step in plan.captures():
-        joints = centring.joints_for(step)
-        attempt = 1
-        while True:
-            if approach:
-                target = world.quantise(np.asarray(joints, dtype=float))
-                world.command(approach_pose(target, world.readings(), world.truth.limits_rad,
-                                            still_rad=1e-9))
-            observation = observe(world, step.id, joints, step.targets, step.frames)
-            verdict = centring.judge(step, joints, observation, attempt)
-            if verdict.accept:
-                observations[step.id] = observation
-                break
-            if verdict.joints_rad is None:
-                raise AcquisitionError(verdict.reason)
-            joints, attempt = verdict.joints_rad, attempt + 1
-    return observations
+    taker = _WorldTaker(world, observe, approach)
+    return {step.id: acquire_step(step, centring, taker) for step in plan.captures()}
 
 
 def acquire_synthetic(world: SimWorld, plan: Plan, nominal: RobotModel, rig: Rig,
@@ -325,10 +330,6 @@ def acquire_rendered(world: SimWorld, plan: Plan, nominal: RobotModel,
                      rig: Rig) -> dict[str, Observation]:
     """Every picture of the plan through `rendered_observation` (see `acquire`)."""
     return acquire(world, plan, nominal, rig, rendered_observation)
-
-
-class AcquisitionError(RuntimeError):
-    """A picture step that could not be completed, with the reason."""
 
 
 def light_images(world: SimWorld, camera_pose: ArrayLike | None = None) -> list[LightImage]:

@@ -48,12 +48,12 @@ from typing import Any, Final
 
 import numpy as np
 
+from armcal.acquisition.loop import AcquisitionError
 from armcal.model.presets import MOUNT_SIGMA_MM, MOUNT_SIGMA_RAD, camera_preset
 from armcal.model.rig import Rig
 from armcal.model.robot import RobotModel, axis_parameters
 from armcal.procedure.plan import Plan
 from armcal.sim.simulation import (
-    AcquisitionError,
     Mechanics,
     SimWorld,
     acquire_rendered,
