@@ -1,0 +1,132 @@
+"""The runner: a killed run resumed to the same result without retaking pictures, every picture's
+event naming its saved frames, a light out of view failing its step with the robot stopped."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from armcal.acquisition.runner import RunEvent, Runner
+from armcal.acquisition.session import Session
+from armcal.model.presets import camera_preset
+from armcal.model.rig import Rig
+from armcal.model.robot import RobotModel
+from armcal.procedure.plan import PlanOptions
+from armcal.procedure.thesis_plan import make_plan
+from armcal.service import make_world
+from armcal.sim.simulation import SimWorld
+from armcal.sim.studies import random_truth
+from armcal.solve.thesis_solver import ThesisSolver, to_result
+from devices.sim.camera import SimCamera
+from devices.sim.robot import SimRobot
+from tests.conftest import ROBOT_FILES
+
+
+def _session(folder: Path, nominal: RobotModel, rig: Rig, truth: RobotModel,
+             neighbours: bool = False) -> Session:
+    plan = make_plan(nominal, rig, PlanOptions(
+        centroid_sigma_px=camera_preset("thesis").planning_sigma_px,
+                                               neighbours=neighbours))
+    return Session.create(folder, robot=nominal, rig=rig, plan=plan,
+                          options={"camera": "thesis", "seed": 5, "truth": truth.to_dict()})
+
+
+def _runner(session: Session, world: SimWorld) -> Runner:
+    return Runner(session.plan, SimRobot(world), SimCamera(world), session,
+                  nominal=session.robot, rig=session.rig)
+
+
+def _solve(session: Session) -> dict:
+    result = ThesisSolver(session.robot, session.rig, session.plan,
+                          session.observations()).solve()
+    assert result.ok, result.reason
+    return to_result(result, session.robot).to_document()["misalignments"]
+
+
+@pytest.mark.parametrize("neighbours", [True, False])
+def test_killed_run_resumes_to_the_same_result(tmp_path: Path, neighbours: bool) -> None:
+    nominal = RobotModel.load(ROBOT_FILES["rm101"])
+    rig = Rig.load(camera_preset("thesis").rig_file)
+    truth = random_truth(nominal, np.random.default_rng(11))
+
+    whole = _session(tmp_path / "whole", nominal, rig, truth, neighbours)
+    assert _runner(whole, make_world(truth, rig, 5)).run().ok
+
+    broken = _session(tmp_path / "broken", nominal, rig, truth, neighbours)
+    world = make_world(truth, rig, 5)
+    pictures = len(broken.plan.captures())
+    world.faults.disconnect_after_moves = int(np.random.default_rng(2).integers(3, pictures - 2))
+    first = _runner(broken, world).run()
+    assert not first.ok and "connected" in first.reason
+    done_before = set(Session.open(broken.folder).observations())
+    assert 0 < len(done_before) < len(broken.plan.captures())
+    images_before = {p.name: p.stat().st_mtime_ns for p in (broken.folder / "images").iterdir()}
+
+    resumed_session = Session.open(broken.folder)
+    second = _runner(resumed_session, make_world(truth, rig, 5)).run()
+    assert second.ok, second.reason
+    started_again = {e["step_id"] for e in resumed_session.events()
+                     if e.get("kind") == "step_started"}
+    retaken = [p.name for p in (broken.folder / "images").iterdir()
+               if p.name in images_before and p.stat().st_mtime_ns != images_before[p.name]]
+    assert not retaken and not any(name.endswith("_2.png") for name in images_before)
+    finished_twice = [step for step in done_before
+                      if sum(1 for e in resumed_session.events()
+                             if e.get("kind") == "step_finished" and e["step_id"] == step) > 1]
+    assert not finished_twice, f"retook {finished_twice}"
+    assert done_before <= started_again  # started once, before the crash
+    assert _solve(resumed_session) == _solve(whole)
+
+
+def test_picture_events_name_the_saved_pictures(tmp_path: Path) -> None:
+    nominal = RobotModel.load(ROBOT_FILES["rm101"])
+    rig = Rig.load(camera_preset("thesis").rig_file)
+    session = _session(tmp_path / "s", nominal, rig, nominal)
+    runner = _runner(session, make_world(nominal, rig, 5))
+    pictures: list[RunEvent] = []
+
+    def on_event(event: RunEvent) -> None:
+        if event.kind == "picture":
+            pictures.append(event)
+        if event.kind == "step_finished":
+            runner.control.abort()  # one step is enough
+
+    runner.on_event = on_event
+    assert runner.run().aborted
+    kept = pictures[-1]  # a re-aimed step keeps its last picture
+    observation = Session.open(session.folder).observations()[kept.step_id]
+    assert kept.data["images"] == observation.images
+    assert len(kept.data["images"]) == session.plan.step(kept.step_id).frames
+    assert all((session.folder / path).is_file() for p in pictures for path in p.data["images"])
+
+
+class SpyRobot(SimRobot):
+    stops = 0
+
+    def stop(self):  # type: ignore[no-untyped-def]
+        SpyRobot.stops += 1
+        return super().stop()
+
+
+def test_light_out_of_view_fails_the_step_and_stops_the_robot(tmp_path: Path) -> None:
+    nominal = RobotModel.load(ROBOT_FILES["rm101"])
+    rig = Rig.load(camera_preset("thesis").rig_file)
+    truth = nominal.with_parameter_deltas({"link2.alpha": math.radians(25.0)})
+    session = _session(tmp_path / "s", nominal, rig, truth)
+    world = make_world(truth, rig, 5)
+    robot = SpyRobot(world)
+    outcome = Runner(session.plan, robot, SimCamera(world), session, nominal=nominal,
+                     rig=rig).run()
+    assert not outcome.ok
+    assert outcome.failed_step in outcome.reason
+    assert "light" in outcome.reason and "at joints" in outcome.reason and " deg" in outcome.reason
+    assert any(target in outcome.reason for target in ("A1", "A2", "A3", "A4"))
+    assert SpyRobot.stops >= 1
+    kept = Session.open(session.folder)
+    assert kept.status == "failed" and outcome.reason in kept.status_reason
+    assert len(kept.observations()) == len(outcome.observations)
+    assert any(e.get("kind") == "step_failed" for e in kept.events())
+
