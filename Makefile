@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 SYSTEM_STAMP := $(VENV)/.system-deps
 
-.PHONY: run test lint types layering unit bench setup clean
+.PHONY: run test test-fast lint types layering unit docs bench setup clean
 
 setup: $(STAMP) $(SYSTEM_STAMP)
 
@@ -26,7 +26,7 @@ run: setup
 	$(BIN)/armcal gui --sim --headless-fallback
 
 lint: setup
-	$(BIN)/ruff check armcal app devices tests benchmarks
+	$(BIN)/ruff check armcal app devices tests benchmarks scripts
 
 types: setup
 	$(BIN)/mypy
@@ -39,6 +39,14 @@ unit: setup
 	xvfb-run -a -s "-screen 0 1600x1200x24" $(BIN)/python -m pytest -q
 
 test: lint types layering unit
+
+# The edit loop: lint and the tests not marked slow (under 90 s); make test runs everything.
+test-fast: lint setup
+	xvfb-run -a -s "-screen 0 1600x1200x24" $(BIN)/python -m pytest -q -m "not slow"
+
+# The command reference in docs/commands.md, from the argument parsers (a test fails when stale).
+docs: setup
+	$(BIN)/python scripts/command_reference.py
 
 bench: setup
 	@for script in benchmarks/*.py; do echo "== $$script"; $(BIN)/python $$script || exit 1; done

@@ -22,6 +22,7 @@ from tests.accuracy import TOLERANCE_DEG, check_errors, errors_deg
 from tests.conftest import ROBOT_FILES
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("camera", ["thesis", "hd"])
 def test_calibrate_command_end_to_end(camera: str, tmp_path: Path) -> None:
     """Rendered pictures, the real detector, the runner and a session, through the CLI."""
@@ -84,6 +85,7 @@ def _twist_and_skew_errors(plan_options: PlanOptions, seeds: range) -> np.ndarra
     return np.array(rows)
 
 
+@pytest.mark.slow
 def test_recording_the_neighbours_lowers_the_twist_errors() -> None:
     """`neighbours`: the twist pictures also record the line's other lights in view; over the
     same twenty arms the shoulder and elbow twists' RMS error falls, and the sweeps converge."""
@@ -96,6 +98,7 @@ def test_recording_the_neighbours_lowers_the_twist_errors() -> None:
     assert np.max(np.abs(more)) < TOLERANCE_DEG["thesis"]["shoulder"]
 
 
+@pytest.mark.slow
 def test_calibrate_with_the_thesis_pictures_end_to_end(tmp_path: Path) -> None:
     """`plan` records neighbours and averages CALIBRATION_FRAMES by default, `plan
     --no-neighbours --frames 10` takes the thesis's one light per picture over ten frames;

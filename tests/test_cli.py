@@ -62,6 +62,7 @@ def test_sensitivity_json(tmp_path: Path) -> None:
     assert document["chapter3_q"]["twist"]["at_max_deg"][1] == 0
 
 
+@pytest.mark.slow
 def test_console_script_and_module_help() -> None:
     for command in ([sys.executable, "-m", "armcal", "--help"],
                     [str(Path(sys.executable).parent / "armcal"), "fk", "--help"]):
@@ -70,6 +71,7 @@ def test_console_script_and_module_help() -> None:
         assert "usage:" in result.stdout
 
 
+@pytest.mark.slow
 def test_demo_prints_what_it_did(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["demo", "--session", str(tmp_path / "demo")]) == 0
     out = capsys.readouterr().out

@@ -91,6 +91,7 @@ def test_an_old_prediction_is_predicted_again(tmp_path: Path) -> None:
                 None if sigma is None else pytest.approx(sigma, rel=1e-9))
 
 
+@pytest.mark.slow
 def test_the_same_calibration_run_again_gives_the_old_numbers(tmp_path: Path) -> None:
     """The fixtures' session was `calibrate --sim --truth rm101-truth-example.json --frames 1`:
     the pictures are taken again (rendered, detected, re-aimed) to the same misalignments."""

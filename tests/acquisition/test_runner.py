@@ -46,6 +46,7 @@ def _solve(session: Session) -> dict:
     return to_result(result, session.robot).to_document()["misalignments"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("neighbours", [True, False])
 def test_killed_run_resumes_to_the_same_result(tmp_path: Path, neighbours: bool) -> None:
     nominal = RobotModel.load(ROBOT_FILES["rm101"])

@@ -55,6 +55,7 @@ def design() -> tuple[Design, dict]:
 THESIS_NOISE_PX = camera_preset("thesis").frame_noise_px
 
 
+@pytest.mark.slow
 def test_the_design_beats_the_thesis_pose_set_at_equal_count(design: tuple[Design, dict]
                                                               ) -> None:
     made, table = design

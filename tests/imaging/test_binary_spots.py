@@ -29,6 +29,7 @@ def _small_thesis_camera() -> CameraModel:
     return replace(camera, intrinsics=Intrinsics(24, 24, k.fx, k.fy, 11.5, 11.5))
 
 
+@pytest.mark.slow
 def test_the_likelihood_of_a_picture_is_the_renderers_frequency_of_it() -> None:
     # Independent of the fit's formula: the renderer draws shot, read and row-threshold noise
     # and fills the honeycomb; the likelihood integrates the row threshold by quadrature. The
@@ -70,6 +71,7 @@ def _errors(flux_scale: float, trials: int, seed: int) -> tuple[np.ndarray, np.n
     return np.array(centroid), np.array(fitted), np.array(sigmas)
 
 
+@pytest.mark.slow
 def test_the_fit_errs_less_than_the_centroid_of_a_dim_spot_and_says_how_much() -> None:
     # A spot at the elbow-skew pose's brightness (84 % of nominal, the camera 2.7 m away).
     # Measured (seed 1, 60 phases): centroid RMS 0.103 / 0.162 px (x / y), fit 0.062 / 0.130,

@@ -90,6 +90,7 @@ def _thesis_repeatability(positions: int, frames: int) -> tuple[float, float]:
     return float(np.sqrt(np.mean(np.square(std_x)))), float(np.sqrt(np.mean(np.square(std_y))))
 
 
+@pytest.mark.slow
 def test_thesis_camera_repeatability_matches_the_thesis() -> None:
     std_x, std_y = _thesis_repeatability(positions=8, frames=60)
     assert std_x == pytest.approx(0.20, rel=0.3)

@@ -104,6 +104,7 @@ def test_distorted_camera_is_recovered() -> None:
     assert all(0 < result.sigma_px[key] < 1 for key in ("fx", "fy", "cx", "cy"))
 
 
+@pytest.mark.slow
 def test_hd_camera_is_recovered() -> None:
     """A 10 deg field of view: the principal point needs many strongly tilted views of a big
     board filling the image to get within 1 px (its sigma is about 0.4 px)."""

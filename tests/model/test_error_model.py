@@ -57,6 +57,7 @@ def _assert_columns_close(analytic: np.ndarray, numeric: np.ndarray, names: list
         assert error <= 1e-6, f"{name}: relative error {error:.2e}"
 
 
+@pytest.mark.slow
 @settings(max_examples=1000, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 2**32 - 1), dof=st.integers(1, 7),
        frame=st.sampled_from(["world", "tool"]))

@@ -49,6 +49,7 @@ def _inside(model: RobotModel, count: int, seed: int) -> np.ndarray:
     return rng.uniform(limits[:, 0] + margin, limits[:, 1] - margin, (count, model.dof))
 
 
+@pytest.mark.slow
 def test_ur5e_targets_are_matched_within_the_tolerances() -> None:
     nominal = RobotModel.load(ROBOT_FILES["ur5e"])
     calibrated = _calibrated(nominal)

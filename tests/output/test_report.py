@@ -28,6 +28,7 @@ def calibrated_session(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, 
     return folder / "session", result
 
 
+@pytest.mark.slow
 def test_html_is_self_contained(calibrated_session: tuple[Path, Path]) -> None:
     session, result = calibrated_session
     document = json.loads(result.read_text(encoding="utf-8"))
@@ -44,6 +45,7 @@ def test_html_is_self_contained(calibrated_session: tuple[Path, Path]) -> None:
     assert "not observable" in text.lower()
 
 
+@pytest.mark.slow
 def test_pdf_renders(calibrated_session: tuple[Path, Path], tmp_path: Path) -> None:
     session, result = calibrated_session
     html, pdf = tmp_path / "report.html", tmp_path / "report.pdf"

@@ -71,6 +71,7 @@ def test_shoulder_skew_is_named_unobservable_without_sigma(
     assert all(p["sigma"] is not None for p in document["parameters"] if p["identifiable"])
 
 
+@pytest.mark.slow
 def test_sigma_matches_the_scatter(setup: tuple[RobotModel, Rig]) -> None:
     """The covariance from the noise model against 30 noisy repetitions."""
     nominal, rig = setup
@@ -89,6 +90,7 @@ def test_sigma_matches_the_scatter(setup: tuple[RobotModel, Rig]) -> None:
     assert rmse == pytest.approx(float(np.mean(sigmas)), rel=0.35)
 
 
+@pytest.mark.slow
 def test_calibrate_and_predict_with_lsq(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "result.json"
     truth = tmp_path / "truth.json"

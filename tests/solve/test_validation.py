@@ -59,6 +59,7 @@ def test_the_wrist_centre_error_falls_tenfold(session: tuple) -> None:
     assert errors["tool"]["rms_after_mm"] < errors["tool"]["rms_before_mm"] / 5
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("camera", ["thesis", "hd"])
 def test_a_small_monte_carlo_matches_the_predicted_sigma(camera: str) -> None:
     """100 trials: each misalignment's RMSE within 30 % of its predicted sigma (one standard

@@ -175,6 +175,7 @@ def plans(draw: st.DrawFn) -> Plan:
     return Plan("random", "camera", tuple(steps))
 
 
+@pytest.mark.slow
 @settings(max_examples=150, deadline=None)
 @given(plans())
 def test_any_plan_gets_a_clean_layout(plan: Plan) -> None:
