@@ -19,9 +19,9 @@ from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Any
 
-from armcal import __version__
 from armcal.base.errors import InputError
 from armcal.base.files import write_json_atomic
+from armcal.base.version import __version__
 
 COMMAND_GROUP = "armcal.commands"
 

@@ -332,3 +332,56 @@ def solve_session(folder: str | Path, method: str = DEFAULT_METHOD) -> Calibrati
         raise SetupError(f"session {folder} lacks {len(missing)} picture(s), first "
                          f"{missing[0]}; finish it with calibrate --resume")
     return solve_pictures(session, observations, method)
+
+
+# --- the notebook API: one call for a whole calibration ------------------------------------
+
+
+def load_robot(robot: RobotModel | str | Path | None = None) -> RobotModel:
+    """A robot model: given, or read from an `armcal.robot/1` file (default: the RM-101)."""
+    if isinstance(robot, RobotModel):
+        return robot
+    return RobotModel.load(robot or DEFAULT_ROBOT)
+
+
+def load_rig(rig: Rig | str | Path | None = None) -> Rig:
+    """A rig: given, a camera preset's own rig ("thesis", "hd"), or read from an
+    `armcal.rig/1` file (default: the thesis camera's rig)."""
+    if isinstance(rig, Rig):
+        return rig
+    if rig is None or str(rig) in CAMERA_NAMES:
+        return Rig.load(camera_preset(str(rig or DEFAULT_CAMERA)).rig_file)
+    return Rig.load(rig)
+
+
+def calibrate(robot: RobotModel | str | Path | None = None, rig: Rig | str | Path | None = None,
+              *, truth: RobotModel | str | Path | None = None, method: str = DEFAULT_METHOD,
+              plan: Plan | None = None, frames: int = CALIBRATION_FRAMES, seed: int = 0,
+              session: str | Path | None = None, robot_driver: str | None = None,
+              camera_driver: str | None = None,
+              on_event: Callable[[RunEvent], None] | None = None) -> CalibrationResult:
+    """A whole calibration, as `armcal calibrate` runs it: the plan (default: the thesis plan
+    for `robot` and `rig`, `frames` a picture), the pictures, the solve by `method`.
+
+    With `truth` (the geometry the arm really has) it runs on the simulated rig drawn from
+    `seed`; without, on the drivers named DRIVER[:ADDRESS] (see `armcal devices`). The session
+    is kept in `session` (default: a new dated folder here). A run that stops, or a solve that
+    fails, gives a result with `ok` False and the reason; bad input raises an InputError."""
+    nominal, the_rig = load_robot(robot), load_rig(rig)
+    camera = the_rig.camera_preset or the_rig.camera.name
+    setup = Setup(nominal, the_rig, camera)
+    true_arm = None if truth is None else load_robot(truth)
+    if true_arm is None and not (robot_driver and camera_driver):
+        raise SetupError("give the true arm (truth=...) for the simulated rig, or both "
+                         "robot_driver and camera_driver (DRIVER[:ADDRESS]) for real devices")
+    options = SessionOptions(camera=camera, seed=seed, method=method,
+                             robot_driver=DriverSpec.parse(robot_driver),
+                             camera_driver=DriverSpec.parse(camera_driver), truth=true_arm)
+    calibration = start(setup, plan or plan_for(setup, frames=frames), options, session)
+    outcome = run(calibration, on_event=on_event)
+    if outcome.result is not None:
+        return outcome.result
+    return CalibrationResult(method, False, f"the run stopped: {outcome.run.reason} (session "
+                             f"kept in {calibration.session.folder}; resume it with "
+                             "armcal calibrate --resume)", {},
+                             session=str(calibration.session.folder))

@@ -22,7 +22,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Final
 
-VERSION_FILE: Final = Path(__file__).resolve().parent.parent / "armcal" / "__init__.py"
+VERSION_FILE: Final = Path(__file__).resolve().parent.parent / "armcal" / "base" / "version.py"
 TIMEOUT_S: Final = 600.0
 PNG_SIGNATURE: Final = b"\x89PNG\r\n\x1a\n"
 CONTENTS: Final = "_internal"  # the spec's contents_directory

@@ -29,9 +29,9 @@ from typing import Any, Final
 import cv2
 import numpy as np
 
-from armcal import __version__
 from armcal.base.errors import InputError
 from armcal.base.files import write_atomic
+from armcal.base.version import __version__
 from armcal.imaging.observation import Observation
 from armcal.model.rig import Rig
 from armcal.model.robot import RobotModel

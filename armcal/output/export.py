@@ -20,6 +20,7 @@ from xml.sax.saxutils import quoteattr
 from armcal.base.transforms import FloatArray, transform_to_rpy
 from armcal.model.robot import RobotModel, is_angular
 from armcal.output.result_tables import Table, parameter_table
+from armcal.solve.result import CalibrationResult
 
 RESULT_FORMAT: Final = "armcal.result/1"
 # Result parameters that are not the robot's (the lsq solver identifies these as well).
@@ -37,10 +38,12 @@ class ResultDocumentError(ExportError):
     """A result document that cannot be turned into a robot model of this robot."""
 
 
-def calibrated_model(nominal: RobotModel, document: Mapping[str, Any]) -> RobotModel:
-    """The robot model of an `armcal.result/1` document: `nominal` with every robot parameter
-    set to the document's identified `value` (degrees or mm, per its `unit`). Camera and
-    target parameters are not the robot's and are left out."""
+def calibrated_model(nominal: RobotModel,
+                     result: Mapping[str, Any] | CalibrationResult) -> RobotModel:
+    """The robot model of a result (a `CalibrationResult` or its `armcal.result/1` document):
+    `nominal` with every robot parameter set to the identified `value` (degrees or mm, per its
+    `unit`). Camera and target parameters are not the robot's and are left out."""
+    document = result.to_document() if isinstance(result, CalibrationResult) else result
     if document.get("format") != RESULT_FORMAT:
         raise ResultDocumentError(f"expected a {RESULT_FORMAT!r} document, got format "
                                   f"{document.get('format')!r}")

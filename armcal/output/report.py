@@ -20,8 +20,8 @@ from typing import Any, Final
 import cv2
 import numpy as np
 
-from armcal import __version__
 from armcal.acquisition.session import Session
+from armcal.base.version import __version__
 from armcal.model.kinematics import forward_batch
 from armcal.model.robot import RobotModel, axis_parameters
 from armcal.output.export import calibrated_model, mdh_table

@@ -14,8 +14,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Final, Protocol
 
-from armcal import __version__
 from armcal.base.errors import InputError
+from armcal.base.version import __version__
 from armcal.imaging.observation import Observation
 from armcal.model.rig import Rig
 from armcal.model.robot import RobotModel
