@@ -198,9 +198,14 @@ def test_to_dict_holds_targets_and_rejected() -> None:
     document = detect_spots(_frame([(300.4, 200.7), (0.5, 100.0)])).to_dict()
     assert document["ok"] is True and isinstance(document["reason"], str)
     assert set(document["targets"][0]) == {"x", "y", "flux", "area"}
-    assert document["rejected"] == [{"x": pytest.approx(document["rejected"][0]["x"]),
-                                     "y": pytest.approx(document["rejected"][0]["y"]),
-                                     "reason": "cut by the image edge"}]
+    (target,) = document["targets"]
+    assert (target["x"], target["y"]) == (pytest.approx(300.4, abs=0.02),
+                                          pytest.approx(200.7, abs=0.02))
+    (rejected,) = document["rejected"]
+    assert set(rejected) == {"x", "y", "reason"} and rejected["reason"] == "cut by the image edge"
+    # Half the spot lies beyond the edge: what is left of it is centred inside the picture,
+    # right of the light, on the light's own row.
+    assert 0.5 < rejected["x"] < 3.0 and rejected["y"] == pytest.approx(100.0, abs=0.02)
 
 
 # --- averaging ----------------------------------------------------------------------------
