@@ -27,6 +27,7 @@ from armcal.imaging.observation import Observation
 from armcal.model.presets import camera_preset
 from armcal.model.rig import Rig
 from armcal.model.robot import RobotModel
+from armcal.procedure.plan import PlanOptions
 from armcal.procedure.thesis_plan import make_plan
 from armcal.sim.simulation import SimWorld, acquire_synthetic, perturbed_rig, synthetic_observation
 from armcal.solve.lsq import LsqOptions, LsqSolver
@@ -48,7 +49,7 @@ def pictures(nominal: RobotModel, rig: Rig, count: int, seed: int) -> dict[str, 
         {name: math.radians(value) for name, value in MISALIGNMENTS_DEG.items()})
     rng = np.random.default_rng(seed)
     world = SimWorld(truth, perturbed_rig(rig, rng), seed=seed)
-    plan = make_plan(nominal, rig)
+    plan = make_plan(nominal, rig, PlanOptions.thesis())
     aimed = acquire_synthetic(world, plan, nominal, rig, PIXEL_SIGMA_PX)
     poses = [(np.array(o.commanded_rad or o.joints_rad), plan.step(o.step_id).targets)
              for o in aimed.values()]

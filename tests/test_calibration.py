@@ -41,7 +41,8 @@ def test_calibrate_command_end_to_end(camera: str, tmp_path: Path) -> None:
     assert document["misalignments"]["shoulder"]["skew"] is None
     assert "body joint" in document["unobservable"]["shoulder.skew"]
     assert document["images"] == len(
-        make_plan(nominal, Rig.load(camera_preset(camera).rig_file)).captures())
+        make_plan(nominal, Rig.load(camera_preset(camera).rig_file),
+                  PlanOptions.thesis()).captures())
     names = [p["name"] for p in document["parameters"]]
     assert names == nominal.parameter_names()
     # The thesis's bounds: with the default plan (neighbours, the likelihood fit of the spots)
@@ -90,8 +91,8 @@ def test_recording_the_neighbours_lowers_the_twist_errors() -> None:
     """`neighbours`: the twist pictures also record the line's other lights in view; over the
     same twenty arms the shoulder and elbow twists' RMS error falls, and the sweeps converge."""
     sigma = camera_preset("thesis").planning_sigma_px
-    alone = _twist_and_skew_errors(PlanOptions(centroid_sigma_px=sigma), range(20))
-    more = _twist_and_skew_errors(PlanOptions(centroid_sigma_px=sigma, neighbours=True),
+    alone = _twist_and_skew_errors(PlanOptions.thesis(centroid_sigma_px=sigma), range(20))
+    more = _twist_and_skew_errors(PlanOptions.thesis(centroid_sigma_px=sigma, neighbours=True),
                                   range(20))
     rms_alone, rms_more = (np.sqrt(np.mean(np.square(e[:, :2]))) for e in (alone, more))
     assert rms_more < 0.9 * rms_alone

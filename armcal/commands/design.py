@@ -96,7 +96,7 @@ def command_design(args: argparse.Namespace) -> int:
 def command_cross_plan(args: argparse.Namespace) -> int:
     setup = load_setup(args.robot, args.rig, args.camera)
     thesis = thesis_plan_for(setup)
-    plan = cross_plan(setup.nominal, setup.rig, PlanOptions(
+    plan = cross_plan(setup.nominal, setup.rig, PlanOptions.thesis(
         centroid_sigma_px=camera_preset(setup.camera).planning_sigma_px))
     print(plan.summary())
     write_json(args.json, plan.to_dict())

@@ -114,10 +114,9 @@ def cross_steps(model: RobotModel, rig: Rig, reference: Reference, frames: int,
     return steps
 
 
-def cross_plan(model: RobotModel, rig: Rig, options: PlanOptions | None = None,
+def cross_plan(model: RobotModel, rig: Rig, options: PlanOptions,
                margin_px: float | None = None) -> Plan:
     """The thesis plan for `rig` plus the body's two-target pictures on every cross reference."""
-    options = options or PlanOptions()
     crosses = [r for r in rig.references if r.kind == "cross"]
     if not crosses:
         raise PlanError("the rig has no cross reference (a reference with \"kind\": \"cross\"); "

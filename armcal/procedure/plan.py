@@ -5,12 +5,13 @@ options of the thesis plan builder (`armcal.procedure.thesis_plan`)."""
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, Final, Literal
 
 from armcal.base.errors import InputError
 from armcal.base.files import write_json_atomic
+from armcal.model.presets import CALIBRATION_FRAMES, THESIS_FRAMES
 
 PLAN_FORMAT: Final = "armcal.plan/1"
 
@@ -134,9 +135,13 @@ class Plan:
 
 @dataclass(frozen=True)
 class PlanOptions:
-    frames_per_picture: int = 10  # the thesis averaged ten pictures
-    # One frame's centroid repeatability, px, for choosing light pairs (thesis: 0.2-0.32 px;
-    # the hd preset's detector: about 0.02 px).
+    """The thesis plan builder's options. The defaults are a calibration's (`plan_for`, the
+    `plan` command): CALIBRATION_FRAMES a picture, neighbours recorded; `PlanOptions.thesis()`
+    is the thesis's own pictures (ten frames, one light each)."""
+
+    frames_per_picture: int = CALIBRATION_FRAMES
+    # One frame's centroid sigma, px, for choosing light pairs (a camera preset's
+    # planning_sigma_px; the default is the thesis camera's).
     centroid_sigma_px: float = 0.25
     include_wrist: bool = False
     body_reference: str = "A"
@@ -145,8 +150,13 @@ class PlanOptions:
     # the line in view (`_PlanBuilder.choose_neighbours` decides which equations gain), with
     # the camera turned by `line_tilt_deg` about its axis (the last joint) so that the line
     # crosses the image rows (lights sharing a row share its noise and pixel phase).
-    neighbours: bool = False
+    neighbours: bool = True
     line_tilt_deg: float = 5.0
+
+    @classmethod
+    def thesis(cls, **changes: Any) -> PlanOptions:
+        """The thesis's own pictures (THESIS_FRAMES a picture, one light each), with `changes`."""
+        return replace(cls(frames_per_picture=THESIS_FRAMES, neighbours=False), **changes)
 
 
 

@@ -81,9 +81,8 @@ def _neighbours_text(ids: tuple[str, ...]) -> str:
             "seen, which averages their pixel noise)")
 
 
-def make_plan(model: RobotModel, rig: Rig, options: PlanOptions | None = None) -> Plan:
+def make_plan(model: RobotModel, rig: Rig, options: PlanOptions) -> Plan:
     """The thesis's sequence (body, shoulder, elbow; optionally the wrist) for this arm and rig."""
-    options = options or PlanOptions()
     if model.dof < 4:
         raise PlanError(f"robot '{model.name}' has {model.dof} joints; the procedure needs a body, "
                         "shoulder, elbow and a wrist pitch to aim the camera")

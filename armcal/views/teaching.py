@@ -17,7 +17,7 @@ from armcal.model.kinematics import forward_batch
 from armcal.model.presets import camera_preset
 from armcal.model.rig import Rig
 from armcal.model.robot import AXIS_NAMES, RobotModel, axis_parameters
-from armcal.procedure.plan import Plan, PlanOptions, Step
+from armcal.procedure.plan import Plan, Step
 
 # The governing equations in words and symbols (chapter 4; P = B D1 ... Dn E PY CAM, c the
 # light in camera coordinates scaled by its taped distance c_z, Fig. 5-3).
@@ -302,9 +302,8 @@ def _context(what: WhatIf) -> str:
 def explain_what_if(what: WhatIf, plan: Plan, camera: str) -> WhatIfExplanation:
     """`camera` names the preset whose centroid repeatability the shift is compared with
     (its presets.CameraPreset.planning_sigma_px); the plan gives the frames averaged per picture."""
-    defaults = PlanOptions()
     sigma_px = camera_preset(camera).planning_sigma_px
-    frames = int(plan.options.get("frames_per_picture", defaults.frames_per_picture))
+    frames = max((step.frames for step in plan.captures()), default=1)
     picture_px = sigma_px / math.sqrt(max(frames, 1))
     turning = f"while the {what.joint_name} turns" if what.joint_name else "during the turn"
     if not (what.twist_deg or what.skew_deg):

@@ -27,7 +27,7 @@ from tests.conftest import ROBOT_FILES
 
 def _session(folder: Path, nominal: RobotModel, rig: Rig, truth: RobotModel,
              neighbours: bool = False) -> Session:
-    plan = make_plan(nominal, rig, PlanOptions(
+    plan = make_plan(nominal, rig, PlanOptions.thesis(
         centroid_sigma_px=camera_preset("thesis").planning_sigma_px,
                                                neighbours=neighbours))
     return Session.create(folder, robot=nominal, rig=rig, plan=plan,

@@ -62,7 +62,7 @@ def test_a_new_plan_is_drawn_anew(qtbot: QtBot, state: AppState,
                                   controller: Controller) -> None:
     panel = _panel(qtbot, state, controller)
     setup, before = state.setup, len(state.plan.steps)
-    wrist = make_plan(setup.nominal, setup.rig, PlanOptions(include_wrist=True))
+    wrist = make_plan(setup.nominal, setup.rig, PlanOptions.thesis(include_wrist=True))
     state.set_setup(setup, wrist)
     drawn = [item for item in panel.scene.items() if isinstance(item, StepNodeItem)]
     assert len(drawn) == len(wrist.steps) > before

@@ -15,7 +15,7 @@ from armcal.design.poses import candidate_poses, default_margin
 from armcal.design.prediction import predicted_document
 from armcal.model.presets import RESOURCES, camera_preset
 from armcal.model.rig import Rig
-from armcal.procedure.plan import PlanError
+from armcal.procedure.plan import PlanError, PlanOptions
 from armcal.service import Setup, load_setup, thesis_plan_for
 from armcal.sim.simulation import SimWorld, acquire_synthetic, perturbed_rig
 from armcal.sim.studies import random_truth
@@ -37,7 +37,7 @@ def test_the_shipped_cross_rig_has_two_crosses(setup: Setup) -> None:
 
 
 def test_the_cross_plan_turns_the_body_alone_between_the_pair(setup: Setup) -> None:
-    plan = cross_plan(setup.nominal, setup.rig)
+    plan = cross_plan(setup.nominal, setup.rig, PlanOptions.thesis())
     thesis = thesis_plan_for(setup)
     assert [s.id for s in plan.steps[: len(thesis.steps)]] == [s.id for s in thesis.steps]
     for name in ("A", "B"):
@@ -68,7 +68,7 @@ def test_predict_uses_the_cross_pictures(setup: Setup, tmp_path: Path) -> None:
 
 
 def test_the_cross_plan_runs_and_solves_on_a_true_arm(setup: Setup) -> None:
-    plan = cross_plan(setup.nominal, setup.rig)
+    plan = cross_plan(setup.nominal, setup.rig, PlanOptions.thesis())
     rng = np.random.default_rng(2)
     truth = random_truth(setup.nominal, rng)
     world = SimWorld(truth, perturbed_rig(setup.rig, rng), seed=2)
@@ -92,6 +92,6 @@ def test_the_design_draws_poses_that_see_the_horizontal_pair(setup: Setup) -> No
 def test_a_rig_without_a_cross_is_refused() -> None:
     plain = load_setup(None, None, "thesis")
     with pytest.raises(PlanError, match="no cross reference"):
-        cross_plan(plain.nominal, plain.rig)
+        cross_plan(plain.nominal, plain.rig, PlanOptions.thesis())
     assert main(["cross-plan", "--rig", str(RESOURCES / "rigs" / "rm101.json"),
                  "--json", "unused.json"]) == 2

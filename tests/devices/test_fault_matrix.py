@@ -68,7 +68,7 @@ def _arm(world: SimWorld, robot: Scp1Robot, fault: str) -> None:
 def test_fault_stops_safely_and_the_session_resumes(tmp_path: Path, fault: str,
                                                     when: str) -> None:
     setup = load_setup(None, camera_preset("thesis").rig_file, None)
-    plan = make_plan(setup.nominal, setup.rig, PlanOptions(frames_per_picture=2))
+    plan = make_plan(setup.nominal, setup.rig, PlanOptions.thesis(frames_per_picture=2))
     truth = RobotModel.load(TRUTH_EXAMPLE)
     world = SimWorld(truth, setup.rig, seed=1)
     log = tmp_path / "traffic.log"

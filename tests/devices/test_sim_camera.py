@@ -14,6 +14,7 @@ from armcal.imaging.detection import detect_spots
 from armcal.model.presets import camera_preset
 from armcal.model.rig import Rig
 from armcal.model.robot import RobotModel
+from armcal.procedure.plan import PlanOptions
 from armcal.procedure.thesis_plan import make_plan
 from armcal.sim.simulation import SimWorld, perturbed_rig, simulated_picture
 from devices.protocols import Camera, CameraSettings
@@ -27,7 +28,8 @@ def _world(camera: str = "hd", seed: int = 3) -> SimWorld:
                                            "link1.alpha": math.radians(-0.2)})
     rig = Rig.load(camera_preset(camera).rig_file)
     world = SimWorld(truth, perturbed_rig(rig, np.random.default_rng(seed)), seed=seed)
-    joints = make_plan(nominal, rig).step("body.twist.vertical.move").joints_deg
+    plan = make_plan(nominal, rig, PlanOptions.thesis())
+    joints = plan.step("body.twist.vertical.move").joints_deg
     world.command(np.radians(joints) + np.radians([0.3, 0.1, -0.2, 0.1, 0.0]))
     return world
 

@@ -29,7 +29,7 @@ PARAMETERS = ("link2.alpha", "link2.gamma", "base.twist", "link1.gamma", "link1.
 def _setup(camera: str, neighbours: bool = False) -> tuple[RobotModel, Rig, Plan, ThesisSolver]:
     nominal = RobotModel.load(ROBOT_FILES["rm101"])
     rig = Rig.load(camera_preset(camera).rig_file)
-    plan = make_plan(nominal, rig, PlanOptions(
+    plan = make_plan(nominal, rig, PlanOptions.thesis(
         centroid_sigma_px=camera_preset(camera).planning_sigma_px,
                                                neighbours=neighbours))
     observations = acquire_synthetic(SimWorld(nominal, rig, seed=1), plan, nominal, rig,
@@ -82,7 +82,7 @@ def test_the_thesis_poses_leak_the_other_unknown_by_the_pairs_height_over_the_de
     which shifts each light by its depth, and centred lights are as deep as they are far from
     the elbow axis. The leak is (mean height of the pair - elbow axis height) / depth."""
     nominal, rig, plan, _ = _setup("thesis")
-    builder = _PlanBuilder(nominal, rig, PlanOptions())
+    builder = _PlanBuilder(nominal, rig, PlanOptions.thesis())
     taped = {t.id: t.position for t in rig.targets}
     for kind, start, own, other in (("twist", (0, 0, 0, 0, 0), "link2.alpha", "link2.gamma"),
                                     ("skew", (0, 90, -90, 0, 0), "link2.gamma", "link2.alpha")):

@@ -10,6 +10,7 @@ from armcal.model.camera import world_to_camera
 from armcal.model.kinematics import forward
 from armcal.model.rig import Rig
 from armcal.model.robot import RobotModel
+from armcal.procedure.plan import PlanOptions
 from armcal.procedure.thesis_plan import make_plan
 from armcal.sim.simulation import Mechanics, SimWorld, perturbed_rig, synthetic_observation
 from tests.conftest import ROOT
@@ -49,7 +50,8 @@ def test_lights_project_where_the_true_camera_sees_them(rm101: RobotModel) -> No
                                          "link1.alpha": math.radians(-0.3)})
     rig = perturbed_rig(RIG, np.random.default_rng(3))
     world = SimWorld(truth, rig)
-    facing_a = make_plan(rm101, RIG).step("body.twist.vertical.move").joints_deg
+    plan = make_plan(rm101, RIG, PlanOptions.thesis())
+    facing_a = plan.step("body.twist.vertical.move").joints_deg
     world.command(np.radians(facing_a) + np.radians([0.2, 0.1, -0.1, 0, 0]))
     pose = forward(truth, world.true_joints()) @ rig.mount.transform()
     expected = rig.camera.project(world_to_camera(pose, [t.position_mm for t in rig.targets]))

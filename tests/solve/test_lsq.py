@@ -15,6 +15,7 @@ from armcal.model.camera import CameraModel, Intrinsics
 from armcal.model.presets import MOUNT_SIGMA_MM, MOUNT_SIGMA_RAD, camera_preset
 from armcal.model.rig import Rig
 from armcal.model.robot import RobotModel
+from armcal.procedure.plan import Plan, PlanOptions
 from armcal.procedure.thesis_plan import make_plan
 from armcal.sim.simulation import SimWorld, acquire_synthetic, perturbed_rig
 from armcal.sim.studies import random_truth
@@ -23,6 +24,11 @@ from tests.conftest import ROBOT_FILES
 
 MISALIGNMENTS = {"base.twist": 0.4, "base.skew": -0.3, "link1.alpha": 0.25,
                  "link2.alpha": -0.5, "link2.gamma": 0.35}
+
+
+def thesis_plan(nominal: RobotModel, rig: Rig) -> Plan:
+    """The thesis's own pictures for `nominal` in `rig`."""
+    return make_plan(nominal, rig, PlanOptions.thesis())
 
 
 def _truth(nominal: RobotModel) -> RobotModel:
@@ -41,7 +47,7 @@ def test_noise_free_pictures_give_the_truth(setup: tuple[RobotModel, Rig]) -> No
     truth = _truth(nominal)
     true_rig = perturbed_rig(rig, np.random.default_rng(4), tape=False)
     world = SimWorld(truth, true_rig, seed=1)
-    observations = acquire_synthetic(world, make_plan(nominal, rig), nominal, rig, (0.0, 0.0))
+    observations = acquire_synthetic(world, thesis_plan(nominal, rig), nominal, rig, (0.0, 0.0))
     result = LsqSolver(nominal, rig, observations).solve()
     assert result.ok, result.reason
     # Parameters held at nominal absorb the true rig's mount error only to first order.
@@ -59,7 +65,7 @@ def test_shoulder_skew_is_named_unobservable_without_sigma(
         setup: tuple[RobotModel, Rig]) -> None:
     nominal, rig = setup
     world = SimWorld(_truth(nominal), rig, seed=2)
-    observations = acquire_synthetic(world, make_plan(nominal, rig), nominal, rig, (0.01, 0.01))
+    observations = acquire_synthetic(world, thesis_plan(nominal, rig), nominal, rig, (0.01, 0.01))
     result = LsqSolver(nominal, rig, observations).solve()
     document = to_result(result, nominal).to_document()
     assert document["misalignments"]["shoulder"]["skew"] is None
@@ -76,7 +82,7 @@ def test_sigma_matches_the_scatter(setup: tuple[RobotModel, Rig]) -> None:
     """The covariance from the noise model against 30 noisy repetitions."""
     nominal, rig = setup
     truth = _truth(nominal)
-    plan = make_plan(nominal, rig)
+    plan = thesis_plan(nominal, rig)
     errors, sigmas = [], []
     for seed in range(30):
         world = SimWorld(truth, rig, seed=100 + seed)
@@ -125,7 +131,7 @@ def test_analytic_jacobian_matches_central_differences(
     the hd camera's distortion."""
     nominal, rig = setup
     world = SimWorld(_truth(nominal), rig, seed=3)
-    observations = acquire_synthetic(world, make_plan(nominal, rig), nominal, rig, (0.05, 0.05))
+    observations = acquire_synthetic(world, thesis_plan(nominal, rig), nominal, rig, (0.05, 0.05))
     problem = LsqSolver(nominal, rig, observations, options).problem
     values = problem.nominal_array + np.random.default_rng(5).normal(0.0, 1e-3, len(problem.names))
     analytic = problem.jacobian(values)
@@ -152,7 +158,7 @@ def test_projection_derivative_with_every_distortion_term() -> None:
 def test_analytic_and_numeric_jacobians_solve_alike(setup: tuple[RobotModel, Rig]) -> None:
     nominal, rig = setup
     world = SimWorld(_truth(nominal), perturbed_rig(rig, np.random.default_rng(7)), seed=7)
-    observations = acquire_synthetic(world, make_plan(nominal, rig), nominal, rig, (0.05, 0.05))
+    observations = acquire_synthetic(world, thesis_plan(nominal, rig), nominal, rig, (0.05, 0.05))
     fast = LsqSolver(nominal, rig, observations).solve()
     slow = LsqSolver(nominal, rig, observations, LsqOptions(jacobian="numeric")).solve()
     assert fast.ok and slow.ok
@@ -169,7 +175,7 @@ def test_a_combination_left_to_the_noise_is_not_determined() -> None:
     nominal = RobotModel.load(ROBOT_FILES["rm101"])
     rig = Rig.load(camera_preset("thesis").rig_file)
     world = SimWorld(_truth(nominal), perturbed_rig(rig, np.random.default_rng(0)), seed=0)
-    observations = acquire_synthetic(world, make_plan(nominal, rig), nominal, rig, (0.2, 0.32))
+    observations = acquire_synthetic(world, thesis_plan(nominal, rig), nominal, rig, (0.2, 0.32))
     result = LsqSolver(nominal, rig, observations).solve()
     assert result.ok, result.reason
     assert result.iterations < 100
@@ -194,7 +200,7 @@ def test_a_length_prior_removes_the_bias_of_length_errors(setup: tuple[RobotMode
     truth = _truth(nominal).with_parameter_deltas(
         {name: float(rng.uniform(-0.2, 0.2)) for name in lengths})
     world = SimWorld(truth, perturbed_rig(rig, np.random.default_rng(4), tape=False), seed=1)
-    observations = acquire_synthetic(world, make_plan(nominal, rig), nominal, rig, (0.0, 0.0))
+    observations = acquire_synthetic(world, thesis_plan(nominal, rig), nominal, rig, (0.0, 0.0))
 
     def errors(options: LsqOptions) -> np.ndarray:
         result = LsqSolver(nominal, rig, observations, options).solve()
@@ -224,7 +230,7 @@ def test_a_mount_prior_keeps_the_fit_from_a_far_minimum() -> None:
     truth = random_truth(nominal, rng)
     true_rig = perturbed_rig(rig, rng)
     world = SimWorld(truth, true_rig, seed=int(rng.integers(2**31)))
-    observations = acquire_synthetic(world, make_plan(nominal, rig), nominal, rig, (0.2, 0.32))
+    observations = acquire_synthetic(world, thesis_plan(nominal, rig), nominal, rig, (0.2, 0.32))
     free = LsqSolver(nominal, rig, observations)
     guarded = LsqSolver(nominal, rig, observations, LsqOptions(
         mount_sigma=(MOUNT_SIGMA_MM, MOUNT_SIGMA_RAD)))

@@ -27,7 +27,7 @@ def test_solver_recovers_random_misalignments(camera: str) -> None:
     """Many random truths through the fast picture path with the detector's measured noise."""
     nominal = RobotModel.load(ROBOT_FILES["rm101"])
     rig = Rig.load(camera_preset(camera).rig_file)
-    plan = make_plan(nominal, rig, PlanOptions(
+    plan = make_plan(nominal, rig, PlanOptions.thesis(
         centroid_sigma_px=camera_preset(camera).planning_sigma_px))
     for seed in range(12):
         rng = np.random.default_rng(1000 + seed)
@@ -48,7 +48,7 @@ def test_stretched_sweeps_land_where_plain_sweeps_go(monkeypatch: pytest.MonkeyP
     (ThesisSolver._relaxed). Plain sweeps, run long enough, reach the same misalignments."""
     nominal = RobotModel.load(ROBOT_FILES["rm101"])
     rig = Rig.load(camera_preset("thesis").rig_file)
-    plan = make_plan(nominal, rig, PlanOptions(
+    plan = make_plan(nominal, rig, PlanOptions.thesis(
         centroid_sigma_px=camera_preset("thesis").planning_sigma_px,
                                                neighbours=True))
     rng = np.random.default_rng(2003)
@@ -73,7 +73,7 @@ def test_the_solvers_remembered_chains_are_forward_kinematics() -> None:
     that change the base, one link, two links or nothing, it equals armcal.model.kinematics."""
     nominal = RobotModel.load(ROBOT_FILES["rm101"])
     rig = Rig.load(camera_preset("thesis").rig_file)
-    plan = make_plan(nominal, rig, PlanOptions())
+    plan = make_plan(nominal, rig, PlanOptions.thesis())
     observations = acquire_synthetic(SimWorld(nominal, rig, seed=0), plan, nominal, rig,
                                      camera_preset("thesis").frame_noise_px)
     geometry = thesis_solver._Geometry(rig, observations)
@@ -103,7 +103,7 @@ def test_the_roll_fit_leaves_the_line_angles_within_its_tolerance() -> None:
     and its PY light is put where it was seen."""
     nominal = RobotModel.load(ROBOT_FILES["rm101"])
     rig = Rig.load(camera_preset("thesis").rig_file)
-    plan = make_plan(nominal, rig, PlanOptions(neighbours=True))
+    plan = make_plan(nominal, rig, PlanOptions.thesis(neighbours=True))
     truth = random_truth(nominal, np.random.default_rng(3))
     observations = acquire_synthetic(SimWorld(truth, rig, seed=3), plan, nominal, rig,
                                      camera_preset("thesis").frame_noise_px)

@@ -33,7 +33,7 @@ def rm101_plan() -> Plan:
 @pytest.fixture(scope="module")
 def wrist_plan() -> Plan:
     setup = load_setup(None, None, None)
-    return make_plan(setup.nominal, setup.rig, PlanOptions(include_wrist=True))
+    return make_plan(setup.nominal, setup.rig, PlanOptions.thesis(include_wrist=True))
 
 
 def _overlap(a: FlowNode, b: FlowNode) -> bool:
