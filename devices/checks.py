@@ -8,7 +8,7 @@ import math
 import numpy as np
 
 from armcal.base.transforms import FloatArray
-from devices.protocols import CameraSettings
+from devices.protocols import CameraSettings, MoveState, MoveStatus
 
 
 def joint_target_problems(degrees: FloatArray, limits_deg: FloatArray, robot: str) -> list[str]:
@@ -20,6 +20,17 @@ def joint_target_problems(degrees: FloatArray, limits_deg: FloatArray, robot: st
     return [f"joint {i + 1} at {value:.3f} deg is outside [{low:.1f}, {high:.1f}] deg"
             for i, (value, (low, high)) in enumerate(zip(degrees, limits_deg, strict=True))
             if not low <= value <= high]
+
+
+def checked_move(joints_rad: FloatArray, limits_deg: FloatArray, robot: str,
+                 started_s: float) -> MoveStatus:
+    """The status of a move to `joints_rad`, FAILED at once with every problem of the target
+    (see `joint_target_problems`), else MOVING for the driver to send and watch."""
+    status = MoveStatus(joints_rad, started_s)
+    problems = joint_target_problems(np.degrees(status.target_rad), limits_deg, robot)
+    if problems:
+        status.finish(MoveState.FAILED, "; ".join(problems))
+    return status
 
 
 def exposure_problem(settings: CameraSettings) -> str:

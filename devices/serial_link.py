@@ -8,15 +8,30 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
 import serial
+
+from armcal.base.transforms import FloatArray
+from devices.protocols import JointReading
 
 log = logging.getLogger("armcal.serial")
 
 
 class LinkError(Exception):
     """The link failed: not open, timed out, or the port went away."""
+
+
+def joint_reading(read_deg: Callable[[], FloatArray]) -> JointReading:
+    """The joints `read_deg` reads over a link (degrees) as a reading in radians, or the
+    link's fault as the reading's reason."""
+    now = time.monotonic()
+    try:
+        return JointReading(np.radians(read_deg()), now)
+    except LinkError as error:
+        return JointReading(None, now, False, str(error))
 
 
 class SerialLink:

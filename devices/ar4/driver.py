@@ -16,8 +16,8 @@ checked here before anything is sent."""
 from __future__ import annotations
 
 import re
-import threading
 import time
+from functools import partial
 from pathlib import Path
 from typing import Any, Final
 
@@ -25,9 +25,10 @@ import numpy as np
 import serial
 
 from armcal.base.transforms import FloatArray
-from devices.checks import joint_target_problems
-from devices.protocols import DeviceResult, JointReading, MoveState, MoveStatus
-from devices.serial_link import LinkError, SerialLink
+from devices.checks import checked_move
+from devices.polling import ARRIVED, STILL_MOVING, MoveWatcher, Poll
+from devices.protocols import DeviceResult, JointReading, MoveStatus
+from devices.serial_link import LinkError, SerialLink, joint_reading
 
 PROTOCOL_VERSION: Final = "2.1.0"
 JOINT_LETTERS: Final = "ABCDEF"
@@ -65,6 +66,9 @@ class Ar4Robot:
         self.limits_deg = np.array(LIMITS_DEG[model], dtype=float)
         self.firmware_version = ""
         self.warnings: list[str] = []
+        self.move_watcher = MoveWatcher(
+            "ar4-move", POLL_S, MOVE_TIMEOUT_S,
+            f"the arm did not reach the target within {MOVE_TIMEOUT_S:.0f} s; stopped")
 
     # --- exchanges ------------------------------------------------------------------------
     def _request(self, line: str, expect: str, timeout_s: float = REPLY_TIMEOUT_S) -> str:
@@ -145,46 +149,21 @@ class Ar4Robot:
         return np.radians(self.limits_deg)
 
     def read_joints(self, timeout_s: float = 2.0) -> JointReading:
-        now = time.monotonic()
-        try:
-            return JointReading(np.radians(self._positions_deg(timeout_s)), now)
-        except LinkError as error:
-            return JointReading(None, now, False, str(error))
+        return joint_reading(partial(self._positions_deg, timeout_s))
 
     def move_to(self, joints_rad: FloatArray) -> MoveStatus:
-        target = np.asarray(joints_rad, dtype=float)
-        now = time.monotonic()
-        degrees = np.degrees(target)
-        problems = joint_target_problems(degrees, self.limits_deg, "AR4")
-        if problems:
-            return MoveStatus.finished(target, now, MoveState.FAILED, "; ".join(problems))
-        try:
-            self._check_estop(self._request(self._move_line(degrees), "ES"))
-        except LinkError as error:
-            self.stop()
-            return MoveStatus.finished(target, now, MoveState.FAILED, str(error))
-        status = MoveStatus(target, now)
-        threading.Thread(target=self._watch, args=(status, degrees), daemon=True,
-                         name="ar4-move").start()
-        return status
+        status = checked_move(joints_rad, self.limits_deg, "AR4", time.monotonic())
+        degrees = np.degrees(status.target_rad)
+        return self.move_watcher.send_and_watch(status, partial(self._send_move, degrees),
+                                                partial(self._poll_move, degrees), self.stop)
 
-    def _watch(self, status: MoveStatus, target_deg: FloatArray) -> None:
-        deadline = time.monotonic() + MOVE_TIMEOUT_S
-        while not status.done:
-            try:
-                here = self._positions_deg()
-            except LinkError as error:
-                self.stop()
-                status.finish(MoveState.FAILED, str(error))
-                return
-            if np.all(np.abs(here - target_deg) <= IN_POSITION_DEG):
-                status.finish(MoveState.DONE)
-            elif time.monotonic() > deadline:
-                self.stop()
-                status.finish(MoveState.FAILED, f"the arm did not reach the target within "
-                                                f"{MOVE_TIMEOUT_S:.0f} s; stopped")
-            else:
-                time.sleep(POLL_S)
+    def _send_move(self, target_deg: FloatArray) -> None:
+        self._check_estop(self._request(self._move_line(target_deg), "ES"))
+
+    def _poll_move(self, target_deg: FloatArray) -> Poll:
+        """In position when every joint is within IN_POSITION_DEG of the target."""
+        here = self._positions_deg()
+        return ARRIVED if np.all(np.abs(here - target_deg) <= IN_POSITION_DEG) else STILL_MOVING
 
     def stop(self) -> DeviceResult:
         """Hold the arm where it stands (the firmware has no stop: move to here)."""

@@ -12,8 +12,8 @@ checked before anything is sent."""
 from __future__ import annotations
 
 import struct
-import threading
 import time
+from functools import partial
 from pathlib import Path
 from typing import Any, Final
 
@@ -21,9 +21,10 @@ import numpy as np
 import serial
 
 from armcal.base.transforms import FloatArray
-from devices.checks import joint_target_problems
-from devices.protocols import DeviceResult, JointReading, MoveState, MoveStatus
-from devices.serial_link import LinkError, SerialLink
+from devices.checks import checked_move
+from devices.polling import ARRIVED, STILL_MOVING, MoveWatcher, Poll
+from devices.protocols import DeviceResult, JointReading, MoveStatus
+from devices.serial_link import LinkError, SerialLink, joint_reading
 
 HEADER: Final = 0xFE
 FOOTER: Final = 0xFA
@@ -58,6 +59,7 @@ class MyCobot280:
         self.speed_percent = speed_percent
         self.link = SerialLink(address, port=port, traffic_log=traffic_log)
         self.limits_deg = np.array(LIMITS_DEG, dtype=float)
+        self.move_watcher = MoveWatcher("mycobot-move", POLL_S, MOVE_TIMEOUT_S)
 
     # --- frames ---------------------------------------------------------------------------
     def _send(self, command: int, data: bytes = b"") -> None:
@@ -106,54 +108,30 @@ class MyCobot280:
         return np.radians(self.limits_deg)
 
     def read_joints(self, timeout_s: float = 2.0) -> JointReading:
-        now = time.monotonic()
-        try:
-            return JointReading(np.radians(self._angles_deg()), now)
-        except LinkError as error:
-            return JointReading(None, now, False, str(error))
+        return joint_reading(self._angles_deg)
 
     def move_to(self, joints_rad: FloatArray) -> MoveStatus:
-        target = np.asarray(joints_rad, dtype=float)
-        now = time.monotonic()
-        degrees = np.degrees(target)
-        problems = joint_target_problems(degrees, self.limits_deg, "myCobot")
-        if problems:
-            return MoveStatus.finished(target, now, MoveState.FAILED, "; ".join(problems))
-        try:
-            with self.link.lock:
-                self._send(SEND_ANGLES, angles_data(degrees) + bytes([self.speed_percent]))
-        except LinkError as error:
-            return MoveStatus.finished(target, now, MoveState.FAILED, str(error))
-        status = MoveStatus(target, now)
-        threading.Thread(target=self._watch, args=(status, degrees), daemon=True,
-                         name="mycobot-move").start()
-        return status
+        status = checked_move(joints_rad, self.limits_deg, "myCobot", time.monotonic())
+        degrees = np.degrees(status.target_rad)
+        # A move is one write: when that fails, the line cannot carry a stop either.
+        return self.move_watcher.send_and_watch(status, partial(self._send_move, degrees),
+                                                partial(self._poll_move, degrees), self.stop,
+                                                stop_if_unsent=False)
 
-    def _watch(self, status: MoveStatus, target_deg: FloatArray) -> None:
-        deadline = time.monotonic() + MOVE_TIMEOUT_S
-        while not status.done:
-            try:
-                moving = self._query(IS_MOVING)
-                if moving == b"\x00":
-                    here = self._angles_deg()
-                    if np.all(np.abs(here - target_deg) <= IN_POSITION_DEG):
-                        status.finish(MoveState.DONE)
-                        return
-                    code, text = self.error_information()
-                    self.stop()
-                    status.finish(MoveState.FAILED, f"the arm stopped short of the target "
-                                                    f"(error information {code}: {text})")
-                    return
-            except LinkError as error:
-                self.stop()
-                status.finish(MoveState.FAILED, str(error))
-                return
-            if time.monotonic() > deadline:
-                self.stop()
-                status.finish(MoveState.FAILED, f"the move did not end within "
-                                                f"{MOVE_TIMEOUT_S:.0f} s; stopped")
-                return
-            time.sleep(POLL_S)
+    def _send_move(self, target_deg: FloatArray) -> None:
+        with self.link.lock:
+            self._send(SEND_ANGLES, angles_data(target_deg) + bytes([self.speed_percent]))
+
+    def _poll_move(self, target_deg: FloatArray) -> Poll:
+        """Moving until IS_MOVING says no; then at the target, or stopped short of it with
+        the controller's error information as the reason."""
+        if self._query(IS_MOVING) != b"\x00":
+            return STILL_MOVING
+        if np.all(np.abs(self._angles_deg() - target_deg) <= IN_POSITION_DEG):
+            return ARRIVED
+        code, text = self.error_information()
+        return Poll.failed(f"the arm stopped short of the target (error information {code}: "
+                           f"{text})")
 
     def stop(self) -> DeviceResult:
         if not self.link.is_open:

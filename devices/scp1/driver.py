@@ -26,7 +26,8 @@ import numpy as np
 import serial
 
 from armcal.base.transforms import FloatArray
-from devices.checks import joint_target_problems
+from devices.checks import checked_move
+from devices.polling import ARRIVED, STILL_MOVING, MoveWatcher, Poll
 from devices.protocols import DeviceResult, JointReading, MoveState, MoveStatus
 
 serial.protocol_handler_packages.append("devices.scp1")
@@ -100,6 +101,7 @@ class Scp1Robot:
         self.steps_per_deg: FloatArray = np.zeros(0)
         self.limits_deg: FloatArray = np.zeros((0, 2))
         self._banner = threading.Event()
+        self.move_watcher = MoveWatcher("scp1-move", STATUS_POLL_S, MOVE_TIMEOUT_S)
 
     # --- the line ---------------------------------------------------------------------
     def _log(self, direction: str, line: str) -> None:
@@ -254,43 +256,31 @@ class Scp1Robot:
                                               f"{list(status.lines)}")
 
     def move_to(self, joints_rad: FloatArray) -> MoveStatus:
-        target = np.asarray(joints_rad, dtype=float)
-        now = time.monotonic()
-        problems = joint_target_problems(np.degrees(target), self.limits_deg, self.name)
-        if problems:
-            return MoveStatus.finished(target, now, MoveState.FAILED, "; ".join(problems))
-        steps = np.round(np.degrees(target) * self.steps_per_deg).astype(int)
+        checked = checked_move(joints_rad, self.limits_deg, self.name, time.monotonic())
+        if checked.done:
+            return checked
+        steps = np.round(np.degrees(checked.target_rad) * self.steps_per_deg).astype(int)
         started = self.exchange("MA " + " ".join(str(s) for s in steps))
         if not started.ok:
             self.stop()
-            return MoveStatus.finished(target, now, MoveState.FAILED, started.reason)
-        status = MoveStatus(np.radians(steps / self.steps_per_deg), now)
-        threading.Thread(target=self._watch, args=(status,), daemon=True,
-                         name="scp1-move").start()
-        return status
+            checked.finish(MoveState.FAILED, started.reason)
+            return checked
+        # The status's target is where the steps put the arm.
+        status = MoveStatus(np.radians(steps / self.steps_per_deg), checked.started_s)
+        return self.move_watcher.start(status, self._poll_move, self.stop)
 
-    def _watch(self, status: MoveStatus) -> None:
-        """Poll the status until the controller is idle again (the line stays free for a
-        stop), then finish the move's status."""
-        deadline = time.monotonic() + MOVE_TIMEOUT_S
-        while not status.done:
-            reply = self.exchange("?")
-            state = next((m.group(1) for m in map(_STATUS.match, reply.lines) if m), None)
-            if not reply.ok or state is None:
-                self.stop()
-                status.finish(MoveState.FAILED, reply.reason or
-                              f"no status in the reply {list(reply.lines)}")
-            elif state == "Idle":
-                status.finish(MoveState.DONE)
-            elif state == "Alarm":
-                alarm = self.alarms[-1] if self.alarms else "an alarm"
-                status.finish(MoveState.FAILED, f"the controller raised {alarm}")
-            elif time.monotonic() > deadline:
-                self.stop()
-                status.finish(MoveState.FAILED, f"the move did not end within "
-                                                f"{MOVE_TIMEOUT_S:.0f} s; stopped")
-            else:
-                time.sleep(STATUS_POLL_S)
+    def _poll_move(self) -> Poll:
+        """Moving until the status says Idle (the line stays free for a stop between polls)."""
+        reply = self.exchange("?")
+        state = next((m.group(1) for m in map(_STATUS.match, reply.lines) if m), None)
+        if not reply.ok or state is None:
+            return Poll.failed(reply.reason or f"no status in the reply {list(reply.lines)}")
+        if state == "Idle":
+            return ARRIVED
+        if state == "Alarm":
+            alarm = self.alarms[-1] if self.alarms else "an alarm"
+            return Poll.failed(f"the controller raised {alarm}", stop_first=False)
+        return STILL_MOVING
 
     def stop(self) -> DeviceResult:
         if self._port is None:
