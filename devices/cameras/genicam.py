@@ -7,24 +7,24 @@ auto exposure and auto gain are switched off."""
 
 from __future__ import annotations
 
-import math
 import time
-from typing import Any
+from typing import Any, Final
 
 import numpy as np
 
-from devices.checks import exposure_problem
+from devices.cameras.base import NOT_CONNECTED, CameraBase
 from devices.protocols import CameraSettings, DeviceResult, Frame
 
+SETTING_TOLERANCE: Final = 0.02  # relative difference accepted when reading a setting back
 
-class GenicamCamera:
+
+class GenicamCamera(CameraBase):
     def __init__(self, address: str, *, device: int | str = 0, exposure_ms: float = 10.0,
                  gain_db: float = 0.0, name: str = "", **_: Any) -> None:
+        super().__init__(name or f"GenICam camera {device}",
+                         CameraSettings(exposure_ms=exposure_ms, gain_db=gain_db))
         self.producer = address
         self.device = device
-        self.name = name or f"GenICam camera {device}"
-        self.warnings: list[str] = []
-        self._settings = CameraSettings(exposure_ms=exposure_ms, gain_db=gain_db)
         self._harvester: Any = None
         self._acquirer: Any = None
 
@@ -53,16 +53,9 @@ class GenicamCamera:
         acquirer.start()
         return DeviceResult.success()
 
-    def settings(self) -> CameraSettings:
-        return self._settings
-
-    def apply_settings(self, settings: CameraSettings) -> DeviceResult:
-        problem = exposure_problem(settings)
-        if problem:
-            return DeviceResult.failure(problem)
-        self._settings = settings
+    def _apply_to_device(self, settings: CameraSettings) -> None:
         if self._acquirer is None:
-            return DeviceResult.success()
+            return
         nodes = self._acquirer.remote_device.node_map
         for node, value in (("ExposureTime", settings.exposure_ms * 1000.0),
                             ("Gain", settings.gain_db)):
@@ -70,25 +63,22 @@ class GenicamCamera:
                 self.warnings.append(f"{self.name}: no {node} setting")
                 continue
             getattr(nodes, node).value = value
-            back = float(getattr(nodes, node).value)
-            if not math.isclose(back, value, rel_tol=0.02, abs_tol=1e-6):
-                self.warnings.append(f"{self.name}: {node} did not stick (asked {value:g}, "
-                                     f"reads {back:g})")
-        return DeviceResult.success()
+            self._check_read_back(node, value, float(getattr(nodes, node).value),
+                                  rel_tol=SETTING_TOLERANCE)
 
     def grab(self, timeout_s: float = 2.0) -> Frame:
         now = time.monotonic()
         if self._acquirer is None:
-            return Frame(None, now, self._settings, False, "camera not connected: connect it")
+            return self._no_frame(now, NOT_CONNECTED)
         try:
             with self._acquirer.fetch(timeout=timeout_s) as buffer:
                 component = buffer.payload.components[0]
                 image = np.array(component.data, copy=True).reshape(component.height,
                                                                    component.width)
         except Exception as error:  # a timeout or a lost device, named for the user
-            return Frame(None, now, self._settings, False,
-                         f"no frame from {self.name}: {type(error).__name__}: {error}")
-        return Frame(image, now, self._settings)
+            return self._no_frame(now, f"no frame from {self.name}: "
+                                       f"{type(error).__name__}: {error}")
+        return self._frame(image, now)
 
     def close(self) -> None:
         if self._acquirer is not None:

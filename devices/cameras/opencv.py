@@ -12,13 +12,14 @@ from __future__ import annotations
 import math
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Final
 
 import cv2
 import numpy as np
 
-from devices.checks import exposure_problem
+from devices.cameras.base import NOT_CONNECTED, CameraBase
 from devices.protocols import CameraSettings, DeviceResult, Frame
 
 STALE_FRAMES: Final = 3
@@ -58,20 +59,22 @@ def list_devices(max_index: int = 8, backend: int | None = None) -> list[CameraD
     return found
 
 
-class OpenCvCamera:
+class OpenCvCamera(CameraBase):
     def __init__(self, address: str = "0", *, exposure_ms: float = 10.0, gain_db: float = 0.0,
                  white_balance_k: float | None = 4500.0, focus: float | None = 0.0,
                  backend: int | None = None, grey: bool = True, name: str = "",
                  **_: Any) -> None:
+        super().__init__(name or f"OpenCV camera {address}",
+                         CameraSettings(exposure_ms=exposure_ms, gain_db=gain_db))
         self.address = address
-        self.name = name or f"OpenCV camera {address}"
         self.backend = backend
         self.grey = grey
         self.requested = {"exposure_ms": exposure_ms, "gain_db": gain_db,
                           "white_balance_k": white_balance_k, "focus": focus}
-        self.warnings: list[str] = []
         self._capture: cv2.VideoCapture | None = None
-        self._settings = CameraSettings(exposure_ms=exposure_ms, gain_db=gain_db)
+        # The clock that times the pause between grabs, set here and not as a driver option
+        # (`armcal devices` lists those for users): a test gives a fake one.
+        self.clock: Callable[[], float] = time.monotonic
         self._last_grab_s = -math.inf
 
     def _source(self) -> tuple[Any, int]:
@@ -98,22 +101,13 @@ class OpenCvCamera:
         """Set one property and read it back; what did not stick becomes a warning."""
         assert self._capture is not None
         accepted = self._capture.set(prop, value)
-        back = self._capture.get(prop)
-        if not accepted or not math.isclose(back, value, rel_tol=SETTING_TOLERANCE,
-                                            abs_tol=1e-6):
-            self.warnings.append(f"{self.name}: {what} did not stick (asked {value:g}{unit}, "
-                                 f"reads {back:g}{unit}); pictures may vary in brightness")
+        self._check_read_back(what, value, self._capture.get(prop), rel_tol=SETTING_TOLERANCE,
+                              unit=unit, consequence="pictures may vary in brightness",
+                              accepted=accepted)
 
-    def settings(self) -> CameraSettings:
-        return self._settings
-
-    def apply_settings(self, settings: CameraSettings) -> DeviceResult:
-        problem = exposure_problem(settings)
-        if problem:
-            return DeviceResult.failure(problem)
-        self._settings = settings
+    def _apply_to_device(self, settings: CameraSettings) -> None:
         if self._capture is None:
-            return DeviceResult.success()
+            return
         # Manual exposure: V4L2 takes 1 for manual, DirectShow 0.25; both are tried.
         self._capture.set(cv2.CAP_PROP_AUTO_EXPOSURE, 1)
         self._set(cv2.CAP_PROP_EXPOSURE, settings.exposure_ms, "exposure", " ms")
@@ -125,23 +119,22 @@ class OpenCvCamera:
         if self.requested["focus"] is not None:
             self._capture.set(cv2.CAP_PROP_AUTOFOCUS, 0)
             self._set(cv2.CAP_PROP_FOCUS, float(self.requested["focus"]), "focus")
-        return DeviceResult.success()
 
     def grab(self, timeout_s: float = 2.0) -> Frame:
-        now = time.monotonic()
+        now = self.clock()
         if self._capture is None:
-            return Frame(None, now, self._settings, False, "camera not connected: connect it")
+            return self._no_frame(now, NOT_CONNECTED)
         if now - self._last_grab_s > PAUSE_S:
             for _ in range(STALE_FRAMES):
                 self._capture.grab()
         ok, image = self._capture.read()
-        self._last_grab_s = time.monotonic()
+        self._last_grab_s = self.clock()
         if not ok or image is None:
-            return Frame(None, now, self._settings, False,
-                         f"no frame from camera {self.address!r}: unplugged or busy?")
+            return self._no_frame(now, f"no frame from camera {self.address!r}: "
+                                       "unplugged or busy?")
         if self.grey and image.ndim == 3:
             image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
-        return Frame(np.ascontiguousarray(image), now, self._settings)
+        return self._frame(np.ascontiguousarray(image), now)
 
     def close(self) -> None:
         if self._capture is not None:

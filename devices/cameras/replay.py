@@ -10,20 +10,21 @@ from typing import Any, Final
 
 import cv2
 
+from devices.cameras.base import NOT_CONNECTED, CameraBase
 from devices.protocols import CameraSettings, DeviceResult, Frame
 
 SUFFIXES: Final = (".png", ".tif", ".tiff", ".bmp")
 
 
-class ReplayCamera:
+class ReplayCamera(CameraBase):
     def __init__(self, address: str, *, loop: bool = False, name: str = "",
                  **_: Any) -> None:
-        self.folder = Path(address)
+        folder = Path(address)
+        super().__init__(name or f"replay of {folder}", CameraSettings(exposure_ms=0.0))
+        self.folder = folder
         self.loop = loop
-        self.name = name or f"replay of {self.folder}"
         self._files: list[Path] = []
         self._next = 0
-        self._settings = CameraSettings(exposure_ms=0.0)
 
     def connect(self, timeout_s: float = 5.0) -> DeviceResult:
         if not self.folder.is_dir():
@@ -36,29 +37,26 @@ class ReplayCamera:
         self._next = 0
         return DeviceResult.success()
 
-    def settings(self) -> CameraSettings:
-        return self._settings
-
     def apply_settings(self, settings: CameraSettings) -> DeviceResult:
         return DeviceResult.failure("a replayed picture cannot change its exposure")
 
     def grab(self, timeout_s: float = 2.0) -> Frame:
         now = time.monotonic()
         if not self._files:
-            return Frame(None, now, self._settings, False, "camera not connected: connect it")
+            return self._no_frame(now, NOT_CONNECTED)
         if self._next >= len(self._files):
             if not self.loop:
-                return Frame(None, now, self._settings, False,
-                             f"all {len(self._files)} pictures of {self.folder} replayed")
+                return self._no_frame(now, f"all {len(self._files)} pictures of {self.folder} "
+                                           "replayed")
             self._next = 0
         path = self._files[self._next]
         self._next += 1
         image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
         if image is None:
-            return Frame(None, now, self._settings, False, f"cannot read picture {path}")
+            return self._no_frame(now, f"cannot read picture {path}")
         if image.ndim == 3:
             image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
-        return Frame(image, now, self._settings)
+        return self._frame(image, now)
 
     def close(self) -> None:
         self._files = []
