@@ -313,15 +313,17 @@ class Scp1Firmware:
         self._final()
 
 
-_WORLDS: dict[str, tuple[SimWorld, dict[str, float]]] = {}
+_WORLDS: dict[str, tuple[SimWorld, dict[str, float], Callable[[], float]]] = {}
 _WORLDS_LOCK = threading.Lock()
 _OPENED: dict[str, Scp1Firmware] = {}
 
 
-def register_world(name: str, world: SimWorld, **options: float) -> str:
-    """Make `world` reachable as `simscp://name` (options: time_scale, steps_per_deg)."""
+def register_world(name: str, world: SimWorld, *,
+                   clock: Callable[[], float] = time.monotonic, **options: float) -> str:
+    """Make `world` reachable as `simscp://name` (options: time_scale, steps_per_deg; the
+    controller times its moves on `clock`, which a test makes a fake one)."""
     with _WORLDS_LOCK:
-        _WORLDS[name] = (world, dict(options))
+        _WORLDS[name] = (world, dict(options), clock)
     return f"simscp://{name}"
 
 
@@ -331,9 +333,9 @@ def firmware_for(name: str) -> Scp1Firmware:
         if name not in _WORLDS:
             known = ", ".join(sorted(_WORLDS)) or "none"
             raise KeyError(f"no simulated SCP/1 controller named {name!r} (registered: {known})")
-        world, options = _WORLDS[name]
+        world, options, clock = _WORLDS[name]
     firmware = Scp1Firmware(world, time_scale=float(options.get("time_scale", 0.0)),
-                            steps_per_deg=options.get("steps_per_deg"))
+                            steps_per_deg=options.get("steps_per_deg"), clock=clock)
     with _WORLDS_LOCK:
         _OPENED[name] = firmware
     return firmware

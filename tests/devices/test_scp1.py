@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +22,7 @@ from armcal.sim.simulation import SimWorld
 from devices.protocols import MoveState, Robot
 from devices.scp1.driver import Scp1Robot
 from devices.scp1.firmware import opened, register_world
+from tests.devices.fake_clock import FakeClock
 
 
 @pytest.fixture
@@ -28,18 +31,19 @@ def world() -> SimWorld:
     return SimWorld(RobotModel.load(DEFAULT_ROBOT), rig, seed=0)
 
 
-def _port(world: SimWorld, name: str, time_scale: float = 0.0) -> serial.SerialBase:
-    url = register_world(name, world, time_scale=time_scale)
+def _port(world: SimWorld, name: str, time_scale: float = 0.0,
+          clock: Callable[[], float] = time.monotonic) -> serial.SerialBase:
+    url = register_world(name, world, time_scale=time_scale, clock=clock)
     return serial.serial_for_url(url, timeout=0.2)
 
 
 def _lines(port: serial.SerialBase, command: str) -> list[str]:
-    """Send a line, read until its final reply."""
+    """Send a line, read until its final reply. The simulated controller answers as the line
+    arrives, so a read that times out means no more is coming."""
     port.write((command + "\n").encode())
     lines: list[str] = []
-    deadline = time.monotonic() + 2.0
-    while time.monotonic() < deadline:
-        line = port.readline().decode().strip()
+    while raw := port.readline():
+        line = raw.decode().strip()
         if line:
             lines.append(line)
         if line == "ok" or line.startswith("error:"):
@@ -74,21 +78,27 @@ def test_each_error_code(world: SimWorld, line: str, code: int) -> None:
 
 
 def test_hold_resume_stop_and_reset(world: SimWorld) -> None:
-    port = _port(world, "motion", time_scale=1.0)  # moves take their real time
+    clock = FakeClock()
+    port = _port(world, "motion", time_scale=1.0, clock=clock)  # moves take their time
     port.readline()
     _lines(port, "$X")
     assert _lines(port, "MA 3000 0 0 0 0") == ["ok"]  # 30 deg at 57 deg/s
+    move_s = 30.0 / math.degrees(world.mechanics.speed_rad_s) + world.mechanics.settle_s
+    clock.advance(0.1)
     assert _lines(port, "MA 0 0 0 0 0") == ["error:8"]
     assert _lines(port, "!") == ["ok"]
     held = _lines(port, "?")[0]
-    time.sleep(0.05)
-    assert held.startswith("<Hold|") and _lines(port, "?")[0] == held  # holds still
+    assert held == f"<Hold|MPos:{round(3000 * 0.1 / move_s)},0,0,0,0>"
+    clock.advance(2 * move_s)
+    assert _lines(port, "?")[0] == held  # holds still, past the time the move would take
     assert _lines(port, "~") == ["ok"]
+    clock.advance(0.1)
     assert _lines(port, "?")[0].startswith("<Run|")
     assert _lines(port, "S") == ["ok"]
     stopped = _lines(port, "?")[0]
     steps = int(stopped.split("MPos:")[1].split(",")[0])
     assert stopped.startswith("<Idle|") and 0 < steps < 3000  # the rest discarded
+    assert steps == round(3000 * 0.2 / move_s)  # where 0.2 s of motion took it
     assert math.isclose(math.degrees(world.readings()[0]), steps / 100.0)
     _lines(port, "MA 3000 0 0 0 0")
     port.write(b"\x18")  # soft reset in mid-move: position lost, locked
@@ -115,6 +125,22 @@ def test_driver_is_a_robot_and_moves(world: SimWorld, tmp_path: Path) -> None:
     traffic = log.read_text(encoding="utf-8")
     assert "> MA 1235 -400 750 100 -200" in traffic
     assert "MA 17000" not in traffic  # the limit was checked before anything was sent
+
+
+def test_driver_stops_a_move_that_outlasts_its_time(world: SimWorld) -> None:
+    # The controller's clock stands still, so its move never ends; the watcher's runs fast.
+    robot = Scp1Robot(register_world("stuck", world, time_scale=1.0, clock=FakeClock()))
+    clock = FakeClock()
+    robot.move_watcher = replace(robot.move_watcher, interval_s=50.0, clock=clock,
+                                 sleep=clock.sleep)
+    assert robot.connect().ok
+    status = robot.move_to(np.radians([10.0, 0, 0, 0, 0]))
+    assert status.wait(5.0) is MoveState.FAILED
+    assert status.reason == "the move did not end within 120 s; stopped"
+    assert clock.sleeps_s == [50.0, 50.0, 50.0]  # polled at 0, 50, 100 and 150 s
+    reading = robot.read_joints()  # the stop left the arm where it stood
+    assert reading.ok and np.allclose(reading.joints_rad, 0.0)
+    robot.close()
 
 
 def test_connect_to_nothing_says_so(tmp_path: Path) -> None:
