@@ -8,6 +8,9 @@ thread, and `stop` interrupts it where the arm stood.
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
+from functools import partial
+from typing import Protocol
 
 import numpy as np
 
@@ -16,14 +19,29 @@ from armcal.sim.simulation import SimWorld
 from devices.protocols import DeviceResult, JointReading, MoveState, MoveStatus
 
 
+class Timer(Protocol):
+    def cancel(self) -> None: ...
+
+
+def start_timer(delay_s: float, action: Callable[[], None]) -> Timer:
+    """Run `action` on a daemon thread after `delay_s` of wall time."""
+    timer = threading.Timer(delay_s, action)
+    timer.daemon = True
+    timer.start()
+    return timer
+
+
 class SimRobot:
     def __init__(self, world: SimWorld, *, realtime_factor: float = 0.0,
                  name: str = "simulated robot") -> None:
         self.name = name
         self.world = world
         self.realtime_factor = realtime_factor
+        # Starts the wall-time wait of a paced move; set here and not as a driver option
+        # (`armcal devices` lists those for users): a test gives one whose timers it fires.
+        self.start_timer: Callable[[float, Callable[[], None]], Timer] = start_timer
         self._connected = False
-        self._active: tuple[MoveStatus, threading.Timer] | None = None
+        self._active: tuple[MoveStatus, Timer] | None = None
         self._lock = threading.Lock()
 
     def _disconnected(self) -> bool:
@@ -68,11 +86,9 @@ class SimRobot:
         with self._lock:
             duration = float(np.max(np.abs(target - self.world.readings())))
             duration = duration / self.world.mechanics.speed_rad_s + self.world.mechanics.settle_s
-            timer = threading.Timer(duration * self.realtime_factor, self._complete,
-                                    args=(status,))
-            timer.daemon = True
+            timer = self.start_timer(duration * self.realtime_factor,
+                                     partial(self._complete, status))
             self._active = (status, timer)
-            timer.start()
         return status
 
     def _complete(self, status: MoveStatus) -> None:

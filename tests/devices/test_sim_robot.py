@@ -1,5 +1,6 @@
 import math
-import time
+import threading
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -8,10 +9,44 @@ from armcal.model.rig import Rig
 from armcal.model.robot import RobotModel
 from armcal.sim.simulation import Mechanics, SimWorld
 from devices.protocols import MoveState, Robot
-from devices.sim.robot import SimRobot
+from devices.sim.robot import SimRobot, start_timer
 from tests.conftest import ROOT
 
 RIG = Rig.load(ROOT / "resources" / "rigs" / "rm101.json")
+
+
+class _Timer:
+    def __init__(self, delay_s: float, action: Callable[[], None]) -> None:
+        self.delay_s = delay_s
+        self.action = action
+        self.cancelled = False
+
+    def cancel(self) -> None:
+        self.cancelled = True
+
+    def fire(self) -> None:
+        """What a real timer does when its time comes (even one cancelled too late)."""
+        self.action()
+
+
+class _Timers:
+    """Timers that fire only when the test says so, in place of the wall clock's."""
+
+    def __init__(self) -> None:
+        self.started: list[_Timer] = []
+
+    def __call__(self, delay_s: float, action: Callable[[], None]) -> _Timer:
+        timer = _Timer(delay_s, action)
+        self.started.append(timer)
+        return timer
+
+
+def _paced(world: SimWorld, realtime_factor: float) -> tuple[SimRobot, _Timers]:
+    device = SimRobot(world, realtime_factor=realtime_factor)
+    timers = _Timers()
+    device.start_timer = timers
+    assert device.connect().ok
+    return device, timers
 
 
 @pytest.fixture
@@ -54,32 +89,46 @@ def test_disconnect_fault(robot: SimRobot) -> None:
 
 def test_realtime_move_can_be_stopped(rm101: RobotModel) -> None:
     world = SimWorld(rm101, RIG, mechanics=Mechanics(speed_rad_s=math.radians(10)))
-    device = SimRobot(world, realtime_factor=1.0)
-    device.connect()
-    status = device.move_to(np.radians([30, 0, 0, 0, 0]))  # 3 s of motion
+    device, timers = _paced(world, realtime_factor=1.0)
+    status = device.move_to(np.radians([30, 0, 0, 0, 0]))  # 3 s of motion and the settling
+    [timer] = timers.started
+    assert timer.delay_s == pytest.approx(3.0 + world.mechanics.settle_s)
     assert not status.done
     assert device.stop().ok
-    assert status.wait(1.0) is MoveState.STOPPED
+    assert timer.cancelled and status.state is MoveState.STOPPED
+    timer.fire()  # a timer that fires as it is cancelled leaves the stopped arm alone
+    assert status.state is MoveState.STOPPED
     np.testing.assert_allclose(device.read_joints().joints_rad, 0.0)  # type: ignore[arg-type]
 
 
 def test_realtime_move_finishes(rm101: RobotModel) -> None:
     world = SimWorld(rm101, RIG, mechanics=Mechanics(settle_s=0.0))
-    device = SimRobot(world, realtime_factor=0.05)
-    device.connect()
-    start = time.monotonic()
+    device, timers = _paced(world, realtime_factor=0.05)
     status = device.move_to(np.radians([5, 0, 0, 0, 0]))
-    assert status.wait(5.0) is MoveState.DONE
-    assert time.monotonic() - start < 5.0
+    [timer] = timers.started
+    # The move takes its simulated duration times the factor in wall time.
+    assert timer.delay_s == pytest.approx(0.05 * math.radians(5) / world.mechanics.speed_rad_s)
+    assert not status.done
+    timer.fire()
+    assert status.state is MoveState.DONE
+    np.testing.assert_allclose(device.read_joints().joints_rad,  # type: ignore[arg-type]
+                               np.radians([5, 0, 0, 0, 0]))
     seen: list[MoveState] = []
     status.add_callback(lambda s: seen.append(s.state))
     assert seen == [MoveState.DONE]
 
 
+def test_the_move_timer_runs_on_the_wall_clock() -> None:
+    fired = threading.Event()
+    timer = start_timer(0.0, fired.set)
+    assert fired.wait(5.0)
+    timer.cancel()
+
+
 def test_wait_timeout_fails_status(rm101: RobotModel) -> None:
     world = SimWorld(rm101, RIG, mechanics=Mechanics(speed_rad_s=math.radians(1)))
-    device = SimRobot(world, realtime_factor=1.0)
-    device.connect()
-    status = device.move_to(np.radians([30, 0, 0, 0, 0]))
+    device, timers = _paced(world, realtime_factor=1.0)
+    status = device.move_to(np.radians([30, 0, 0, 0, 0]))  # its timer never fires
     assert status.wait(0.05) is MoveState.FAILED and "did not finish" in status.reason
     device.close()
+    assert timers.started[0].cancelled
