@@ -5,6 +5,7 @@ Each test fails if the driver sends anything else or leaves an expected exchange
 from __future__ import annotations
 
 import struct
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -22,6 +23,7 @@ from devices.mycobot.driver import (
     frame,
 )
 from devices.protocols import MoveState, Robot
+from tests.devices.fake_clock import FakeClock
 from tests.devices.scripted_port import ScriptedPort
 
 HANDSHAKE = (b"STA2.1.0Bmk3\n", b"STA1B2.1.0C1Dmk3\r\n")
@@ -86,6 +88,26 @@ def test_ar4_estop_and_error_replies_fail_the_move_and_stop() -> None:
     port.check()
 
 
+def test_ar4_stops_a_move_that_does_not_arrive_in_time() -> None:
+    short = b"JPA1.000000B0.000000C0.000000D0.000000E0.000000F0.000000\r\n"
+    port = ScriptedPort([
+        HANDSHAKE,
+        (b"MTA10.0000B0.0000C0.0000D0.0000E0.0000F0.0000\n", b"ES0\r\n"),
+        *[(b"JP\n", short)] * 4,  # polled at 0, 50, 100 and 150 s: still at 1 deg
+        (b"JP\n", short),  # the stop: hold where it stands
+        (b"MTA1.0000B0.0000C0.0000D0.0000E0.0000F0.0000\n", b"ES0\r\n"),
+    ])
+    robot = Ar4Robot(port=port)
+    clock = FakeClock()
+    robot.move_watcher = replace(robot.move_watcher, interval_s=50.0, clock=clock,
+                                 sleep=clock.sleep)
+    assert robot.connect().ok
+    status = robot.move_to(np.radians([10.0, 0, 0, 0, 0, 0]))
+    assert status.wait(5.0) is MoveState.FAILED
+    assert status.reason == "the arm did not reach the target within 120 s; stopped"
+    port.check()
+
+
 def test_ar4_calibration_and_its_failure() -> None:
     port = ScriptedPort([
         HANDSHAKE,
@@ -141,6 +163,26 @@ def test_mycobot_stopping_short_reports_the_error_information_and_stops() -> Non
     status = robot.move_to(np.radians([0, 0, 0, 0, 0, 170]))
     assert status.wait(5.0) is MoveState.FAILED
     assert "joint 6 beyond its limit" in status.reason
+    port.check()
+
+
+def test_mycobot_stops_a_move_that_does_not_end_in_time() -> None:
+    target = (10.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    port = ScriptedPort([
+        (frame(POWER_ON), b""),
+        (frame(IS_POWER_ON), frame(IS_POWER_ON, b"\x01")),
+        (frame(SEND_ANGLES, _angles(*target) + bytes([30])), b""),
+        *[(frame(IS_MOVING), frame(IS_MOVING, b"\x01"))] * 3,  # polled at 0, 40 and 80 s
+        (frame(STOP), b""),
+    ])
+    robot = MyCobot280(port=port)
+    clock = FakeClock()
+    robot.move_watcher = replace(robot.move_watcher, interval_s=40.0, clock=clock,
+                                 sleep=clock.sleep)
+    assert robot.connect().ok
+    status = robot.move_to(np.radians(target))
+    assert status.wait(5.0) is MoveState.FAILED
+    assert status.reason == "the move did not end within 60 s; stopped"
     port.check()
 
 
