@@ -161,7 +161,7 @@ class Ar4Robot:
         self._check_estop(self._request(self._move_line(target_deg), "ES"))
 
     def _poll_move(self, target_deg: FloatArray) -> Poll:
-        """In position when every joint is within IN_POSITION_DEG of the target."""
+        """Arrived when every joint reads within IN_POSITION_DEG of the target."""
         here = self._positions_deg()
         return ARRIVED if np.all(np.abs(here - target_deg) <= IN_POSITION_DEG) else STILL_MOVING
 

@@ -17,6 +17,9 @@ NOT_CONNECTED: Final = "camera not connected: connect it"
 
 
 class CameraBase:
+    """A camera driver's settings and frames; the driver opens the device, grabs, and sets an
+    open device in `_apply_to_device`."""
+
     def __init__(self, name: str, settings: CameraSettings) -> None:
         self.name = name
         self.warnings: list[str] = []
