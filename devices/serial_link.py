@@ -15,13 +15,23 @@ import numpy as np
 import serial
 
 from armcal.base.transforms import FloatArray
-from devices.protocols import JointReading
+from devices.protocols import DeviceResult, JointReading
 
 log = logging.getLogger("armcal.serial")
 
 
 class LinkError(Exception):
     """The link failed: not open, timed out, or the port went away."""
+
+
+def link_result(exchange: Callable[[], object], failure: str = "{error}") -> DeviceResult:
+    """An exchange over the link as a device result: success, or the link's fault worded by
+    `failure` (its "{error}" replaced by the fault)."""
+    try:
+        exchange()
+    except LinkError as error:
+        return DeviceResult.failure(failure.format(error=error))
+    return DeviceResult.success()
 
 
 def joint_reading(read_deg: Callable[[], FloatArray]) -> JointReading:

@@ -28,7 +28,7 @@ from armcal.base.transforms import FloatArray
 from devices.checks import checked_move
 from devices.polling import ARRIVED, STILL_MOVING, MoveWatcher, Poll
 from devices.protocols import DeviceResult, JointReading, MoveStatus
-from devices.serial_link import LinkError, SerialLink, joint_reading
+from devices.serial_link import LinkError, SerialLink, joint_reading, link_result
 
 PROTOCOL_VERSION: Final = "2.1.0"
 JOINT_LETTERS: Final = "ABCDEF"
@@ -132,18 +132,12 @@ class Ar4Robot:
 
     def calibrate(self) -> DeviceResult:
         """Drive the joints to their limit switches (the firmware's JC routine)."""
-        try:
-            self._request(f"JC{self.calibration_sequence}", "JC", CALIBRATION_TIMEOUT_S)
-        except LinkError as error:
-            return DeviceResult.failure(f"calibration failed: {error}")
-        return DeviceResult.success()
+        return link_result(
+            partial(self._request, f"JC{self.calibration_sequence}", "JC",
+                    CALIBRATION_TIMEOUT_S), "calibration failed: {error}")
 
     def reset_estop(self) -> DeviceResult:
-        try:
-            self._check_estop(self._request("RE", "ES"))
-        except LinkError as error:
-            return DeviceResult.failure(str(error))
-        return DeviceResult.success()
+        return link_result(lambda: self._check_estop(self._request("RE", "ES")))
 
     def joint_limits_rad(self) -> FloatArray:
         return np.radians(self.limits_deg)
@@ -169,12 +163,10 @@ class Ar4Robot:
         """Hold the arm where it stands (the firmware has no stop: move to here)."""
         if not self.link.is_open:
             return DeviceResult.success()
-        try:
-            here = self._positions_deg()
-            self._check_estop(self._request(self._move_line(here), "ES"))
-        except LinkError as error:
-            return DeviceResult.failure(f"could not stop the AR4: {error}; use the E-stop")
-        return DeviceResult.success()
+        return link_result(
+            lambda: self._check_estop(self._request(self._move_line(self._positions_deg()),
+                                                    "ES")),
+            "could not stop the AR4: {error}; use the E-stop")
 
     def close(self) -> None:
         self.link.close()

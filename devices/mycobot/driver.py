@@ -24,7 +24,7 @@ from armcal.base.transforms import FloatArray
 from devices.checks import checked_move
 from devices.polling import ARRIVED, STILL_MOVING, MoveWatcher, Poll
 from devices.protocols import DeviceResult, JointReading, MoveStatus
-from devices.serial_link import LinkError, SerialLink, joint_reading
+from devices.serial_link import LinkError, SerialLink, joint_reading, link_result
 
 HEADER: Final = 0xFE
 FOOTER: Final = 0xFA
@@ -136,12 +136,11 @@ class MyCobot280:
     def stop(self) -> DeviceResult:
         if not self.link.is_open:
             return DeviceResult.success()
-        try:
+        def send_stop() -> None:
             with self.link.lock:
                 self._send(STOP)
-        except LinkError as error:
-            return DeviceResult.failure(f"could not stop the myCobot: {error}")
-        return DeviceResult.success()
+
+        return link_result(send_stop, "could not stop the myCobot: {error}")
 
     def close(self) -> None:
         self.link.close()
