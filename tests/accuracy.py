@@ -5,13 +5,13 @@ from __future__ import annotations
 
 import math
 
+from armcal.model.presets import CAMERA_NAMES, camera_preset
 from armcal.model.robot import RobotModel
 
 AXES = {"body": ("base.twist", "base.skew"), "shoulder": ("link1.alpha", None),
         "elbow": ("link2.alpha", "link2.gamma")}
 # The thesis's own accuracy for its camera; the hd preset must do ten times better.
-TOLERANCE_DEG = {"thesis": {"body": 0.1, "shoulder": 0.06, "elbow": 0.06},
-                 "hd": {"body": 0.01, "shoulder": 0.01, "elbow": 0.01}}
+TOLERANCE_DEG = {name: camera_preset(name).accuracy_goal_deg for name in CAMERA_NAMES}
 
 
 def errors_deg(document: dict, truth: RobotModel, nominal: RobotModel) -> dict[str, float]:

@@ -1,4 +1,6 @@
-"""Studies on the simulated rig: `armcal study shims` repeats the thesis's shim test."""
+"""Studies on the simulated rig: `armcal study shims` repeats the thesis's shim test,
+`study montecarlo` many fast calibrations against their predicted sigmas, `study arms` whole
+calibrations of random true arms against the accuracy goals."""
 
 from __future__ import annotations
 
@@ -6,8 +8,9 @@ import argparse
 import sys
 from typing import Any
 
+from armcal.arm_study import ArmStudyOptions, run_arm_study
 from armcal.cli import CommandError, write_json
-from armcal.model.presets import CAMERA_NAMES, camera_preset
+from armcal.model.presets import CALIBRATION_FRAMES, CAMERA_NAMES, camera_preset
 from armcal.service import load_setup, thesis_plan_for
 from armcal.sim.studies import (
     DEFAULT_PAIRS,
@@ -17,6 +20,7 @@ from armcal.sim.studies import (
     run_monte_carlo,
     run_shim_study,
 )
+from armcal.solve.methods import DEFAULT_METHOD, METHODS
 
 
 def _pairs(text: str) -> tuple[int, ...]:
@@ -91,6 +95,7 @@ def register(commands: Any) -> None:
                        help="write PREFIX-measured.png (Fig. 5-6) and PREFIX-error.png (5-7)")
     shims.set_defaults(handler=command_shims)
     register_montecarlo(kinds)
+    register_arms(kinds)
 
 
 def command_montecarlo(args: argparse.Namespace) -> int:
@@ -131,3 +136,48 @@ def register_montecarlo(kinds: Any) -> None:
     montecarlo.add_argument("--seed", type=int, default=0, help="seed of every random draw")
     montecarlo.add_argument("--json", required=True, metavar="OUT", help="result file")
     montecarlo.set_defaults(handler=command_montecarlo)
+
+
+def command_arms(args: argparse.Namespace) -> int:
+    if args.arms < 1:
+        raise CommandError(f"--arms must be at least 1, got {args.arms}")
+    if args.frames < 1:
+        raise CommandError(f"--frames must be at least 1, got {args.frames}")
+    if args.first_seed < 0:
+        raise CommandError(f"--first-seed must be 0 or more, got {args.first_seed}")
+    setup = load_setup(args.robot, None, args.camera)
+    options = ArmStudyOptions(arms=args.arms, first_truth_seed=args.first_seed,
+                              method=args.method, frames=args.frames,
+                              neighbours=args.neighbours)
+    print(f"arm study: {args.arms} random true arms, {setup.camera} camera, {args.method}, "
+          f"{args.frames} frames a picture", file=sys.stderr)
+    document = run_arm_study(setup, options, _progress)
+    write_json(args.json, document)
+    print(f"{'misalignment':<16} {'arms':>4} {'RMS (deg)':>10} {'largest':>9} {'goal':>6} beyond")
+    for name, entry in document["misalignments"].items():
+        print(f"{name:<16} {entry['arms']:>4} {entry['rms_deg']:>10.4f} "
+              f"{entry['largest_deg']:>9.4f} {entry['goal_deg']:>6.2f} {entry['beyond_goal']}")
+    print(f"{len(document['arms'])} arms ({len(document['failed_arms'])} failed) in "
+          f"{document['wall_time_s']:.0f} s; result written to {args.json}")
+    return 1 if document["failed_arms"] else 0
+
+
+def register_arms(kinds: Any) -> None:
+    arms = kinds.add_parser(
+        "arms", help="whole simulated calibrations (rendered pictures, the runner, the solver) "
+                     "of random true arms: each misalignment's error against the accuracy goal")
+    arms.add_argument("--camera", default="thesis", choices=CAMERA_NAMES,
+                      help="camera preset and its rig (default: thesis)")
+    arms.add_argument("--robot", help="nominal robot model file (default: the RM-101)")
+    arms.add_argument("--arms", type=int, default=20, help="random arms (default 20)")
+    arms.add_argument("--first-seed", type=int, default=100,
+                      help="arm i's truth is drawn from seed FIRST_SEED + i, its rig from i "
+                           "(default 100)")
+    arms.add_argument("--method", default=DEFAULT_METHOD, choices=METHODS,
+                      help="solver (default: thesis)")
+    arms.add_argument("--frames", type=int, default=CALIBRATION_FRAMES,
+                      help=f"frames averaged per picture (default {CALIBRATION_FRAMES})")
+    arms.add_argument("--neighbours", action=argparse.BooleanOptionalAction, default=True,
+                      help="record the line's other lights in view (the default plan's)")
+    arms.add_argument("--json", required=True, metavar="OUT", help="result file")
+    arms.set_defaults(handler=command_arms)

@@ -39,15 +39,20 @@ class CameraPreset:
     rig_file: Path
     frame_noise_px: tuple[float, float]
     planning_sigma_px: float
+    # The accuracy a calibration with this camera must reach, per joint axis (deg): the
+    # thesis's own for its camera (chapter 5), ten times better for the hd camera.
+    accuracy_goal_deg: dict[str, float]
 
 
 CAMERA_PRESETS: Final = {
     # The thesis's reported repeatability (chapter 5: 0.20 px in x, 0.32 px in y).
     "thesis": CameraPreset("thesis", thesis_camera, RESOURCES / "rigs" / "rm101.json",
-                           frame_noise_px=(0.20, 0.32), planning_sigma_px=0.25),
+                           frame_noise_px=(0.20, 0.32), planning_sigma_px=0.25,
+                           accuracy_goal_deg={"body": 0.1, "shoulder": 0.06, "elbow": 0.06}),
     # The hd benchmark's detector (benchmarks/detect.py): about 0.01 px per axis.
     "hd": CameraPreset("hd", hd_camera, RESOURCES / "rigs" / "rm101-hd.json",
-                       frame_noise_px=(0.01, 0.01), planning_sigma_px=0.02),
+                       frame_noise_px=(0.01, 0.01), planning_sigma_px=0.02,
+                       accuracy_goal_deg={"body": 0.01, "shoulder": 0.01, "elbow": 0.01}),
 }
 CAMERA_NAMES: Final = tuple(sorted(CAMERA_PRESETS))
 DEFAULT_CAMERA: Final = "thesis"

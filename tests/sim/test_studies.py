@@ -122,3 +122,30 @@ def test_bad_arguments_give_a_one_line_error(arguments: list[str], message: str,
     error = capsys.readouterr().err
     assert error.count("\n") == 1 and message in error
     assert not (tmp_path / "out.json").exists()
+
+
+@pytest.mark.slow
+def test_the_arm_study_calibrates_each_arm_and_scores_it(tmp_path: Path) -> None:
+    """Two random arms through the whole calibration: every measured misalignment scored
+    against the truth and the camera's goal, the truth drawn from its documented seed."""
+    out = tmp_path / "arms.json"
+    assert main(["study", "arms", "--arms", "2", "--frames", "1", "--first-seed", "7",
+                 "--json", str(out)]) == 0
+    document = json.loads(out.read_text(encoding="utf-8"))
+    assert document["format"] == "armcal.study.arms/1" and not document["failed_arms"]
+    assert [arm["truth_seed"] for arm in document["arms"]] == [7, 8]
+    expected = {"body.twist", "body.skew", "shoulder.twist", "elbow.twist", "elbow.skew"}
+    assert set(document["misalignments"]) == expected
+    for name, entry in document["misalignments"].items():
+        errors = [arm["errors_deg"][name] for arm in document["arms"]]
+        assert entry["largest_deg"] == pytest.approx(max(abs(e) for e in errors))
+        assert entry["beyond_goal"] == sum(abs(e) > entry["goal_deg"] for e in errors)
+        assert entry["largest_deg"] < 0.2  # a working calibration, not noise of a degree
+
+
+@pytest.mark.parametrize("arguments", [["--arms", "0"], ["--frames", "0"],
+                                       ["--first-seed", "-1"]])
+def test_the_arm_study_refuses_bad_counts(arguments: list[str], tmp_path: Path,
+                                          capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["study", "arms", "--json", str(tmp_path / "out.json"), *arguments]) == 2
+    assert capsys.readouterr().err.count("\n") == 1

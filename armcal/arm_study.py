@@ -1,0 +1,103 @@
+"""Accuracy over random true arms: each arm calibrated as `armcal calibrate --sim` calibrates
+(rendered pictures, the real detector, the runner, a session, the solver), its misalignments
+compared with the truth's. What docs/validation.md's accuracy tables are measured with
+(`armcal study arms`).
+
+Arm i has the true geometry `random_truth(nominal, default_rng(first_truth_seed + i))` and the
+simulated rig drawn from seed i (the camera mount and the taped lights a little off)."""
+
+from __future__ import annotations
+
+import math
+import shutil
+import statistics
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Final
+
+import numpy as np
+
+from armcal.model.presets import CALIBRATION_FRAMES, camera_preset
+from armcal.model.robot import RobotModel, axis_parameters
+from armcal.service import SessionOptions, Setup, plan_for, run, start
+from armcal.sim.studies import random_truth
+from armcal.solve.methods import DEFAULT_METHOD
+
+ARM_STUDY_FORMAT: Final = "armcal.study.arms/1"
+
+
+@dataclass(frozen=True)
+class ArmStudyOptions:
+    arms: int = 20
+    first_truth_seed: int = 100
+    method: str = DEFAULT_METHOD
+    frames: int = CALIBRATION_FRAMES
+    neighbours: bool = True
+
+
+def true_misalignments_deg(truth: RobotModel, nominal: RobotModel
+                           ) -> dict[str, dict[str, float]]:
+    """Each joint axis's true twist and skew, true minus nominal (deg)."""
+    return {axis: {kind: math.degrees(truth.parameter(name) - nominal.parameter(name))
+                   for kind, name in zip(("twist", "skew"), names, strict=True)}
+            for axis, names in axis_parameters(nominal).items()}
+
+
+def run_arm_study(setup: Setup, options: ArmStudyOptions,
+                  progress: Callable[[str], None] = lambda line: None) -> dict[str, Any]:
+    """The `armcal.study.arms/1` document: every arm's errors (measured minus true, deg) and
+    per misalignment the RMS, the largest and how many exceed the camera's accuracy goal."""
+    goal = camera_preset(setup.camera).accuracy_goal_deg
+    plan = plan_for(setup, neighbours=options.neighbours, frames=options.frames)
+    began = time.perf_counter()
+    arms: list[dict[str, Any]] = []
+    folder = Path(tempfile.mkdtemp(prefix="armcal-arm-study-"))
+    try:
+        for index in range(options.arms):
+            truth_seed = options.first_truth_seed + index
+            truth = random_truth(setup.nominal, np.random.default_rng(truth_seed))
+            session_options = SessionOptions(camera=setup.camera, seed=index,
+                                             method=options.method, truth=truth)
+            outcome = run(start(setup, plan, session_options, folder / f"arm-{index}"))
+            truth_deg = true_misalignments_deg(truth, setup.nominal)
+            errors: dict[str, float] = {}
+            if outcome.ok and outcome.result is not None:
+                for axis, kinds in outcome.result.misalignments.items():
+                    for kind, value in kinds.items():
+                        if value is not None and axis in goal:
+                            errors[f"{axis}.{kind}"] = value - truth_deg[axis][kind]
+            arms.append({"arm": index, "truth_seed": truth_seed, "rig_seed": index,
+                         "ok": outcome.ok, "reason": outcome.reason, "errors_deg": errors})
+            worst = max(errors.items(), key=lambda item: abs(item[1]), default=("-", 0.0))
+            progress(f"arm {index + 1}/{options.arms}: "
+                     + (f"largest error {worst[0]} {worst[1]:+.4f} deg" if outcome.ok
+                        else f"failed: {outcome.reason}"))
+            shutil.rmtree(folder / f"arm-{index}", ignore_errors=True)
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+    return {
+        "format": ARM_STUDY_FORMAT, "camera": setup.camera, "robot": setup.nominal.name,
+        "options": asdict(options), "accuracy_goal_deg": goal,
+        "misalignments": _summary(arms, goal), "arms": arms,
+        "failed_arms": [a["arm"] for a in arms if not a["ok"]],
+        "wall_time_s": time.perf_counter() - began,
+    }
+
+
+def _summary(arms: list[dict[str, Any]], goal: dict[str, float]) -> dict[str, Any]:
+    names = sorted({name for arm in arms for name in arm["errors_deg"]})
+    table = {}
+    for name in names:
+        errors = [arm["errors_deg"][name] for arm in arms if name in arm["errors_deg"]]
+        limit = goal[name.split(".")[0]]
+        table[name] = {
+            "arms": len(errors),
+            "rms_deg": math.sqrt(statistics.fmean(e * e for e in errors)),
+            "largest_deg": max(abs(e) for e in errors),
+            "goal_deg": limit,
+            "beyond_goal": sum(1 for e in errors if abs(e) > limit),
+        }
+    return table
