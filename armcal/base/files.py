@@ -25,8 +25,17 @@ def fsync_folder(folder: Path) -> None:
 
 def write_atomic(path: str | Path, data: bytes) -> None:
     """Write to a temporary file, fsync, then rename over `path`: readers see the old or the
-    new content, never half of it. Raises OSError (callers turn it into their own error)."""
+    new content, never half of it. Only a regular file (or a new one) is replaced that way: a
+    device (`/dev/null`, `/dev/stdout`), a FIFO or a symbolic link is written through, never
+    renamed over, so writing a result to /dev/null discards it and a link keeps pointing where
+    it did. Raises OSError (callers turn it into their own error)."""
     target = Path(path)
+    if target.is_symlink() or (target.exists() and not target.is_file()):
+        if target.is_dir():
+            raise IsADirectoryError(21, "is a folder; name a file in it", str(target))
+        with target.open("wb") as stream:
+            stream.write(data)
+        return
     temporary = target.with_name(f".{target.name}.tmp")
     with temporary.open("wb") as stream:
         stream.write(data)
