@@ -266,6 +266,45 @@ def resume(folder: str | Path, *, robot_driver: str | None = None,
     return Calibration(setup, session.plan, options, session)
 
 
+def resume_contradictions(calibration: Calibration, *, robot: RobotModel | None = None,
+                          rig: Rig | None = None, camera: str | None = None,
+                          truth: RobotModel | None = None, plan: Plan | None = None,
+                          frames: int | None = None, neighbours: bool | None = None,
+                          seed: int | None = None, backlash_deg: float | None = None,
+                          steps_per_deg: float | None = None) -> list[str]:
+    """What a resume was asked for that the session was not made with (None: not asked): a
+    resumed session keeps its own robot, rig, plan and simulated rig, so each is a reason to
+    refuse, naming the option and the session's value."""
+    options, session_plan = calibration.options, calibration.plan
+    frames_taken = sorted({step.frames for step in session_plan.captures()})
+    checks: list[tuple[bool, str]] = [
+        (robot is not None and robot.to_dict() != calibration.setup.nominal.to_dict(),
+         f"--robot is not the session's robot ({calibration.setup.nominal.name})"),
+        (rig is not None and rig.to_dict() != calibration.setup.rig.to_dict(),
+         "--rig is not the session's rig"),
+        (camera is not None and camera != options.camera,
+         f"--camera {camera} (the session's is {options.camera})"),
+        (truth is not None and (options.truth is None
+                                or truth.to_dict() != options.truth.to_dict()),
+         "--truth is not the session's simulated arm"
+         + ("" if options.truth is not None else " (the session has none: real devices)")),
+        (plan is not None and plan != session_plan, "--plan is not the session's plan"),
+        (frames is not None and frames_taken != [frames],
+         f"--frames {frames} (the session's pictures average "
+         f"{', '.join(map(str, frames_taken))})"),
+        (neighbours is not None and neighbours != bool(session_plan.options.get("neighbours")),
+         f"--{'' if neighbours else 'no-'}neighbours (the session's plan was made "
+         f"{'with' if session_plan.options.get('neighbours') else 'without'} them)"),
+        (seed is not None and seed != options.seed,
+         f"--seed {seed} (the session's is {options.seed})"),
+        (backlash_deg is not None and backlash_deg != options.backlash_deg,
+         f"--backlash-deg {backlash_deg} (the session's is {options.backlash_deg})"),
+        (steps_per_deg is not None and steps_per_deg != options.steps_per_deg,
+         f"--steps-per-deg {steps_per_deg} (the session's is {options.steps_per_deg})"),
+    ]
+    return [reason for contradicts, reason in checks if contradicts]
+
+
 @dataclass(frozen=True)
 class CalibrationRun:
     """A run and, when every picture was taken, its solve."""

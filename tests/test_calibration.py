@@ -8,13 +8,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from armcal.acquisition.runner import RunControl, RunEvent
 from armcal.acquisition.session import Session
 from armcal.cli import main
-from armcal.model.presets import CALIBRATION_FRAMES, camera_preset
+from armcal.model.presets import CALIBRATION_FRAMES, TRUTH_EXAMPLE, camera_preset
 from armcal.model.rig import Rig
 from armcal.model.robot import RobotModel
 from armcal.procedure.plan import PlanOptions
 from armcal.procedure.thesis_plan import make_plan
+from armcal.service import SessionOptions, load_setup, plan_for, run, start
 from armcal.sim.simulation import SimWorld, acquire_synthetic, perturbed_rig
 from armcal.sim.studies import random_truth
 from armcal.solve.thesis_solver import ThesisSolver, to_result
@@ -147,3 +149,56 @@ def test_calibrate_refuses_bad_input(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert "--frames must be at least 1" in capsys.readouterr().err
 
 
+
+
+def _aborted_session(folder: Path) -> Path:
+    """A simulated calibration (one frame a picture) aborted after its third picture."""
+    setup = load_setup(None, None, "thesis")
+    control = RunControl()
+
+    def abort_after_three(event: RunEvent) -> None:
+        if event.kind == "step_finished" and event.done >= 3:
+            control.abort()
+
+    options = SessionOptions(camera="thesis", truth=RobotModel.load(TRUTH_EXAMPLE),
+                             truth_file=str(TRUTH_EXAMPLE))
+    outcome = run(start(setup, plan_for(setup, frames=1), options, folder),
+                  on_event=abort_after_three, control=control)
+    assert outcome.run.aborted and len(outcome.run.observations) == 3
+    return folder
+
+
+def test_resume_finishes_an_aborted_session(tmp_path: Path) -> None:
+    folder = _aborted_session(tmp_path / "session")
+    result = tmp_path / "result.json"
+    assert main(["calibrate", "--resume", "--session", str(folder), "--json", str(result)]) == 0
+    document = json.loads(result.read_text(encoding="utf-8"))
+    assert document["ok"] and document["session"] == str(folder)
+
+
+@pytest.mark.parametrize(("arguments", "named"), [
+    (["--seed", "3"], "--seed 3 (the session's is 0)"),
+    (["--camera", "hd"], "--camera hd (the session's is thesis)"),
+    (["--frames", "5"], "--frames 5 (the session's pictures average 1)"),
+    (["--no-neighbours"], "--no-neighbours (the session's plan was made with them)"),
+    (["--robot", str(ROBOT_FILES["puma560"])], "--robot is not the session's robot"),
+    (["--truth", str(ROBOT_FILES["rm101"])], "--truth is not the session's simulated arm"),
+    (["--backlash-deg", "0.2"], "--backlash-deg 0.2 (the session's is 0.0)"),
+])
+def test_resume_refuses_options_that_contradict_the_session(
+        arguments: list[str], named: str, tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    folder = _aborted_session(tmp_path / "session")
+    before = (folder / "observations.jsonl").read_bytes()
+    code = main(["calibrate", "--resume", "--session", str(folder), "--json",
+                 str(tmp_path / "result.json"), *arguments])
+    error = capsys.readouterr().err
+    assert code == 2 and error.count("\n") == 1 and named in error
+    assert (folder / "observations.jsonl").read_bytes() == before
+    assert not (tmp_path / "result.json").exists()
+
+
+def test_resume_needs_the_session_folder(tmp_path: Path,
+                                         capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["calibrate", "--resume", "--json", str(tmp_path / "r.json")]) == 2
+    assert "--resume needs --session FOLDER" in capsys.readouterr().err

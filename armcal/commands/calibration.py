@@ -22,6 +22,7 @@ from armcal.model.presets import (
     THESIS_FRAMES,
     TRUTH_EXAMPLE,
 )
+from armcal.model.rig import Rig
 from armcal.model.robot import RobotModel, axis_parameters, parse_joint_list_deg
 from armcal.procedure.plan import Plan
 from armcal.service import (
@@ -32,6 +33,7 @@ from armcal.service import (
     load_setup,
     plan_for,
     resume,
+    resume_contradictions,
     run,
     solve_session,
     start,
@@ -58,10 +60,11 @@ def _progress(event: RunEvent) -> None:
 
 def _default_plan(setup: Setup, args: argparse.Namespace) -> Plan:
     """The plan of `_add_plan_arguments`' options (--neighbours, --frames)."""
-    if args.frames < 1:
+    frames = CALIBRATION_FRAMES if args.frames is None else args.frames
+    if frames < 1:
         raise CommandError(f"--frames must be at least 1 (frames averaged per picture), not "
-                           f"{args.frames}")
-    return plan_for(setup, neighbours=args.neighbours, frames=args.frames)
+                           f"{frames}")
+    return plan_for(setup, neighbours=args.neighbours is not False, frames=frames)
 
 
 def load_plan(path: str) -> Plan:
@@ -74,8 +77,20 @@ def _prepare(args: argparse.Namespace) -> Calibration:
     if args.resume:
         if not args.session:
             raise CommandError("--resume needs --session FOLDER: the session to continue")
-        return resume(args.session, robot_driver=args.robot_driver,
-                      camera_driver=args.camera_driver)
+        calibration = resume(args.session, robot_driver=args.robot_driver,
+                             camera_driver=args.camera_driver, method=args.method)
+        contradictions = resume_contradictions(
+            calibration, robot=RobotModel.load(args.robot) if args.robot else None,
+            rig=Rig.load(args.rig) if args.rig else None, camera=args.camera,
+            truth=RobotModel.load(args.truth) if args.truth else None,
+            plan=load_plan(args.plan) if args.plan else None, frames=args.frames,
+            neighbours=args.neighbours, seed=args.seed, backlash_deg=args.backlash_deg,
+            steps_per_deg=args.steps_per_deg)
+        if contradictions:
+            raise CommandError(f"--resume continues session {args.session} as it was made; "
+                               f"these contradict it: {'; '.join(contradictions)}. Drop them, "
+                               "or start a new session")
+        return calibration
     setup = load_setup(args.robot, args.rig, args.camera)
     truth: RobotModel | None = None
     if args.sim:
@@ -89,8 +104,8 @@ def _prepare(args: argparse.Namespace) -> Calibration:
                            "--sim for the simulated rig")
     plan = load_plan(args.plan) if args.plan else _default_plan(setup, args)
     options = SessionOptions(
-        camera=setup.camera, seed=args.seed, method=args.method,
-        backlash_deg=args.backlash_deg, steps_per_deg=args.steps_per_deg,
+        camera=setup.camera, seed=args.seed or 0, method=args.method or DEFAULT_METHOD,
+        backlash_deg=args.backlash_deg or 0.0, steps_per_deg=args.steps_per_deg,
         robot_driver=DriverSpec.parse(args.robot_driver),
         camera_driver=DriverSpec.parse(args.camera_driver),
         truth=truth, truth_file=str(args.truth) if truth is not None else None)
@@ -230,12 +245,12 @@ def register(commands: Any) -> None:
                                           "robot and rig, with neighbours unless "
                                           "--no-neighbours; a designed or cross plan also)")
     _add_plan_arguments(calibrate)
-    calibrate.add_argument("--method", default="thesis", choices=list(METHODS),
-                           help="solver: thesis (the thesis's equations) or lsq (least squares "
-                                "over every picture, with sigmas)")
-    calibrate.add_argument("--seed", type=int, default=0, help="simulation seed")
-    calibrate.add_argument("--backlash-deg", type=float, default=0.0,
-                           help="simulated gear backlash per joint, deg")
+    calibrate.add_argument("--method", choices=list(METHODS),
+                           help="solver: thesis (the thesis's equations, the default) or lsq "
+                                "(least squares over every picture, with sigmas)")
+    calibrate.add_argument("--seed", type=int, help="simulation seed (default 0)")
+    calibrate.add_argument("--backlash-deg", type=float,
+                           help="simulated gear backlash per joint, deg (default 0)")
     calibrate.add_argument("--steps-per-deg", type=float, default=None,
                            help="simulated stepper resolution, steps per deg")
     calibrate.add_argument("--session", help="session folder (default: a new dated folder)")
@@ -274,13 +289,13 @@ def register(commands: Any) -> None:
 
 def _add_plan_arguments(parser: argparse.ArgumentParser) -> None:
     """The default plan's options (ignored with --plan FILE)."""
-    parser.add_argument("--neighbours", action=argparse.BooleanOptionalAction, default=True,
+    parser.add_argument("--neighbours", action=argparse.BooleanOptionalAction,
                         help="beyond the thesis (the default): the horizontal axes' pictures "
                              "also record the other lights of the line in view where the plan "
                              "predicts that lowers the errors (the thesis camera: about 25 %% "
                              "lower shoulder and elbow twist errors); --no-neighbours: the "
                              "thesis's own pictures, one light each")
-    parser.add_argument("--frames", type=int, default=CALIBRATION_FRAMES,
+    parser.add_argument("--frames", type=int,
                         help=f"frames averaged per picture (default {CALIBRATION_FRAMES}; the "
                              f"thesis averaged {THESIS_FRAMES}, with which the thesis "
                              "camera's errors are about 1.5x larger)")
