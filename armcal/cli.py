@@ -12,18 +12,25 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import os
 import pkgutil
 import sys
 from collections.abc import Callable, Sequence
 from importlib.metadata import entry_points
 from pathlib import Path
-from typing import Any
+from typing import Any, Final
 
 from armcal.base.errors import InputError
 from armcal.base.files import write_json_atomic
 from armcal.base.version import __version__
 
 COMMAND_GROUP = "armcal.commands"
+# The options that name files a command writes; every other option or argument naming an
+# existing file is one it reads.
+OUTPUT_OPTIONS: Final = {"json": "--json", "out": "--out", "html": "--html", "pdf": "--pdf",
+                         "plan_out": "--plan-out", "calibrated_out": "--calibrated",
+                         "screenshot": "--screenshot"}
+EXIT_INTERRUPTED: Final = 130
 
 
 class CommandError(InputError):
@@ -72,12 +79,42 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def check_outputs(args: argparse.Namespace) -> None:
+    """Before any work: every output names a file that can be written (not a folder, in a
+    folder that exists) and none is one of the command's inputs."""
+    values = vars(args)
+    outputs = {name: values[name] for name in OUTPUT_OPTIONS
+               if isinstance(values.get(name), str | Path)}
+    inputs = [Path(value) for name, value in values.items()
+              if name not in OUTPUT_OPTIONS and isinstance(value, str | Path) and value
+              and Path(value).exists()]
+    for name, value in outputs.items():
+        option = OUTPUT_OPTIONS[name]
+        path = Path(value)
+        if path.is_dir():
+            raise CommandError(f"{option} {value} is a folder; name a file to write")
+        parent = path.parent if str(path.parent) else Path(".")
+        if not path.exists() and not parent.is_dir():
+            raise CommandError(f"{option} {value}: the folder {parent} does not exist; "
+                               "create it or name another")
+        for source in inputs:
+            if path.exists() and os.path.samefile(path, source):
+                raise CommandError(f"{option} {value} is also an input of the command; "
+                                   "write the output elsewhere")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     handler: Callable[[argparse.Namespace], int] = args.handler
     try:
+        check_outputs(args)
         return handler(args)
     except InputError as error:
         print(f"armcal {args.command}: error: {error}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"armcal {args.command}: interrupted (Ctrl-C); the robot was told to stop and a "
+              "session keeps what it measured (continue with calibrate --resume)",
+              file=sys.stderr)
+        return EXIT_INTERRUPTED

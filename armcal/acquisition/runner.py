@@ -149,6 +149,13 @@ class Runner:
             self._emit("aborted", step_id, "aborted by the user; the session can be resumed")
             return RunResult(False, "aborted by the user", dict(self._observations), step_id,
                              aborted=True)
+        except KeyboardInterrupt:
+            # Ctrl-C: the arm stops and the session says so before the interrupt goes on.
+            self._stop_robot()
+            self.session.log_event("aborted", step_id, "interrupted (Ctrl-C)")
+            self.session.set_status("failed", f"interrupted (Ctrl-C) at {step_id}")
+            self._emit("aborted", step_id, "interrupted (Ctrl-C); the session can be resumed")
+            raise
         except Exception as error:  # a driver bug must still leave the arm stopped
             return self._fail(step_id, f"unexpected {type(error).__name__}: {error}")
         self.session.set_status("finished")

@@ -31,11 +31,11 @@ def command_joint_offsets(args: argparse.Namespace) -> int:
             print(f"warning: {args.touches}, {touch.label(index)}: {problem}", file=sys.stderr)
     result = estimate_joint_offsets(model, touches, joints)
     write_json(args.json, result.to_dict())
-    if args.calibrated:
+    if args.calibrated_out:
         try:
-            result.calibrated.save(args.calibrated)
+            result.calibrated.save(args.calibrated_out)
         except OSError as error:
-            raise CommandError(f"cannot write --calibrated {args.calibrated}: "
+            raise CommandError(f"cannot write --calibrated {args.calibrated_out}: "
                                f"{error.strerror or error}") from None
     print(f"{model.name}: joint offsets from {len(touches)} touches "
           f"({result.iterations} iterations, "
@@ -51,7 +51,7 @@ def command_joint_offsets(args: argparse.Namespace) -> int:
           f"a-posteriori sigma0 {sigma0} (about 1 when the stated sigmas are right)")
     if not result.ok:
         print(f"not ok: {result.reason}")
-    written = args.json + (f" and {args.calibrated}" if args.calibrated else "")
+    written = args.json + (f" and {args.calibrated_out}" if args.calibrated_out else "")
     print(f"wrote {written}")
     return 0 if result.ok else 1
 
@@ -70,6 +70,6 @@ def register(commands: Any) -> None:
     parser.add_argument("--joints", metavar="LIST",
                         help="joint numbers to estimate, e.g. 1,2,3 (default: all; those the "
                              "touches cannot observe are reported as not identifiable)")
-    parser.add_argument("--calibrated", metavar="OUT.json",
+    parser.add_argument("--calibrated", dest="calibrated_out", metavar="OUT.json",
                         help="write the robot model with the estimated offsets applied")
     parser.set_defaults(handler=command_joint_offsets)

@@ -20,7 +20,7 @@ from xml.sax.saxutils import quoteattr
 from armcal.base.transforms import FloatArray, transform_to_rpy
 from armcal.model.robot import RobotModel, is_angular
 from armcal.output.result_tables import Table, parameter_table
-from armcal.solve.result import CalibrationResult
+from armcal.solve.result import CalibrationResult, robot_fingerprint
 
 RESULT_FORMAT: Final = "armcal.result/1"
 # Result parameters that are not the robot's (the lsq solver identifies these as well).
@@ -47,6 +47,12 @@ def calibrated_model(nominal: RobotModel,
     if document.get("format") != RESULT_FORMAT:
         raise ResultDocumentError(f"expected a {RESULT_FORMAT!r} document, got format "
                                   f"{document.get('format')!r}")
+    fingerprint = document.get("robot_fingerprint")
+    if fingerprint is not None and fingerprint != robot_fingerprint(nominal):
+        raise ResultDocumentError(
+            f"the result was solved for another nominal robot than '{nominal.name}' (its "
+            f"fingerprint {fingerprint}, this robot's {robot_fingerprint(nominal)}); give the "
+            "robot file it was solved with (--robot)")
     known = set(nominal.parameter_names())
     values: dict[str, float] = {}
     for index, entry in enumerate(document.get("parameters", [])):
@@ -68,6 +74,15 @@ def calibrated_model(nominal: RobotModel,
         if unit != expected_unit:
             raise ResultDocumentError(f"parameter {name!r} is in {unit!r}; expected "
                                       f"{expected_unit!r}")
+        # A result without a fingerprint (armcal 0.1.0) names its nominal values instead.
+        recorded = entry.get("nominal")
+        scale = math.degrees(1.0) if expected_unit == "deg" else 1.0
+        if isinstance(recorded, int | float) and not math.isclose(
+                recorded, nominal.parameter(name) * scale, rel_tol=1e-9, abs_tol=1e-6):
+            raise ResultDocumentError(
+                f"parameter {name!r} was solved from nominal {recorded!r} {unit}, robot "
+                f"'{nominal.name}' has {nominal.parameter(name) * scale!r}; the result is for "
+                "another robot: give the robot file it was solved with (--robot)")
         values[name] = math.radians(value) if expected_unit == "deg" else float(value)
     if not values:
         raise ResultDocumentError("the result has no robot parameters to apply; is it an "

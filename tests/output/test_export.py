@@ -19,6 +19,7 @@ from armcal.model.kinematics import forward
 from armcal.model.robot import RobotModel, is_angular
 from armcal.output.export import (
     ExportError,
+    ResultDocumentError,
     calibrated_model,
     is_ur_topology,
     joint_origins,
@@ -169,3 +170,23 @@ def test_export_of_a_failed_result_says_why(tmp_path: Path,
     assert main(["export", str(result), "--format", "urdf", "--out",
                  str(tmp_path / "x.urdf")]) == 2
     assert "no light seen" in capsys.readouterr().err
+
+
+def test_a_result_for_another_robot_is_refused(tmp_path: Path,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    """With its fingerprint (this version) or its nominal values (0.1.0's results)."""
+    old = Path(__file__).resolve().parents[1] / "fixtures" / "armcal-0.1.0" / "result-thesis.json"
+    document = json.loads(old.read_text(encoding="utf-8"))
+    other = RobotModel.load(Path(__file__).resolve().parents[2] / "resources" / "robots"
+                            / "rm101-truth-example.json")
+    with pytest.raises(ResultDocumentError, match="the result is for another robot"):
+        calibrated_model(other, document)
+    stamped = dict(document, robot_fingerprint="sha256:0000000000000000")
+    with pytest.raises(ResultDocumentError, match="solved for another nominal robot"):
+        calibrated_model(other, stamped)
+    truth_file = Path(__file__).resolve().parents[2] / "resources" / "robots" / \
+        "rm101-truth-example.json"
+    out = tmp_path / "robot.json"
+    assert main(["export", str(old), "--robot", str(truth_file), "--format", "robot",
+                 "--out", str(out)]) == 2
+    assert "another robot" in capsys.readouterr().err and not out.exists()
