@@ -28,8 +28,8 @@ CentroidMethod = Literal["auto", "weighted", "pixels"]
 class DetectionSettings:
     """How spots are found, measured and rejected.
 
-    Threshold: background + max(threshold_sigma * noise, min_contrast_dn), background and
-    noise from the picture's median and MAD. Centroid: "weighted" (the default for grey
+    Threshold: background + max(threshold_sigma * noise, min_contrast_dn grey level
+    steps), background and noise from the picture's median and MAD. Centroid: "weighted" (the default for grey
     pictures) iterates a Gaussian-weighted centroid of the background-subtracted window,
     centred on itself, which is unbiased for a symmetric spot and keeps the noise of far
     pixels out; "pixels" is the thesis's centroid of the high pixels (used by "auto" for
@@ -142,18 +142,30 @@ def _saturation_level(picture: np.ndarray, settings: DetectionSettings) -> float
     return None
 
 
-def _background(picture: np.ndarray) -> tuple[float, float, np.ndarray]:
+def _background(picture: np.ndarray) -> tuple[float, float, np.ndarray, float]:
     """Background level and noise (DN) from a regular sample of the picture: median and MAD,
     then the mean and standard deviation of the pixels near the median (a median of whole
-    DN would be off by up to half a DN, which biases the flux)."""
+    DN would be off by up to half a DN, which biases the flux). Also the picture's grey
+    level step (DN): 1 for a camera's integers, 257 for an 8-bit picture stored in 16 bits,
+    0 for floats; the background's neighbourhood and the minimum contrast are in such steps,
+    so the same picture is detected alike whatever its integer type."""
     step = max(1, int(math.sqrt(picture.size / 10_000)))
     sample = picture[::step, ::step].astype(float).ravel()
+    level_step = _level_step(sample) if picture.dtype.kind == "u" else 0.0
     median = float(np.median(sample))
     mad_sigma = 1.4826 * float(np.median(np.abs(sample - median)))
-    half_width = max(5.0 * mad_sigma, 1.0 if picture.dtype.kind == "u" else 0.0)
+    half_width = max(5.0 * mad_sigma, level_step)
     near = sample[np.abs(sample - median) <= half_width]
     noise = max(mad_sigma, float(near.std())) if near.size > 1 else mad_sigma
-    return float(near.mean()), noise, sample
+    return float(near.mean()), noise, sample, level_step
+
+
+def _level_step(sample: np.ndarray) -> float:
+    """The smallest difference between two common grey levels of the sample (each held by at
+    least 1 % of it: the background's, not a few lights'); 1 when fewer than two are common."""
+    levels, counts = np.unique(sample, return_counts=True)
+    common = levels[counts >= max(2.0, 0.01 * sample.size)]
+    return float(np.min(np.diff(common))) if common.size > 1 else 1.0
 
 
 # --- detection --------------------------------------------------------------------------
@@ -288,7 +300,9 @@ def _check(picture: np.ndarray, labels: np.ndarray, blobs: _Blobs, k: int, backg
     binary = settings.centroid == "pixels"
     if settings.centroid == "auto" and background == 0.0:
         box = picture[blobs.top[k]:blobs.bottom[k] + 1, blobs.left[k]:blobs.right[k] + 1]
-        binary = bool(np.all((box == 0) | (box == 255)))
+        # Off and one on level (255 for 8 bits, 65535 or 65280 for 16 bits).
+        levels = np.unique(box)
+        binary = bool(levels.size == 1 or (levels.size == 2 and levels[0] == 0))
     if binary:
         # The thesis's centroid of the high pixels: every high pixel counts the same.
         return Spot(cx0, cy0, blobs.total[k] - background * area, area, peak, False, elongation)
@@ -351,14 +365,15 @@ def detect_spots(image: object, settings: DetectionSettings | None = None) -> De
     picture, problem = _as_grey(image)
     if picture is None:
         return _failed(problem)
-    background, noise, sample = _background(picture)
+    background, noise, sample, level_step = _background(picture)
     saturation = _saturation_level(picture, settings)
     if saturation is not None:
         saturated_fraction = float(np.mean(sample >= saturation))
         if saturated_fraction > settings.saturated_picture_fraction:
             return _failed(f"saturated picture: {100 * saturated_fraction:.0f} % of the pixels "
                            f"at {saturation:g} DN (overexposed: shorten the exposure)")
-    threshold = background + max(settings.threshold_sigma * noise, settings.min_contrast_dn)
+    threshold = background + max(settings.threshold_sigma * noise,
+                                 settings.min_contrast_dn * max(level_step, 1.0))
     if picture.dtype == np.uint8:
         mask = cv2.threshold(picture, threshold, 1, cv2.THRESH_BINARY)[1]
     else:

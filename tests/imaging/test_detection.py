@@ -24,6 +24,8 @@ from armcal.imaging.detection import (
 )
 from armcal.imaging.render import LightImage, nominal_flux_e_per_ms, render_frame
 from armcal.model.camera import CameraModel, hd_camera, thesis_camera
+from armcal.service import load_setup, plan_for
+from armcal.sim.simulation import SimWorld, simulated_picture
 
 HD = hd_camera()
 HD_FLUX = nominal_flux_e_per_ms(HD)
@@ -352,3 +354,19 @@ def test_cli_detect_picture_without_lights_exits_1(tmp_path: Path) -> None:
     picture = tmp_path / "dark.png"
     cv2.imwrite(str(picture), _frame([]))
     assert main(["detect", str(picture)]) == 1
+
+
+@pytest.mark.parametrize("camera", ["hd", "thesis"])
+@pytest.mark.parametrize("scale", [256, 257])
+def test_a_16_bit_copy_is_detected_like_the_8_bit_picture(camera: str, scale: int) -> None:
+    """The same picture stored in 16 bits (shifted, or scaled to the full range) gives the
+    same lights at the same places: the minimum contrast counts grey level steps."""
+    setup = load_setup(None, None, camera)
+    world = SimWorld(setup.nominal, setup.rig, seed=1)
+    plan = plan_for(setup)
+    world.command(np.radians(plan.step(plan.captures()[0].depends_on[0]).joints_deg))
+    picture = simulated_picture(world)
+    eight, sixteen = detect_spots(picture), detect_spots(picture.astype(np.uint16) * scale)
+    assert eight.ok and len(eight.spots) == 4
+    assert [(s.x, s.y) for s in sixteen.spots] == [
+        (pytest.approx(s.x, abs=1e-9), pytest.approx(s.y, abs=1e-9)) for s in eight.spots]
