@@ -30,10 +30,10 @@ class DetectionSettings:
 
     Threshold: background + max(threshold_sigma * noise, min_contrast_dn grey level
     steps), background and noise from the picture's median and MAD. Centroid: "weighted"
-    (the default for grey pictures) iterates a Gaussian-weighted centroid of the background-subtracted window,
-    centred on itself, which is unbiased for a symmetric spot and keeps the noise of far
-    pixels out; "pixels" is the thesis's centroid of the high pixels (used by "auto" for
-    binary 0/255 spots).
+    (the default for grey pictures) iterates a Gaussian-weighted centroid of the
+    background-subtracted window, centred on itself, which is unbiased for a symmetric spot
+    and keeps the noise of far pixels out; "pixels" is the thesis's centroid of the high
+    pixels (used by "auto" for binary spots: off and one on level).
     """
 
     threshold_sigma: float = 6.0
