@@ -356,9 +356,11 @@ def run(calibration: Calibration, *, world: SimWorld | None = None,
 
 def solve_pictures(session: Session, observations: Mapping[str, Observation],
                    method: str) -> CalibrationResult:
-    """Solve a session's pictures with `method`; the result names its session."""
+    """Solve a session's pictures with `method`; the result names its session and carries what
+    reading the session warned of (a torn last line, a missing picture)."""
     result = solve_observations(session.robot, session.rig, session.plan, observations, method)
-    return replace(result, session=str(session.folder))
+    return replace(result, session=str(session.folder),
+                   warnings=(*result.warnings, *(f"session: {w}" for w in session.warnings)))
 
 
 def solve_session(folder: str | Path, method: str = DEFAULT_METHOD) -> CalibrationResult:

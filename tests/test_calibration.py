@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -202,3 +203,19 @@ def test_resume_needs_the_session_folder(tmp_path: Path,
                                          capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["calibrate", "--resume", "--json", str(tmp_path / "r.json")]) == 2
     assert "--resume needs --session FOLDER" in capsys.readouterr().err
+
+
+def test_solve_prints_and_records_what_the_session_warned_of(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A torn last record (a crash while writing) is skipped, said on the terminal and kept in
+    the result's warnings."""
+    folder = tmp_path / "session"
+    shutil.copytree(Path(__file__).parent / "fixtures" / "armcal-0.1.0" / "session", folder)
+    with (folder / "observations.jsonl").open("a", encoding="utf-8") as stream:
+        stream.write('{"record": "observation", "step_id": "body.tw')
+    result = tmp_path / "result.json"
+    assert main(["solve", str(folder), "--json", str(result)]) == 0
+    error = capsys.readouterr().err
+    warnings = json.loads(result.read_text(encoding="utf-8"))["warnings"]
+    assert warnings and all(w.startswith("session: ") for w in warnings)
+    assert f"armcal: warning: {warnings[0]}" in error

@@ -126,6 +126,11 @@ def command_calibrate(args: argparse.Namespace) -> int:
 
 def _write_result(result: CalibrationResult, json_path: str) -> int:
     write_json(json_path, result.to_document())
+    for warning in result.warnings:
+        print(f"armcal: warning: {warning}", file=sys.stderr)
+    for rejected in result.rejected:
+        print(f"armcal: set aside: {rejected.step_id} light {rejected.light} "
+              f"({rejected.residual_px:.1f} px): {rejected.reason}", file=sys.stderr)
     if not result.ok:
         print(f"armcal: the solver failed: {result.reason}", file=sys.stderr)
         return 1
