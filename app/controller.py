@@ -10,11 +10,12 @@ from typing import Any
 import numpy as np
 from PySide6.QtCore import QObject, QThread, Signal
 
-from app.state import AppState, LiveFrame
+from app.state import AppState, LiveFrame, RunState, StepState
 from app.worker import CameraFeed, RunRequest, RunWorker
 from armcal.acquisition.registry import DriverKind, available
 from armcal.acquisition.runner import RunControl, RunEvent, RunResult
 from armcal.base.errors import InputError
+from armcal.base.transforms import FloatArray
 from armcal.model.presets import TRUTH_EXAMPLE
 from armcal.model.rig import Rig
 from armcal.model.robot import RobotModel
@@ -164,7 +165,7 @@ class Controller(QObject):
             return
         self._feed = CameraFeed(self._world, self.state.setup.nominal, self.state.setup.rig,
                                 camera_driver=self.camera_driver)
-        self._feed.frame.connect(self.state.set_frame)
+        self._feed.frame.connect(self._on_frame)
         self._feed.failed.connect(self.error_raised)
         self._feed.start()
 
@@ -225,7 +226,7 @@ class Controller(QObject):
             truth = options.truth or state.truth
             state.set_setup(calibration.setup, calibration.plan, truth)
             for step_id in calibration.session.completed_steps(strict=False):
-                state.set_step_state(step_id, "done")
+                state.set_step_state(step_id, StepState.DONE)
             folder = Path(session_folder)
         else:
             calibration = None
@@ -251,11 +252,11 @@ class Controller(QObject):
         self._thread.started.connect(self._worker.run)
         self._worker.run_event.connect(self._on_event)
         self._worker.frame.connect(self._on_frame)
-        self._worker.joints.connect(state.set_joints)
+        self._worker.joints.connect(self._on_joints)
         self._worker.step_pictures.connect(self._on_pictures)
         self._worker.solved.connect(self._on_solved)
         self._worker.finished.connect(self._on_finished)
-        state.set_run_state("running")
+        state.set_run_state(RunState.RUNNING)
         state.log_message(f"run started; session {folder}")
         self._thread.start()
         return True
@@ -269,7 +270,7 @@ class Controller(QObject):
         (the drivers reconnect, finished pictures are not taken again)."""
         if self._control is not None:
             self._control.resume()
-            self.state.set_run_state("running")
+            self.state.set_run_state(RunState.RUNNING)
         elif self.paused_after_fault:
             folder, self._fault_session = self._fault_session, ""
             self.start_run(folder, resume=True)
@@ -283,14 +284,14 @@ class Controller(QObject):
         assert self._worker is not None and self._control is not None
         self._worker.pause_after_step = True
         self._control.resume()
-        self.state.set_run_state("running")
+        self.state.set_run_state(RunState.RUNNING)
 
     def abort(self) -> None:
         if self._control is not None:
             self._control.abort()
         elif self.paused_after_fault:
             self._fault_session = ""
-            self.state.set_run_state("aborted")
+            self.state.set_run_state(RunState.ABORTED)
 
     @property
     def paused_after_fault(self) -> bool:
@@ -306,23 +307,23 @@ class Controller(QObject):
             self._thread.wait(30000)
         self.stop_feed()
 
-    # --- reports from the run's thread (queued to the GUI thread) ---------------------
+    # --- reports from the threads (queued to the GUI thread: slots of this QObject) ----
     def _on_event(self, event: RunEvent) -> None:
         state = self.state
         if event.kind == "step_started":
-            state.set_step_state(event.step_id, "running", event.message)
+            state.set_step_state(event.step_id, StepState.RUNNING, event.message)
             step = state.plan.step(event.step_id)
             for move_id in step.depends_on:
                 if move_id in state.steps:
-                    state.set_step_state(move_id, "done")
+                    state.set_step_state(move_id, StepState.DONE)
         elif event.kind == "step_finished":
-            state.set_step_state(event.step_id, "done", event.message)
+            state.set_step_state(event.step_id, StepState.DONE, event.message)
         elif event.kind == "step_failed":
-            state.set_step_state(event.step_id, "failed", event.message)
+            state.set_step_state(event.step_id, StepState.FAILED, event.message)
         elif event.kind == "paused":
-            state.set_run_state("paused")
+            state.set_run_state(RunState.PAUSED)
         elif event.kind == "resumed":
-            state.set_run_state("running")
+            state.set_run_state(RunState.RUNNING)
         if event.message and event.kind not in ("picture",):
             state.log_message(f"[{event.done}/{event.total}] {event.kind} {event.step_id}: "
                               f"{event.message}")
@@ -331,6 +332,9 @@ class Controller(QObject):
     def _on_frame(self, frame: LiveFrame) -> None:
         self.state.set_frame(frame)
 
+    def _on_joints(self, joints_rad: FloatArray) -> None:
+        self.state.set_joints(joints_rad)
+
     def _on_pictures(self, step_id: str, images: Any, measured: Any) -> None:
         self.state.record_picture(step_id, list(images), dict(measured))
 
@@ -338,7 +342,7 @@ class Controller(QObject):
         state = self.state
         for step in state.plan.steps:
             if step.kind != "capture" and step.kind != "move":
-                state.set_step_state(step.id, "done" if outcome.ok else "failed",
+                state.set_step_state(step.id, StepState.DONE if outcome.ok else StepState.FAILED,
                                      "" if outcome.ok else outcome.reason)
         state.set_result(outcome)
         state.log_message("solved" if outcome.ok else f"the solver failed: {outcome.reason}")
@@ -350,19 +354,19 @@ class Controller(QObject):
             self._thread.wait(30000)
         self._thread, self._worker, self._control = None, None, None
         if outcome.ok:
-            state.set_run_state("finished")
+            state.set_run_state(RunState.FINISHED)
         elif outcome.aborted:
-            state.set_run_state("aborted")
+            state.set_run_state(RunState.ABORTED)
             state.log_message(f"aborted; resume the session {state.session_folder}")
         elif outcome.failed_step:
             # A fault in mid-run: the arm was told to stop, every picture is in the session.
             self._fault_session = state.session_folder
-            state.set_run_state("paused")
+            state.set_run_state(RunState.PAUSED)
             self.error_raised.emit(f"the run is paused at {outcome.failed_step}: "
                                    f"{outcome.reason} (session kept in {state.session_folder}; "
                                    "fix the cause and press Resume)")
         else:
-            state.set_run_state("failed")
+            state.set_run_state(RunState.FAILED)
             self.error_raised.emit(f"the run stopped: {outcome.reason} (session kept in "
                                    f"{state.session_folder}; resume it from File)")
         self.start_feed()

@@ -37,6 +37,7 @@ def run_gui(args: argparse.Namespace) -> int:
     from app.controller import Controller
     from app.gl import share_opengl_contexts
     from app.main_window import MainWindow
+    from app.state import RunState
     from armcal.model.presets import RESOURCES
 
     share_opengl_contexts()  # before the application: every GL view shares pyqtgraph's shaders
@@ -62,11 +63,12 @@ def run_gui(args: argparse.Namespace) -> int:
         state.set_teaching(True)
     exit_code = [0]
 
-    def finished(run_state: str) -> None:
-        stopped_by_fault = run_state == "paused" and controller.paused_after_fault
-        if run_state not in ("finished", "failed", "aborted") and not stopped_by_fault:
+    def finished(run_state: RunState) -> None:
+        ended = run_state in (RunState.FINISHED, RunState.FAILED, RunState.ABORTED)
+        stopped_by_fault = run_state is RunState.PAUSED and controller.paused_after_fault
+        if not (ended or stopped_by_fault):
             return
-        exit_code[0] = 0 if run_state == "finished" and state.result is not None \
+        exit_code[0] = 0 if run_state is RunState.FINISHED and state.result is not None \
             and state.result.ok else 1
         if args.screenshot:
             # Let the panels draw the last result before the picture is taken.

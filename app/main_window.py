@@ -28,7 +28,7 @@ from app.panels.robot3d import RobotPanel
 from app.panels.sequence import SequencePanel
 from app.panels.setup import SetupPanel
 from app.panels.teaching import TeachingPanel
-from app.state import AppState
+from app.state import AppState, RunState
 
 ORGANISATION = "ArmCal"
 WIDE_SCREEN = (1900, 1150)  # px: room for every panel side by side
@@ -70,7 +70,7 @@ class MainWindow(QMainWindow):
         self._dock("log", "Log", self.log_view, Qt.DockWidgetArea.BottomDockWidgetArea)
         screen = self.screen().availableGeometry()
         self._arrange(wide=screen.width() >= WIDE_SCREEN[0] and screen.height() >= WIDE_SCREEN[1])
-        state.result_changed.connect(self.docks["results"].raise_)
+        state.result_changed.connect(self._show_results)
         self.progress = QProgressBar()
         self.progress.setMaximumWidth(240)
         self.progress_text = QLabel("idle")
@@ -83,7 +83,7 @@ class MainWindow(QMainWindow):
         self._menus()
         state.progress_changed.connect(self._progress)
         state.run_state_changed.connect(self._run_state)
-        state.message_logged.connect(self.log_view.appendPlainText)
+        state.message_logged.connect(self._log)
         controller.error_raised.connect(self.show_error)
         self.errors: list[str] = []
         geometry = self.settings.value("window/geometry")
@@ -145,15 +145,22 @@ class MainWindow(QMainWindow):
         teaching = self._action(view, "Teaching mode", lambda: self.state.set_teaching(
             not self.state.teaching), "F2")
         teaching.setCheckable(True)
-        self.state.teaching_changed.connect(teaching.setChecked)
+        self.teaching_action = teaching
         self.state.teaching_changed.connect(self._show_teaching)
         view.addSeparator()
         for dock in self.docks.values():
             view.addAction(dock.toggleViewAction())
 
     def _show_teaching(self, on: bool) -> None:
+        self.teaching_action.setChecked(on)
         if on:
             self.docks["teaching"].raise_()
+
+    def _show_results(self) -> None:
+        self.docks["results"].raise_()
+
+    def _log(self, text: str) -> None:
+        self.log_view.appendPlainText(text)
 
     def _action(self, menu: object, text: str, slot: Callable[[], object],
                 shortcut: QKeySequence.StandardKey | str | None = None) -> QAction:
@@ -204,10 +211,10 @@ class MainWindow(QMainWindow):
         self.progress.setValue(done)
         self.progress_text.setText(message)
 
-    def _run_state(self, state: str) -> None:
-        self.cancel_button.setEnabled(state in ("running", "paused"))
-        if state not in ("running", "paused"):
-            self.progress_text.setText(state)
+    def _run_state(self, state: RunState) -> None:
+        self.cancel_button.setEnabled(state.active)
+        if not state.active:
+            self.progress_text.setText(state.value)
 
     def show_error(self, text: str) -> None:
         self.errors.append(text)

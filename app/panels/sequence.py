@@ -40,13 +40,13 @@ from PySide6.QtWidgets import (
 )
 
 from app.controller import Controller
-from app.state import STEP_STATES, AppState
+from app.state import AppState, RunState, StepState
 from armcal.acquisition.session import Session
 from armcal.base.errors import InputError
 from armcal.views.flowchart import RUN_CONTROLS, FlowNode, flowchart, run_controls, step_details
 
-STATE_COLOURS: Final = {"pending": "#e6e6e6", "running": "#ffdc00", "done": "#8fd694",
-                        "failed": "#ff6f61"}
+STATE_COLOURS: Final = {StepState.PENDING: "#e6e6e6", StepState.RUNNING: "#ffdc00",
+                        StepState.DONE: "#8fd694", StepState.FAILED: "#ff6f61"}
 RUNNING_PEN: Final = QPen(QColor("#ff851b"), 4.0)
 NODE_PEN: Final = QPen(QColor("#555555"), 1.2)
 SELECTION_PEN: Final = QPen(QColor("#0074d9"), 3.0, Qt.PenStyle.DashLine)
@@ -92,12 +92,12 @@ class StepNodeItem(QGraphicsPathItem):
             box = line.boundingRect()
             line.setPos(node.x + (node.width - box.width()) / 2, top)
             top += box.height()
-        self.state = ""
-        self.set_state("pending")
+        self.state = StepState.PENDING
+        self.set_state(StepState.PENDING)
 
-    def set_state(self, state: str) -> None:
+    def set_state(self, state: StepState) -> None:
         self.state = state
-        self.setBrush(QBrush(QColor(STATE_COLOURS.get(state, STATE_COLOURS["pending"]))))
+        self.setBrush(QBrush(QColor(STATE_COLOURS[state])))
 
     def set_running(self, running: bool) -> None:
         self.setPen(RUNNING_PEN if running else NODE_PEN)
@@ -161,8 +161,8 @@ class SequencePanel(QWidget):
         controls.addWidget(self.run_state_label)
         controls.addStretch(1)
         legend = QHBoxLayout()
-        for step_state in STEP_STATES:
-            swatch = QLabel(step_state)
+        for step_state in StepState:
+            swatch = QLabel(step_state.value)
             swatch.setStyleSheet(f"background: {STATE_COLOURS[step_state]}; color: black; "
                                  "padding: 1px 6px; border: 1px solid #555555;")
             legend.addWidget(swatch)
@@ -273,7 +273,7 @@ class SequencePanel(QWidget):
             record = self.state.steps.get(node.step_id)
             if record is not None:
                 item.set_state(record.state)
-                if record.state == "running":
+                if record.state is StepState.RUNNING:
                     self._set_running(node.step_id)
         self.selection_frame = self.scene.addRect(QRectF(), SELECTION_PEN)
         self.selection_frame.setZValue(3)
@@ -288,7 +288,7 @@ class SequencePanel(QWidget):
         if item is None or record is None:
             return
         item.set_state(record.state)
-        if record.state == "running":
+        if record.state is StepState.RUNNING:
             self._set_running(step_id)
         elif step_id == self.running_step:
             item.set_running(False)
@@ -335,7 +335,7 @@ class SequencePanel(QWidget):
             return
         record = self.state.steps.get(step_id)
         details = step_details(self.state.plan, step_id,
-                               record.state if record else "pending",
+                               (record.state if record else StepState.PENDING).value,
                                record.message if record else "",
                                record.measured if record else None,
                                record.images if record else ())
@@ -374,11 +374,11 @@ class SequencePanel(QWidget):
         self.thumbnail.setToolTip(relative_path)
 
     # --- the run ------------------------------------------------------------------------
-    def show_run_state(self, run_state: str) -> None:
-        enabled = run_controls(run_state)
+    def show_run_state(self, run_state: RunState) -> None:
+        enabled = run_controls(run_state.value)
         for name, button in self.buttons.items():
             button.setEnabled(name in enabled)
-        self.run_state_label.setText(f"run: {run_state}")
+        self.run_state_label.setText(f"run: {run_state.value}")
 
 
 def _qimage(image: np.ndarray) -> QImage | None:

@@ -27,7 +27,7 @@ from PySide6.QtWidgets import (
 )
 
 from app.controller import Controller
-from app.state import AppState
+from app.state import AppState, RunState
 from armcal.acquisition.registry import DriverInfo, DriverKind, available
 from armcal.model.presets import (
     CALIBRATION_FRAMES,
@@ -131,6 +131,7 @@ class SetupPanel(QWidget):
         self.message.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
         self._build_layout()
         state.setup_changed.connect(self.show_setup)
+        state.method_changed.connect(self._show_method)
         state.run_state_changed.connect(self._run_state)
         self.show_setup()
 
@@ -201,6 +202,9 @@ class SetupPanel(QWidget):
     def show_setup(self) -> None:
         self._show_choices()
         self.show_rig()
+
+    def _show_method(self, method: str) -> None:
+        self.method.setCurrentText(method)
 
     def _show_choices(self) -> None:
         setup = self.state.setup
@@ -387,8 +391,8 @@ class SetupPanel(QWidget):
             self._show_choices()  # the set-up still in use; the rig's edits stay to be fixed
         return done
 
-    def _run_state(self, run_state: str) -> None:
-        idle = run_state not in ("running", "paused")
+    def _run_state(self, run_state: RunState) -> None:
+        idle = not run_state.active
         for widget in (self.robot_driver, self.camera_driver, self.preset, self.method,
                        self.neighbours, self.frames, self.open_robot_button, self.open_rig_button,
                        self.open_truth_button,

@@ -16,9 +16,11 @@ from pytestqt.qtbot import QtBot
 
 from app.controller import Controller
 from app.main_window import MainWindow
-from app.state import AppState
+from app.state import AppState, RunState, StepState
 from armcal.acquisition.session import Session
 from armcal.model.robot import axis_parameters
+
+ENDED = (RunState.FINISHED, RunState.FAILED)
 
 
 def _settings(tmp_path: Path) -> QSettings:
@@ -31,9 +33,9 @@ def test_calibration_through_the_window(qtbot: QtBot, state: AppState, controlle
     qtbot.addWidget(window)
     window.show()
     assert controller.start_run(tmp_path / "session")
-    qtbot.waitUntil(lambda: state.run_state in ("finished", "failed"), timeout=120000)
-    assert state.run_state == "finished", window.errors
-    assert all(record.state == "done" for record in state.steps.values())
+    qtbot.waitUntil(lambda: state.run_state in ENDED, timeout=120000)
+    assert state.run_state is RunState.FINISHED, window.errors
+    assert all(record.state is StepState.DONE for record in state.steps.values())
     results = window.results_panel
     rows = {results.cell("misalignments", r, 0): r
             for r in range(results.views["misalignments"].rowCount())}
@@ -58,15 +60,15 @@ def test_calibration_through_the_window(qtbot: QtBot, state: AppState, controlle
 def test_abort_leaves_a_session_that_resumes(qtbot: QtBot, state: AppState,
                                              controller: Controller) -> None:
     controller.step()  # one picture, then held
-    qtbot.waitUntil(lambda: state.run_state == "paused", timeout=60000)
+    qtbot.waitUntil(lambda: state.run_state is RunState.PAUSED, timeout=60000)
     controller.abort()
-    qtbot.waitUntil(lambda: state.run_state == "aborted", timeout=60000)
+    qtbot.waitUntil(lambda: state.run_state is RunState.ABORTED, timeout=60000)
     folder = Path(state.session_folder)
     taken = len(Session.open(folder).observations())
     assert taken == 1
     assert controller.start_run(folder, resume=True)
-    qtbot.waitUntil(lambda: state.run_state in ("finished", "failed"), timeout=120000)
-    assert state.run_state == "finished"
+    qtbot.waitUntil(lambda: state.run_state in ENDED, timeout=120000)
+    assert state.run_state is RunState.FINISHED
     assert state.result is not None and state.result.ok
 
 
@@ -115,8 +117,8 @@ def test_a_run_through_the_scp1_driver(qtbot: QtBot, state: AppState,
     """The device choice reaches the run: the SCP/1 driver over the simulated controller."""
     controller.set_drivers("scp1", "sim")
     assert controller.start_run()
-    qtbot.waitUntil(lambda: state.run_state in ("finished", "failed"), timeout=180000)
-    assert state.run_state == "finished"
+    qtbot.waitUntil(lambda: state.run_state in ENDED, timeout=180000)
+    assert state.run_state is RunState.FINISHED
     session = Session.open(state.session_folder)
     assert len(session.observations()) == len(state.plan.captures())
 
@@ -130,7 +132,7 @@ def test_an_unknown_driver_is_refused_and_an_unreachable_one_fails_the_run(
     assert controller.robot_driver == "sim"
     assert controller.set_drivers("scp1:simscp://nobody-there", "sim")
     assert controller.start_run()
-    qtbot.waitUntil(lambda: state.run_state == "failed", timeout=30000)
+    qtbot.waitUntil(lambda: state.run_state is RunState.FAILED, timeout=30000)
     assert "nobody-there" in errors[-1]
 
 
@@ -143,8 +145,8 @@ def test_the_window_works_without_opengl(qtbot: QtBot, state: AppState, controll
     assert window.robot_panel.view is None
     assert "No 3-D view" in window.robot_panel.status.text()
     assert controller.start_run()
-    qtbot.waitUntil(lambda: state.run_state in ("finished", "failed"), timeout=120000)
-    assert state.run_state == "finished"
+    qtbot.waitUntil(lambda: state.run_state in ENDED, timeout=120000)
+    assert state.run_state is RunState.FINISHED
     assert window.results_panel.views["misalignments"].rowCount() >= 3
 
 
@@ -164,12 +166,12 @@ def test_a_fault_pauses_the_run_and_resume_finishes_it(qtbot: QtBot, state: AppS
     controller.error_raised.connect(errors.append)
     assert controller.start_run()
     controller._world.faults.drop_frames = 10**6  # the camera goes away
-    qtbot.waitUntil(lambda: state.run_state == "paused" and controller.paused_after_fault,
+    qtbot.waitUntil(lambda: state.run_state is RunState.PAUSED and controller.paused_after_fault,
                     timeout=60000)
     assert "no picture from the camera" in errors[-1] and "Resume" in errors[-1]
     kept = len(Session.open(state.session_folder).observations())
     controller.resume()  # a new connection to the rig, whose camera is back
-    qtbot.waitUntil(lambda: state.run_state in ("finished", "failed"), timeout=120000)
-    assert state.run_state == "finished" and state.result is not None and state.result.ok
+    qtbot.waitUntil(lambda: state.run_state in ENDED, timeout=120000)
+    assert state.run_state is RunState.FINISHED and state.result is not None and state.result.ok
     session = Session.open(state.session_folder)
     assert len(session.observations()) == len(state.plan.captures()) >= kept

@@ -17,7 +17,7 @@ from pytestqt.qtbot import QtBot
 from app.controller import Controller
 from app.gl import NO_OPENGL_VARIABLE, opengl_status, share_opengl_contexts
 from app.panels.robot3d import DEFAULT_EXAGGERATION, RobotPanel
-from app.state import AppState
+from app.state import AppState, RunState
 from armcal.model.presets import DEFAULT_RIG
 from armcal.model.robot import RobotModel
 from armcal.service import load_setup, plan_for
@@ -352,10 +352,11 @@ def test_follows_a_simulated_run(qtbot: QtBot, panel: RobotPanel, state: AppStat
     state.joints_changed.connect(lambda: moves.append(panel.view.links.pos.copy()))
     try:
         assert controller.start_run(tmp_path / "session")
-        qtbot.waitUntil(lambda: state.run_state in ("finished", "failed"), timeout=120000)
+        qtbot.waitUntil(lambda: state.run_state in (RunState.FINISHED, RunState.FAILED),
+                        timeout=120000)
     finally:
         controller.shutdown()
-    assert state.run_state == "finished"
+    assert state.run_state is RunState.FINISHED
     distinct = {tuple(np.round(pos[-1], 1)) for pos in moves}
     assert len(distinct) >= 3, "the drawn arm did not follow the run"
     rig = state.setup.rig

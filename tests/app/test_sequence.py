@@ -21,7 +21,7 @@ from app.panels.sequence import (
     SequencePanel,
     StepNodeItem,
 )
-from app.state import RUN_STATES, STEP_STATES, AppState
+from app.state import AppState, RunState, StepState
 from armcal.acquisition.session import Session
 from armcal.procedure.plan import PlanOptions, make_plan
 from armcal.views.flowchart import run_controls
@@ -46,7 +46,7 @@ def _on_screen(panel: SequencePanel, step_id: str) -> QPoint:
 
 
 def _captures_done(state: AppState) -> list[str]:
-    return [s.id for s in state.plan.captures() if state.steps[s.id].state == "done"]
+    return [s.id for s in state.plan.captures() if state.steps[s.id].state is StepState.DONE]
 
 
 def test_the_scene_has_one_node_per_plan_step(qtbot: QtBot, state: AppState,
@@ -76,16 +76,16 @@ def test_node_colour_follows_the_step_state(qtbot: QtBot, state: AppState,
     panel = _panel(qtbot, state, controller)
     step_id = "shoulder.twist.first"
     item = panel.nodes[step_id]
-    for step_state in (*STEP_STATES, "pending"):
+    for step_state in (*StepState, StepState.PENDING):
         state.set_step_state(step_id, step_state)
         assert item.brush().color() == QColor(STATE_COLOURS[step_state])
-    state.set_step_state(step_id, "failed", "no light in the picture")
+    state.set_step_state(step_id, StepState.FAILED, "no light in the picture")
     # The drawn pixels too: a corner of the node, away from its text.
     corner = item.path().boundingRect().topLeft() + QPointF(6.0, 6.0)
     panel.view.ensureVisible(item)
     qtbot.wait(50)
     pixel = panel.view.viewport().grab().toImage().pixelColor(panel.view.mapFromScene(corner))
-    assert pixel == QColor(STATE_COLOURS["failed"])
+    assert pixel == QColor(STATE_COLOURS[StepState.FAILED])
 
 
 def test_the_running_step_is_highlighted_and_scrolled_into_view(
@@ -95,11 +95,11 @@ def test_the_running_step_is_highlighted_and_scrolled_into_view(
     item = panel.nodes[last]
     visible = panel.view.mapToScene(panel.view.viewport().rect()).boundingRect()
     assert not visible.contains(item.path().boundingRect())
-    state.set_step_state(last, "running", "taking the picture")
+    state.set_step_state(last, StepState.RUNNING, "taking the picture")
     visible = panel.view.mapToScene(panel.view.viewport().rect()).boundingRect()
     assert visible.contains(item.path().boundingRect())
     assert item.pen().widthF() == RUNNING_PEN.widthF() and panel.running_step == last
-    state.set_step_state(last, "done")
+    state.set_step_state(last, StepState.DONE)
     assert item.pen().widthF() == NODE_PEN.widthF() and panel.running_step == ""
 
 
@@ -140,12 +140,14 @@ def test_details_show_measured_values_the_report_and_a_thumbnail(
     state.select_step(step_id)
     assert not panel.measured_label.isVisible() and panel.thumbnail.pixmap().isNull()
     state.record_picture(step_id, [saved], {"A2": (640.5, 380.25), "A1": (641.0, 100.0)})
-    state.set_step_state(step_id, "done", "4 light(s) measured")
+    state.set_step_state(step_id, StepState.DONE, "4 light(s) measured")
     assert panel.measured_label.text() == ("A1: x 641.00 px, y 100.00 px\n"
                                            "A2: x 640.50 px, y 380.25 px")
     assert panel.message_label.text() == "4 light(s) measured"
     assert panel.state_label.text() == "State: done"
     assert panel.pictures_label.text() == "1 picture recorded"
+    # The picture is read from the session on a worker.
+    qtbot.waitUntil(lambda: not panel.thumbnail.pixmap().isNull(), timeout=10000)
     thumbnail = panel.thumbnail.pixmap()
     assert not thumbnail.isNull() and thumbnail.width() == THUMBNAIL_WIDTH_PX
     middle = thumbnail.toImage().pixelColor(THUMBNAIL_WIDTH_PX // 2, thumbnail.height() // 2)
@@ -161,19 +163,20 @@ def test_a_missing_picture_is_reported_not_shown(qtbot: QtBot, state: AppState,
     state.session_folder = str(session.folder)
     state.record_picture("body.twist.first", ["images/gone.png"], {})
     state.select_step("body.twist.first")
+    qtbot.waitUntil(lambda: "the picture cannot be shown" in panel.thumbnail.text(),
+                    timeout=10000)
     assert panel.thumbnail.pixmap().isNull()
-    assert "the picture cannot be shown" in panel.thumbnail.text()
     assert "gone.png" in panel.thumbnail.text()
 
 
 def test_the_buttons_follow_the_run_state(qtbot: QtBot, state: AppState,
                                           controller: Controller) -> None:
     panel = _panel(qtbot, state, controller)
-    for run_state in RUN_STATES:
+    for run_state in RunState:
         state.set_run_state(run_state)
         enabled = {name for name, button in panel.buttons.items() if button.isEnabled()}
-        assert enabled == run_controls(run_state), run_state
-        assert run_state in panel.run_state_label.text()
+        assert enabled == run_controls(run_state.value), run_state
+        assert run_state.value in panel.run_state_label.text()
 
 
 def test_step_takes_one_picture_then_holds_and_abort_ends_the_run(
@@ -181,17 +184,17 @@ def test_step_takes_one_picture_then_holds_and_abort_ends_the_run(
     panel = _panel(qtbot, state, controller)
     first = state.plan.captures()[0].id
     qtbot.mouseClick(panel.buttons["step"], Qt.MouseButton.LeftButton)
-    qtbot.waitUntil(lambda: state.run_state == "paused", timeout=60000)
+    qtbot.waitUntil(lambda: state.run_state is RunState.PAUSED, timeout=60000)
     assert _captures_done(state) == [first]
-    assert panel.nodes[first].brush().color() == QColor(STATE_COLOURS["done"])
+    assert panel.nodes[first].brush().color() == QColor(STATE_COLOURS[StepState.DONE])
     assert state.steps[first].measured  # the lights it measured
     assert state.steps[first].images  # and the pictures it saved
     assert panel.buttons["resume"].isEnabled() and not panel.buttons["pause"].isEnabled()
     qtbot.mouseClick(panel.buttons["step"], Qt.MouseButton.LeftButton)
-    qtbot.waitUntil(lambda: len(_captures_done(state)) == 2 and state.run_state == "paused",
-                    timeout=60000)
+    qtbot.waitUntil(lambda: len(_captures_done(state)) == 2
+                    and state.run_state is RunState.PAUSED, timeout=60000)
     qtbot.mouseClick(panel.buttons["abort"], Qt.MouseButton.LeftButton)
-    qtbot.waitUntil(lambda: state.run_state == "aborted", timeout=60000)
+    qtbot.waitUntil(lambda: state.run_state is RunState.ABORTED, timeout=60000)
     assert len(_captures_done(state)) == 2
     assert panel.buttons["run"].isEnabled() and not panel.buttons["abort"].isEnabled()
     assert Path(state.session_folder).parent == controller.session_root
@@ -202,16 +205,16 @@ def test_run_pause_resume_and_abort(qtbot: QtBot, state: AppState,
     panel = _panel(qtbot, state, controller)
     qtbot.mouseClick(panel.buttons["run"], Qt.MouseButton.LeftButton)
     qtbot.waitUntil(lambda: panel.running_step != "", timeout=60000)
-    assert state.run_state == "running" and panel.buttons["pause"].isEnabled()
+    assert state.run_state is RunState.RUNNING and panel.buttons["pause"].isEnabled()
     qtbot.mouseClick(panel.buttons["pause"], Qt.MouseButton.LeftButton)
-    qtbot.waitUntil(lambda: state.run_state == "paused", timeout=60000)
+    qtbot.waitUntil(lambda: state.run_state is RunState.PAUSED, timeout=60000)
     held = _captures_done(state)
     qtbot.wait(300)
     assert _captures_done(state) == held  # the arm stands still while paused
     qtbot.mouseClick(panel.buttons["resume"], Qt.MouseButton.LeftButton)
     qtbot.waitUntil(lambda: len(_captures_done(state)) > len(held), timeout=60000)
     qtbot.mouseClick(panel.buttons["abort"], Qt.MouseButton.LeftButton)
-    qtbot.waitUntil(lambda: state.run_state == "aborted", timeout=60000)
+    qtbot.waitUntil(lambda: state.run_state is RunState.ABORTED, timeout=60000)
     assert panel.buttons["run"].isEnabled()
 
 

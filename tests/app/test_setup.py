@@ -15,7 +15,7 @@ from pytestqt.qtbot import QtBot
 
 from app.controller import Controller
 from app.panels.setup import SetupPanel
-from app.state import AppState
+from app.state import AppState, RunState
 from armcal.acquisition import registry
 from armcal.acquisition.registry import DriverInfo, DriverKind
 from armcal.model.presets import CALIBRATION_FRAMES, DEFAULT_ROBOT, camera_preset
@@ -241,11 +241,11 @@ def test_save_rig_writes_the_tables(panel: SetupPanel, state: AppState,
 
 
 def test_the_set_up_is_locked_during_a_run(panel: SetupPanel, state: AppState) -> None:
-    state.set_run_state("running")
+    state.set_run_state(RunState.RUNNING)
     assert not panel.apply_button.isEnabled() and not panel.preset.isEnabled()
     assert not panel.neighbours.isEnabled() and not panel.frames.isEnabled()
     assert not panel.open_truth_button.isEnabled() and not panel.references.isEnabled()
     assert panel.save_rig_button.isEnabled()  # writing a file does not touch the run
-    state.set_run_state("finished")
+    state.set_run_state(RunState.FINISHED)
     assert panel.apply_button.isEnabled() and panel.open_robot_button.isEnabled()
 
