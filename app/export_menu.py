@@ -1,23 +1,24 @@
 """The Export menu: the calibrated robot file, URDF, tables and UR YAML of the result shown,
-the report (HTML and PDF), and program filtering; each written by the core on a job thread,
-its outcome in the log."""
+the report (HTML and PDF), and program filtering; each written by the core on a worker
+(app.tasks), its outcome in the log."""
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from functools import partial
 from pathlib import Path
-from typing import Any
+from typing import Any, Final
 
 from PySide6.QtCore import QObject, Signal
 from PySide6.QtGui import QAction
 from PySide6.QtWidgets import QFileDialog, QMenu, QWidget
 
-from app.jobs import Job, JobCancelledError, Report
 from app.state import AppState
-from armcal.base.files import write_atomic
-from armcal.output.export import FORMATS, SUFFIXES, calibrated_model, export_text
-from armcal.output.program_filter import filter_program_text
+from app.tasks import Progress, filter_program, write_export, write_report
+from app.worker import Work, Worker, WorkerGroup
+from armcal.output.export import FORMATS, SUFFIXES
+
+EXPORT_FINISH_TIMEOUT_S: Final = 60.0
 
 TITLES = {"robot": "Calibrated robot file", "urdf": "URDF", "mdh-csv": "Modified-DH table (CSV)",
           "ur-yaml": "UR kinematics (YAML)", "deltas-csv": "Deltas with sigma (CSV)"}
@@ -31,7 +32,7 @@ class ExportMenu(QObject):
         super().__init__(parent)
         self.state = state
         self.window = parent
-        self.jobs: list[Job] = []
+        self.workers = WorkerGroup()
         self.actions: dict[str, QAction] = {}
         for kind in FORMATS:
             self._add(menu, kind, f"{TITLES[kind]}...", partial(self.ask_export, kind))
@@ -58,27 +59,29 @@ class ExportMenu(QObject):
         for action in self.actions.values():
             action.setEnabled(ok)
 
-    def _run(self, work: Callable[[Report, Callable[[], bool]], str]) -> Job:
-        job = Job(work)
-        job.succeeded.connect(self.finished.emit)
-        job.failed.connect(lambda why: self.finished.emit(f"export failed: {why}"))
-        job.cancelled.connect(lambda: self.finished.emit("cancelled; nothing was written"))
-        job.progressed.connect(self.progressed.emit)
-        job.finished.connect(lambda: self._job_ended(job))
-        self.jobs.append(job)
+    def _run(self, work: Work, name: str) -> Worker:
+        job = self.workers.start(work, name, yielded=self._progressed,
+                                 returned=self.finished.emit, errored=self._failed,
+                                 aborted=self._cancelled)
+        job.finished.connect(self._job_ended)
         self.cancel_action.setEnabled(True)
-        job.start()
         return job
 
-    def _job_ended(self, job: Job) -> None:
-        if job in self.jobs:
-            self.jobs.remove(job)
-        self.cancel_action.setEnabled(bool(self.jobs))
+    def _progressed(self, progress: Progress) -> None:
+        self.progressed.emit(progress.done, progress.total, progress.message)
+
+    def _failed(self, error: BaseException) -> None:
+        self.finished.emit(f"export failed: {type(error).__name__}: {error}")
+
+    def _cancelled(self) -> None:
+        self.finished.emit("cancelled; nothing was written")
+
+    def _job_ended(self) -> None:
+        self.cancel_action.setEnabled(self.workers.count > 0)
 
     def cancel(self) -> None:
         """Stop the running exports at their next step (a program's next target)."""
-        for job in self.jobs:
-            job.cancel()
+        self.workers.quit_all()
 
     def _document(self) -> dict[str, Any]:
         outcome = self.state.result
@@ -87,51 +90,18 @@ class ExportMenu(QObject):
         return outcome.to_document()
 
     # --- the work (also called directly by tests) ---------------------------------------
-    def export(self, kind: str, path: str | Path) -> Job:
-        nominal, document = self.state.setup.nominal, self._document()
+    def export(self, kind: str, path: str | Path) -> Worker:
+        return self._run(write_export(kind, path, self.state.setup.nominal, self._document()),
+                         f"export-{kind}")
 
-        def work(report: Report, cancelled: Callable[[], bool]) -> str:
-            write_atomic(path, export_text(kind, nominal, document, "the window").encode())
-            return f"wrote {path} ({kind})"
+    def report(self, html_path: str | Path, pdf_path: str | Path | None) -> Worker:
+        return self._run(write_report(html_path, pdf_path, self.state.setup.nominal,
+                                      self._document(), self.state.session_folder or None,
+                                      self.state.study), "report")
 
-        return self._run(work)
-
-    def report(self, html_path: str | Path, pdf_path: str | Path | None) -> Job:
-        from armcal.output.report import build_report
-
-        nominal, document = self.state.setup.nominal, self._document()
-        session = self.state.session_folder or None
-
-        def work(report: Report, cancelled: Callable[[], bool]) -> str:
-            built = build_report(document, nominal, session=session,
-                                 study=self.state.study)
-            write_atomic(html_path, built.html.encode("utf-8"))
-            if pdf_path:
-                built.write_pdf(pdf_path)
-            return f"wrote the report {html_path}" + (f" and {pdf_path}" if pdf_path else "")
-
-        return self._run(work)
-
-    def filter(self, source: str | Path, target: str | Path) -> Job:
-        nominal, document = self.state.setup.nominal, self._document()
-
-        def work(report: Report, cancelled: Callable[[], bool]) -> str:
-            calibrated = calibrated_model(nominal, document)
-            text = Path(source).read_text(encoding="utf-8")
-
-            def step(done: int, total: int) -> None:
-                report(done, total, f"filtering {Path(source).name}: {done}/{total}")
-                if cancelled():
-                    raise JobCancelledError
-
-            result = filter_program_text(nominal, calibrated, text, str(source), step)
-            write_atomic(target, result.text.encode("utf-8"))
-            notes = [*result.malformed, *result.flagged]
-            return (f"wrote {target}: {result.corrected} target(s) corrected, "
-                    f"{len(result.flagged)} flagged, {len(result.malformed)} malformed kept"
-                    + ("".join(f"\n  {n}" for n in notes)))
-
-        return self._run(work)
+    def filter(self, source: str | Path, target: str | Path) -> Worker:
+        return self._run(filter_program(source, target, self.state.setup.nominal,
+                                        self._document()), "filter")
 
     # --- dialogs ------------------------------------------------------------------------
     def ask_export(self, kind: str) -> None:
@@ -159,5 +129,5 @@ class ExportMenu(QObject):
             self.filter(source, target)
 
     def shutdown(self) -> None:
-        for job in list(self.jobs):
-            job.wait(60000)
+        """Let the exports in hand finish writing (a bounded wait) rather than cut them."""
+        self.workers.shutdown(EXPORT_FINISH_TIMEOUT_S, stop=False)

@@ -22,8 +22,9 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from app.jobs import Job, shim_study_work
 from app.state import AppState
+from app.tasks import Progress, returning, shim_study
+from app.worker import Worker, WorkerGroup
 from armcal.model.robot import RobotModel
 from armcal.model.sensitivity import Curve, curve_caption, sensitivity_curves
 from armcal.sim.studies import StudyOptions
@@ -87,9 +88,11 @@ class PlotsPanel(QWidget):
         layout.setContentsMargins(0, 0, 0, 0)
         layout.addWidget(self.tabs)
         self.curves: list[Curve] = []
-        self._curves_job: Job | None = None
-        self._curves_model: RobotModel | None = None
-        self._study_job: Job | None = None
+        self._workers = WorkerGroup()
+        self._curves_job: Worker | None = None
+        self._curves_for: RobotModel | None = None  # the model the running job is for
+        self._curves_model: RobotModel | None = None  # the model whose curves are shown
+        self._study_job: Worker | None = None
         self._closing = False  # shut down: start no more jobs
         state.result_changed.connect(self.show_result)
         state.setup_changed.connect(self.show_setup)
@@ -269,38 +272,35 @@ class PlotsPanel(QWidget):
 
     def show_setup(self) -> None:
         model = self.state.setup.nominal
-        if self._closing or model is self._curves_model:
-            return
-        if self._curves_job is not None:
-            return  # the running job restarts for the new model when it ends
+        if self._closing or model is self._curves_model or self._curves_job is not None:
+            return  # a job running for another model starts again for this one when it ends
         self.sensitivity_text.setText(f"Computing the chapter-3 curves of {model.name}...")
-        job = Job(lambda report, cancel_requested: sensitivity_curves(model))
-        job.succeeded.connect(lambda curves: self._curves_computed(model, curves))
-        job.failed.connect(lambda reason: self._curves_failed(model, reason))
-        self._curves_job = job
-        job.start()
+        self._curves_job = self._workers.start(
+            returning(lambda: (model, sensitivity_curves(model))), "curves",
+            returned=self._curves_computed, errored=self._curves_failed)
+        self._curves_for = model
 
-    def _end_curves_job(self) -> bool:
-        """Join the finished job; True when the set-up changed meanwhile (and a new job
-        started)."""
-        if self._curves_job is not None:
-            self._curves_job.wait()
-            self._curves_job = None
-        if self._curves_model is not self.state.setup.nominal and not self._closing:
+    def _curves_job_ended(self, model: RobotModel | None) -> bool:
+        """The job for `model` has ended; True when the set-up changed meanwhile (and a new
+        job started)."""
+        self._curves_job = None
+        self._curves_model = model
+        if model is not self.state.setup.nominal and not self._closing:
             self.show_setup()
             return True
         return False
 
-    def _curves_failed(self, model: RobotModel, reason: str) -> None:
-        self._curves_model = model
-        if not self._end_curves_job():
-            self.curves, self.curve_items, self.marker_items = [], [], []
-            self.sensitivity_view.clear()
-            self.sensitivity_text.setText(f"The sensitivity curves cannot be computed: {reason}")
+    def _curves_failed(self, error: BaseException) -> None:
+        if self._curves_job_ended(self._curves_for) or self._closing:
+            return
+        self.curves, self.curve_items, self.marker_items = [], [], []
+        self.sensitivity_view.clear()
+        self.sensitivity_text.setText("The sensitivity curves cannot be computed: "
+                                      f"{type(error).__name__}: {error}")
 
-    def _curves_computed(self, model: RobotModel, curves: list[Curve]) -> None:
-        self._curves_model = model
-        if self._end_curves_job():
+    def _curves_computed(self, computed: tuple[RobotModel, list[Curve]]) -> None:
+        model, curves = computed
+        if self._curves_job_ended(model) or self._closing:
             return
         self.curves = curves
         self.sensitivity_view.clear()
@@ -353,35 +353,32 @@ class PlotsPanel(QWidget):
             options = StudyOptions(camera=state.setup.camera, repeats=options.repeats,
                                    seed=options.seed, fast=options.fast, pairs=options.pairs,
                                    sources=options.sources)
-        job = Job(shim_study_work(state.setup.nominal, state.setup.rig, state.plan, options))
-        job.progressed.connect(self._study_progressed)
-        job.succeeded.connect(self._study_done)
-        job.failed.connect(lambda reason: self._study_ended(f"the study failed: {reason}"))
-        job.cancelled.connect(lambda: self._study_ended("cancelled; the study was not kept"))
-        self._study_job = job
+        self._study_job = self._workers.start(
+            shim_study(state.setup.nominal, state.setup.rig, state.plan, options), "shim-study",
+            yielded=self._study_progressed, returned=self._study_done,
+            errored=self._study_failed, aborted=self._study_cancelled)
         self.run_study_button.setEnabled(False)
         self.load_study_button.setEnabled(False)
         self.cancel_study_button.setEnabled(True)
         self.study_progress.setValue(0)
         self.study_status.setText("starting the shim study...")
-        job.start()
 
     def cancel_study(self) -> None:
         if self._study_job is not None:
-            self._study_job.cancel()
+            self._study_job.quit()
             self.cancel_study_button.setEnabled(False)
             self.study_status.setText("cancelling after the run in hand...")
 
-    def _study_progressed(self, done: int, total: int, message: str) -> None:
-        self.study_progress.setMaximum(max(total, 1))
-        self.study_progress.setValue(done)
-        if not (self._study_job and self._study_job.cancel_requested):
-            self.study_status.setText(message)
+    def _study_progressed(self, progress: Progress) -> None:
+        self.study_progress.setMaximum(max(progress.total, 1))
+        self.study_progress.setValue(progress.done)
+        if not (self._study_job and self._study_job.abort_requested):
+            self.study_status.setText(progress.message)
 
     def _study_ended(self, message: str) -> None:
-        if self._study_job is not None:
-            self._study_job.wait()
-            self._study_job = None
+        self._study_job = None
+        if self._closing:
+            return
         self.run_study_button.setEnabled(True)
         self.load_study_button.setEnabled(True)
         self.cancel_study_button.setEnabled(False)
@@ -389,7 +386,14 @@ class PlotsPanel(QWidget):
 
     def _study_done(self, document: dict[str, Any]) -> None:
         self._study_ended(f"study done: {document['runs']} runs")
-        self.state.set_study(document)
+        if not self._closing:
+            self.state.set_study(document)
+
+    def _study_failed(self, error: BaseException) -> None:
+        self._study_ended(f"the study failed: {type(error).__name__}: {error}")
+
+    def _study_cancelled(self) -> None:
+        self._study_ended("cancelled; the study was not kept")
 
     def load_study_file(self, path: str) -> bool:
         """Show the shim study in `path`; False (and why, in the status) when it is none."""
@@ -459,10 +463,7 @@ class PlotsPanel(QWidget):
 
     # --- the end ----------------------------------------------------------------------
     def shutdown(self) -> None:
-        """Leave no thread running: cancel a study (it stops after the run in hand) and join
-        both jobs."""
+        """Leave no thread running: stop a study (after the run in hand) and the curves, and
+        join them for a bounded time."""
         self._closing = True
-        for job in (self._study_job, self._curves_job):
-            if job is not None:
-                job.cancel()
-                job.wait()
+        self._workers.shutdown()

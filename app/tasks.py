@@ -1,0 +1,175 @@
+"""The window's long work as Qt-free generators for app.worker.Worker: each yields its progress
+and returns its result. The shim study, the exports.
+
+Much of the core reports through callbacks (run_shim_study's `progress`, filter_program_text's
+`progress`, armcal.service.run's `on_event`); `reports_of` turns such a call into a generator
+of what it reports."""
+
+from __future__ import annotations
+
+import itertools
+import queue
+import threading
+from collections.abc import Callable, Generator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, TypeVar
+
+from armcal.base.files import write_atomic
+from armcal.model.rig import Rig
+from armcal.model.robot import RobotModel
+from armcal.output.export import calibrated_model, export_text
+from armcal.output.program_filter import filter_program_text
+from armcal.procedure.plan import Plan
+from armcal.sim.studies import StudyOptions, run_shim_study
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+Report = Callable[[T], None]
+
+
+@dataclass(frozen=True)
+class Progress:
+    """How far a job is: `done` of `total` steps, and what it is doing."""
+
+    done: int
+    total: int
+    message: str
+
+
+class WorkCancelledError(Exception):
+    """Raised inside callback-reporting work at a report made after its generator was closed
+    (the worker was asked to stop)."""
+
+
+def reports_of(call: Callable[[Report[T]], R], *, name: str,
+               on_close: Callable[[], None] | None = None) -> Generator[T, None, R]:
+    """`call(report)` as a generator: the call runs on a helper thread and each value it
+    reports is yielded here; what it returns is returned (what it raises, raised).
+
+    A report waits until the generator is asked for the next value, as a generator's yield
+    does, so a stop asked for at a report takes effect there. Closing the generator (the
+    worker's quit) ends the call and waits for it, so no work outlives its worker: the
+    report in hand and any later one raise WorkCancelledError inside the call, or, for work
+    with a stop of its own (`on_close`, e.g. RunControl.abort), are dropped while that stop
+    ends it."""
+    reported: queue.SimpleQueue[tuple[str, Any]] = queue.SimpleQueue()
+    replies: queue.SimpleQueue[bool] = queue.SimpleQueue()  # to a report: go on?
+    one_report_at_a_time = threading.Lock()  # the call may report from several threads
+    closed = threading.Event()
+
+    def report(value: T) -> None:
+        with one_report_at_a_time:
+            if not closed.is_set():
+                reported.put(("report", value))
+                if replies.get():
+                    return
+            if on_close is None:
+                raise WorkCancelledError
+
+    def target() -> None:
+        try:
+            reported.put(("returned", call(report)))
+        except BaseException as error:  # handed to the generator, which raises it
+            reported.put(("raised", error))
+
+    helper = threading.Thread(target=target, name=f"armcal-{name}-calls", daemon=True)
+    helper.start()
+    ended = waiting_for_reply = False
+    try:
+        while True:
+            kind, value = reported.get()
+            if kind != "report":
+                ended = True
+                if kind == "raised":
+                    raise value
+                return value
+            waiting_for_reply = True
+            yield value
+            waiting_for_reply = False
+            replies.put(True)
+    finally:
+        if not ended:  # closed early: end the call, answering the reports still coming
+            closed.set()
+            if on_close is not None:
+                on_close()
+            if waiting_for_reply:
+                replies.put(False)
+            while reported.get()[0] == "report":
+                replies.put(False)
+            helper.join()
+
+
+def returning(call: Callable[[], R]) -> Generator[None, None, R]:
+    """A call with nothing to report, as a generator for the Worker."""
+    yield from ()
+    return call()
+
+
+# --- studies --------------------------------------------------------------------------
+def shim_study(nominal: RobotModel, rig: Rig, plan: Plan,
+               options: StudyOptions) -> Generator[Progress, None, dict[str, Any]]:
+    """run_shim_study, each finished run one step; a stop asked for takes effect after the
+    run in hand (the study's document is then not made)."""
+    total = len(options.pairs) * options.repeats
+    yield Progress(0, total, f"shim study: {len(options.pairs)} tilts x {options.repeats} runs")
+
+    def study(report: Report[Progress]) -> dict[str, Any]:
+        runs = itertools.count(1)
+        return run_shim_study(nominal, rig, plan, options,
+                              lambda line: report(Progress(next(runs), total, line)))
+
+    return (yield from reports_of(study, name="shim-study"))
+
+
+# --- exports ----------------------------------------------------------------------------
+def write_export(kind: str, path: str | Path, nominal: RobotModel,
+                 document: dict[str, Any]) -> Generator[None, None, str]:
+    """One export format of a result document, written atomically; what was written."""
+
+    def write() -> str:
+        write_atomic(path, export_text(kind, nominal, document, "the window").encode())
+        return f"wrote {path} ({kind})"
+
+    return (yield from returning(write))
+
+
+def write_report(html_path: str | Path, pdf_path: str | Path | None, nominal: RobotModel,
+                 document: dict[str, Any], session: str | None,
+                 study: dict[str, Any] | None) -> Generator[None, None, str]:
+    """The report as HTML (and PDF); what was written."""
+
+    def write() -> str:
+        from armcal.output.report import build_report  # matplotlib: loaded when first asked
+
+        built = build_report(document, nominal, session=session, study=study)
+        write_atomic(html_path, built.html.encode("utf-8"))
+        if pdf_path:
+            built.write_pdf(pdf_path)
+        return f"wrote the report {html_path}" + (f" and {pdf_path}" if pdf_path else "")
+
+    return (yield from returning(write))
+
+
+def filter_program(source: str | Path, target: str | Path, nominal: RobotModel,
+                   document: dict[str, Any]) -> Generator[Progress, None, str]:
+    """A robot program's targets corrected for the calibrated robot, one step a target; a
+    stop asked for takes effect at the next target and nothing is written."""
+    name = Path(source).name
+
+    def run_filter(report: Report[Progress]) -> str:
+        calibrated = calibrated_model(nominal, document)
+        text = Path(source).read_text(encoding="utf-8")
+        result = filter_program_text(
+            nominal, calibrated, text, str(source),
+            lambda done, total: report(Progress(done, total, f"filtering {name}: "
+                                                             f"{done}/{total}")))
+        write_atomic(target, result.text.encode("utf-8"))
+        notes = [*result.malformed, *result.flagged]
+        return (f"wrote {target}: {result.corrected} target(s) corrected, "
+                f"{len(result.flagged)} flagged, {len(result.malformed)} malformed kept"
+                + "".join(f"\n  {n}" for n in notes))
+
+    return (yield from reports_of(run_filter, name="filter"))
+
