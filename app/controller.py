@@ -1,26 +1,42 @@
-"""The controller: turns the window's requests into core calls and threads, and the threads'
-reports into changes of the AppState. Device I/O and solving happen on worker threads only."""
+"""The controller: turns the window's requests into core calls on workers, and the workers'
+reports into changes of the AppState. It is the one bridge between threads: the run and the
+live picture are generators run by an app.worker.Worker, whose signals arrive on the GUI
+thread, where alone the AppState is changed. Nothing here waits for a device or a session,
+except `shutdown`'s bounded joins."""
 
 from __future__ import annotations
 
 import tempfile
+import threading
 from pathlib import Path
-from typing import Any
+from typing import Final
 
 import numpy as np
-from PySide6.QtCore import QObject, QThread, Signal
+from PySide6.QtCore import QObject, Signal
 
+from app.acquisition import (
+    FeedSettings,
+    JointsMoved,
+    NewRun,
+    ResumedRun,
+    RunRequest,
+    SessionResumed,
+    SteppedRunControl,
+    StepPictures,
+    calibration_run,
+    camera_feed,
+)
 from app.state import AppState, LiveFrame, RunState, StepState
-from app.worker import CameraFeed, RunRequest, RunWorker
+from app.worker import Worker, WorkerGroup
 from armcal.acquisition.registry import DriverKind, available
-from armcal.acquisition.runner import RunControl, RunEvent, RunResult
+from armcal.acquisition.runner import RunEvent
 from armcal.base.errors import InputError
-from armcal.base.transforms import FloatArray
 from armcal.model.presets import TRUTH_EXAMPLE
 from armcal.model.rig import Rig
 from armcal.model.robot import RobotModel
+from armcal.procedure.plan import Plan
 from armcal.service import (
-    Calibration,
+    CalibrationRun,
     DriverSpec,
     SessionOptions,
     Setup,
@@ -29,10 +45,11 @@ from armcal.service import (
     new_session_folder,
     plan_for,
 )
-from armcal.service import resume as resume_calibration
 from armcal.sim.simulation import SimWorld
 from armcal.solve.result import CalibrationResult
 from armcal.views.teaching import what_if
+
+RUN_JOIN_TIMEOUT_S: Final = 30.0  # an aborted run stops the arm first
 
 
 class Controller(QObject):
@@ -49,16 +66,22 @@ class Controller(QObject):
         self._fault_session = ""  # the session of a run paused by a fault
         self.robot_driver = "sim"  # DRIVER[:ADDRESS] (armcal devices lists them)
         self.camera_driver = "sim"
-        self._thread: QThread | None = None
-        self._worker: RunWorker | None = None
-        self._control: RunControl | None = None
-        self._feed: CameraFeed | None = None
+        self.feed_settings = FeedSettings()
+        # Held by whichever work has the camera open: a run waits, on its own thread, for
+        # the live picture asked to stop to let go of it.
+        self._camera_lock = threading.Lock()
+        self._run: Worker | None = None
+        self._control: SteppedRunControl | None = None
+        self._feed: Worker | None = None
+        self._workers = WorkerGroup()  # every worker started here
+        self._closed = False
         self._world = self._new_world()
 
     # --- set-up -----------------------------------------------------------------------
     @classmethod
     def initial_state(cls, robot: str | None = None, rig: str | None = None,
                       camera: str | None = None, truth: str | None = None) -> AppState:
+        """The state the window opens with (made before the window is shown)."""
         setup = load_setup(robot, rig, camera)
         truth_model = RobotModel.load(truth) if truth else _example_truth(setup)
         return AppState(setup, plan_for(setup), truth_model)
@@ -82,10 +105,7 @@ class Controller(QObject):
         except (InputError, OSError, ValueError) as error:
             self.error_raised.emit(str(error))
             return False
-        self.stop_feed()
-        self.state.set_setup(setup, plan, truth_model)
-        self._world = self._new_world()
-        self.start_feed()
+        self._use(setup, plan, truth_model)
         return True
 
     def set_method(self, method: str) -> None:
@@ -128,11 +148,14 @@ class Controller(QObject):
         except InputError as error:
             self.error_raised.emit(f"the edited rig cannot be used: {error}")
             return False
-        self.stop_feed()
-        self.state.set_setup(setup, plan)
+        self._use(setup, plan)
+        return True
+
+    def _use(self, setup: Setup, plan: Plan, truth: RobotModel | None = None) -> None:
+        self.stop_feed()  # it shows the old rig's world
+        self.state.set_setup(setup, plan, truth)
         self._world = self._new_world()
         self.start_feed()
-        return True
 
     def set_drivers(self, robot: str, camera: str) -> bool:
         """The drivers of the next run and the live picture, as DRIVER[:ADDRESS]; False (and
@@ -161,30 +184,36 @@ class Controller(QObject):
 
     # --- the live picture -------------------------------------------------------------
     def start_feed(self) -> None:
-        if not self.live_feed or self._feed is not None or self.running:
+        if not self.live_feed or self._feed is not None or self.running or self._closed:
             return
-        self._feed = CameraFeed(self._world, self.state.setup.nominal, self.state.setup.rig,
-                                camera_driver=self.camera_driver)
-        self._feed.frame.connect(self._on_frame)
-        self._feed.failed.connect(self.error_raised)
-        self._feed.start()
+        setup = self.state.setup
+        work = camera_feed(self._world, setup.nominal, setup.rig, self.camera_driver,
+                           self.feed_settings, self._camera_lock)
+        self._feed = self._workers.start(work, "feed", yielded=self.state.set_frame,
+                                 errored=self._feed_failed)
 
     @property
     def feed_running(self) -> bool:
         return self._feed is not None
 
     def stop_feed(self) -> None:
+        """Ask the live picture to stop; it lets go of the camera by itself, soon."""
         if self._feed is not None:
-            self._feed.stop()
+            self._feed.quit()
             self._feed = None
 
+    def _feed_failed(self, error: BaseException) -> None:
+        if self.sender() is self._feed:
+            self._feed = None
+        if not self._closed:
+            self.error_raised.emit(str(error) if isinstance(error, InputError) else
+                                   f"the live picture stopped: {type(error).__name__}: {error}")
+
     def set_exposure_ms(self, exposure_ms: float) -> None:
-        if self._feed is not None:
-            self._feed.set_exposure_ms(exposure_ms)
+        self.feed_settings.set_exposure_ms(exposure_ms)
 
     def set_averaging(self, frames: int) -> None:
-        if self._feed is not None:
-            self._feed.frames = max(1, int(frames))
+        self.feed_settings.set_frames(frames)
 
     def move_idle_arm(self, step_id: str) -> None:
         """Show the picture a step takes: move the simulated arm there while no run is on."""
@@ -203,62 +232,46 @@ class Controller(QObject):
     # --- a run ------------------------------------------------------------------------
     @property
     def running(self) -> bool:
-        return self._thread is not None
+        return self._run is not None
 
     def start_run(self, session_folder: str | Path | None = None, resume: bool = False) -> bool:
-        if self.running:
+        """Start a run on a worker: a new session (in `session_folder`, or a new dated one),
+        or, with `resume`, the recorded session in `session_folder`. False (and the reason
+        reported) when it cannot start now; a session that cannot be opened fails the run."""
+        if self.running or self._closed:
             return False
         self._fault_session = ""
         state = self.state
+        request: RunRequest
         if resume:
             if session_folder is None:
                 self.error_raised.emit("choose the session folder to resume")
                 return False
-            calibration: Calibration | None
-            try:
-                calibration = resume_calibration(
-                    session_folder, robot_driver=self.robot_driver,
-                    camera_driver=self.camera_driver, method=state.method)
-            except (InputError, OSError) as error:
-                self.error_raised.emit(str(error))
-                return False
-            options = calibration.options
-            truth = options.truth or state.truth
-            state.set_setup(calibration.setup, calibration.plan, truth)
-            for step_id in calibration.session.completed_steps(strict=False):
-                state.set_step_state(step_id, StepState.DONE)
             folder = Path(session_folder)
+            request = ResumedRun(folder, self.robot_driver, self.camera_driver, state.method,
+                                 state.truth)
         else:
-            calibration = None
             folder = Path(session_folder) if session_folder else new_session_folder(
                 self.session_root)
             options = SessionOptions(
                 camera=state.setup.camera, seed=self.seed, method=state.method,
                 truth=state.truth, robot_driver=DriverSpec.parse(self.robot_driver),
                 camera_driver=DriverSpec.parse(self.camera_driver))
+            self._world = make_world(state.truth, state.setup.rig, options.seed,
+                                     backlash_deg=options.backlash_deg,
+                                     steps_per_deg=options.steps_per_deg)
+            request = NewRun(state.setup, state.plan, options, folder, self._world)
             state.reset_steps()
         self.stop_feed()
         state.set_result(None)
-        state.session_folder = str(folder)
-        self._world = make_world(state.truth, state.setup.rig, options.seed,
-                                 backlash_deg=options.backlash_deg,
-                                 steps_per_deg=options.steps_per_deg)
-        request = RunRequest(state.setup, state.plan, options, folder, calibration,
-                             self.realtime_factor)
-        self._control = RunControl()
-        self._worker = RunWorker(request, self._world, self._control)
-        self._thread = QThread()
-        self._worker.moveToThread(self._thread)
-        self._thread.started.connect(self._worker.run)
-        self._worker.run_event.connect(self._on_event)
-        self._worker.frame.connect(self._on_frame)
-        self._worker.joints.connect(self._on_joints)
-        self._worker.step_pictures.connect(self._on_pictures)
-        self._worker.solved.connect(self._on_solved)
-        self._worker.finished.connect(self._on_finished)
+        state.set_session_folder(str(folder))
+        self._control = SteppedRunControl()
+        work = calibration_run(request, self._control, self._camera_lock,
+                               realtime_factor=self.realtime_factor)
+        self._run = self._workers.start(work, "run", yielded=self._run_progressed,
+                                returned=self._run_returned, errored=self._run_failed)
         state.set_run_state(RunState.RUNNING)
         state.log_message(f"run started; session {folder}")
-        self._thread.start()
         return True
 
     def pause(self) -> None:
@@ -277,13 +290,10 @@ class Controller(QObject):
 
     def step(self) -> None:
         """Take the next picture, then hold."""
-        if self._worker is None or self._control is None:
-            self.start_run()
-            if self._worker is None:
-                return
-        assert self._worker is not None and self._control is not None
-        self._worker.pause_after_step = True
-        self._control.resume()
+        if self._control is None and not self.start_run():
+            return
+        assert self._control is not None
+        self._control.step()
         self.state.set_run_state(RunState.RUNNING)
 
     def abort(self) -> None:
@@ -298,16 +308,24 @@ class Controller(QObject):
         """The last run stopped at a fault with its session kept: Resume continues it."""
         return bool(self._fault_session) and not self.running
 
-    def shutdown(self) -> None:
-        """Leave nothing running: abort a run (the robot is stopped by the runner), stop the
-        feed and join the threads."""
-        self.abort()
-        if self._thread is not None:
-            self._thread.quit()
-            self._thread.wait(30000)
-        self.stop_feed()
+    # --- reports from the run (on the GUI thread) -------------------------------------
+    def _run_progressed(self, item: object) -> None:
+        state = self.state
+        if isinstance(item, RunEvent):
+            self._on_event(item)
+        elif isinstance(item, LiveFrame):
+            state.set_frame(item)
+        elif isinstance(item, JointsMoved):
+            state.set_joints(item.joints_rad)
+        elif isinstance(item, StepPictures):
+            state.record_picture(item.step_id, list(item.images), dict(item.measured))
+        elif isinstance(item, SessionResumed):
+            calibration = item.calibration
+            self._world = item.world
+            state.set_setup(calibration.setup, calibration.plan, item.truth)
+            for step_id in item.completed_steps:
+                state.set_step_state(step_id, StepState.DONE)
 
-    # --- reports from the threads (queued to the GUI thread: slots of this QObject) ----
     def _on_event(self, event: RunEvent) -> None:
         state = self.state
         if event.kind == "step_started":
@@ -324,21 +342,12 @@ class Controller(QObject):
             state.set_run_state(RunState.PAUSED)
         elif event.kind == "resumed":
             state.set_run_state(RunState.RUNNING)
-        if event.message and event.kind not in ("picture",):
+        if event.message and event.kind != "picture":
             state.log_message(f"[{event.done}/{event.total}] {event.kind} {event.step_id}: "
                               f"{event.message}")
         state.set_progress(event.done, event.total, f"{event.kind} {event.step_id}")
 
-    def _on_frame(self, frame: LiveFrame) -> None:
-        self.state.set_frame(frame)
-
-    def _on_joints(self, joints_rad: FloatArray) -> None:
-        self.state.set_joints(joints_rad)
-
-    def _on_pictures(self, step_id: str, images: Any, measured: Any) -> None:
-        self.state.record_picture(step_id, list(images), dict(measured))
-
-    def _on_solved(self, outcome: CalibrationResult) -> None:
+    def _solved(self, outcome: CalibrationResult) -> None:
         state = self.state
         for step in state.plan.steps:
             if step.kind != "capture" and step.kind != "move":
@@ -347,29 +356,53 @@ class Controller(QObject):
         state.set_result(outcome)
         state.log_message("solved" if outcome.ok else f"the solver failed: {outcome.reason}")
 
-    def _on_finished(self, outcome: RunResult) -> None:
+    def _run_returned(self, outcome: CalibrationRun) -> None:
+        # The run is over before its state is said: a listener may start the next one.
+        self._run, self._control = None, None
+        if self._closed:
+            return
         state = self.state
-        if self._thread is not None:
-            self._thread.quit()
-            self._thread.wait(30000)
-        self._thread, self._worker, self._control = None, None, None
-        if outcome.ok:
+        if outcome.result is not None:
+            self._solved(outcome.result)
+        ran = outcome.run
+        if ran.ok:
             state.set_run_state(RunState.FINISHED)
-        elif outcome.aborted:
+        elif ran.aborted:
             state.set_run_state(RunState.ABORTED)
             state.log_message(f"aborted; resume the session {state.session_folder}")
-        elif outcome.failed_step:
+        elif ran.failed_step:
             # A fault in mid-run: the arm was told to stop, every picture is in the session.
             self._fault_session = state.session_folder
             state.set_run_state(RunState.PAUSED)
-            self.error_raised.emit(f"the run is paused at {outcome.failed_step}: "
-                                   f"{outcome.reason} (session kept in {state.session_folder}; "
-                                   "fix the cause and press Resume)")
+            self.error_raised.emit(f"the run is paused at {ran.failed_step}: {ran.reason} "
+                                   f"(session kept in {state.session_folder}; fix the cause "
+                                   "and press Resume)")
         else:
             state.set_run_state(RunState.FAILED)
-            self.error_raised.emit(f"the run stopped: {outcome.reason} (session kept in "
+            self.error_raised.emit(f"the run stopped: {ran.reason} (session kept in "
                                    f"{state.session_folder}; resume it from File)")
         self.start_feed()
+
+    def _run_failed(self, error: BaseException) -> None:
+        self._run, self._control = None, None
+        if self._closed:
+            return
+        self.state.set_run_state(RunState.FAILED)
+        self.error_raised.emit(str(error) if isinstance(error, InputError) else
+                               f"the run stopped: {type(error).__name__}: {error}")
+        self.start_feed()
+
+    # --- the end --------------------------------------------------------------------
+    def shutdown(self) -> list[str]:
+        """Leave nothing running: abort a run (the runner stops the robot), stop the feed
+        and join their threads for a bounded time; the names of the
+        workers still running after it."""
+        self._closed = True
+        if self._control is not None:
+            self._control.abort()
+        left = self._workers.shutdown(RUN_JOIN_TIMEOUT_S)
+        self._run, self._control, self._feed = None, None, None
+        return left
 
     # --- teaching -----------------------------------------------------------------------
     def inject(self, step_id: str, axis: str, twist_deg: float, skew_deg: float) -> None:
@@ -387,4 +420,3 @@ class Controller(QObject):
 def _example_truth(setup: Setup) -> RobotModel:
     example = RobotModel.load(TRUTH_EXAMPLE)
     return example if example.dof == setup.nominal.dof else setup.nominal
-

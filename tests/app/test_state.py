@@ -19,7 +19,7 @@ from armcal.procedure.plan import Plan
 from armcal.service import Setup, load_setup, plan_for
 from armcal.views.flowchart import run_controls
 
-QT_FREE_MODULES = ("app.state", "app.tasks")
+QT_FREE_MODULES = ("app.state", "app.tasks", "app.acquisition")
 
 
 @pytest.fixture(scope="module")
