@@ -1,13 +1,14 @@
 """The controller: turns the window's requests into core calls on workers, and the workers'
-reports into changes of the AppState. It is the one bridge between threads: the run and the
-live picture are generators run by an app.worker.Worker, whose signals arrive on the GUI
-thread, where alone the AppState is changed. Nothing here waits for a device or a session,
-except `shutdown`'s bounded joins."""
+reports into changes of the AppState. It is the one bridge between threads: every long piece
+of work (the run, the live picture, plan making) is a generator run by an app.worker.Worker,
+whose signals arrive on the GUI thread, where alone the AppState is changed. Nothing here
+waits for a device, a file or the plan builder, except `shutdown`'s bounded joins."""
 
 from __future__ import annotations
 
 import tempfile
 import threading
+from collections import deque
 from pathlib import Path
 from typing import Final
 
@@ -27,6 +28,7 @@ from app.acquisition import (
     camera_feed,
 )
 from app.state import AppState, LiveFrame, RunState, StepState
+from app.tasks import NewSetup, Progress, SetupChange, SetupFiles, SetupRefusedError, make_setup
 from app.worker import Worker, WorkerGroup
 from armcal.acquisition.registry import DriverKind, available
 from armcal.acquisition.runner import RunEvent
@@ -34,7 +36,6 @@ from armcal.base.errors import InputError
 from armcal.model.presets import TRUTH_EXAMPLE
 from armcal.model.rig import Rig
 from armcal.model.robot import RobotModel
-from armcal.procedure.plan import Plan
 from armcal.service import (
     CalibrationRun,
     DriverSpec,
@@ -54,6 +55,7 @@ RUN_JOIN_TIMEOUT_S: Final = 30.0  # an aborted run stops the arm first
 
 class Controller(QObject):
     error_raised = Signal(str)  # a problem the user must see (bad file, failed run, ...)
+    setup_refused = Signal(str)  # a set-up change that could not be made, and why
 
     def __init__(self, state: AppState, *, seed: int = 0, realtime_factor: float = 0.0,
                  live_feed: bool = True) -> None:
@@ -73,6 +75,8 @@ class Controller(QObject):
         self._run: Worker | None = None
         self._control: SteppedRunControl | None = None
         self._feed: Worker | None = None
+        self._setup_job: Worker | None = None
+        self._setup_changes: deque[SetupChange] = deque()  # asked for while one is made
         self._workers = WorkerGroup()  # every worker started here
         self._closed = False
         self._world = self._new_world()
@@ -89,73 +93,86 @@ class Controller(QObject):
     def _new_world(self) -> SimWorld:
         return make_world(self.state.truth, self.state.setup.rig, self.seed)
 
+    @property
+    def setup_pending(self) -> bool:
+        """A set-up change is being made (its plan) or waits for the one in hand."""
+        return self._setup_job is not None or bool(self._setup_changes)
+
     def change_setup(self, robot: str | None = None, rig: str | None = None,
-                     camera: str | None = None, truth: str | None = None) -> bool:
-        """Load another robot, rig, camera preset or truth; False (and the reason reported)
-        when a file cannot be used. Not while a run holds the devices."""
-        if self.running:
-            self.error_raised.emit("stop the run before changing the set-up")
-            return False
-        try:
-            setup = load_setup(robot, rig, camera)
-            truth_model = RobotModel.load(truth) if truth else (
-                self.state.truth if self.state.truth.dof == setup.nominal.dof
-                else setup.nominal)
-            plan = plan_for(setup, neighbours=self.state.neighbours, frames=self.state.frames)
-        except (InputError, OSError, ValueError) as error:
-            self.error_raised.emit(str(error))
-            return False
-        self._use(setup, plan, truth_model)
-        return True
+                     camera: str | None = None, truth: str | None = None, *,
+                     edited_rig: Rig | None = None) -> bool:
+        """Load another robot, rig, camera preset or truth (and put an edited rig in after
+        them), and make the plan for it on a worker. False (and the reason reported) when
+        refused at once (a run holds the devices); a file or plan that cannot be used is
+        reported by setup_refused, the set-up in use kept."""
+        return self._request_setup(SetupChange(
+            files=SetupFiles(robot, rig, camera, truth), rig=edited_rig,
+            refusal="the edited rig cannot be used" if edited_rig is not None else ""))
+
+    def change_rig(self, rig: Rig) -> bool:
+        """Use a rig given as an object (the set-up panel's editor) with the robot and truth
+        in use; see change_setup."""
+        return self._request_setup(SetupChange(rig=rig,
+                                               refusal="the edited rig cannot be used"))
+
+    def set_neighbours(self, on: bool) -> bool:
+        """Make the plan again with (or without) the horizontal pictures recording the line's
+        other lights in view (PlanOptions.neighbours); see change_setup."""
+        return self._request_setup(SetupChange(
+            neighbours=on, refusal=f"no plan with neighbours {'on' if on else 'off'}"))
+
+    def set_frames(self, frames: int) -> bool:
+        """Make the plan again with each picture averaging `frames` frames; see
+        change_setup."""
+        return self._request_setup(SetupChange(
+            frames=frames, refusal=f"no plan of {frames} frames a picture"))
 
     def set_method(self, method: str) -> None:
         self.state.set_method(method)
 
-    def set_neighbours(self, on: bool) -> bool:
-        """Make the plan again with (or without) the horizontal pictures recording the line's
-        other lights in view (PlanOptions.neighbours); False (and the reason reported) when
-        it cannot be made. Not while a run holds the devices."""
-        return self._replan(on, self.state.frames, f"with neighbours {'on' if on else 'off'}")
-
-    def set_frames(self, frames: int) -> bool:
-        """Make the plan again with each picture averaging `frames` frames; False (and the
-        reason reported) when it cannot be made. Not while a run holds the devices."""
-        return self._replan(self.state.neighbours, frames, f"of {frames} frames a picture")
-
-    def _replan(self, neighbours: bool, frames: int, what: str) -> bool:
-        if self.running:
-            self.error_raised.emit("stop the run before changing the plan")
-            return False
-        try:
-            plan = plan_for(self.state.setup, neighbours=neighbours, frames=frames)
-        except InputError as error:
-            self.error_raised.emit(f"no plan {what}: {error}")
-            return False
-        self.state.set_setup(self.state.setup, plan)
-        return True
-
-    def change_rig(self, rig: Rig) -> bool:
-        """Use a rig given as an object (the set-up panel's editor) with the robot and truth
-        in use; False (and the reason reported) when no plan can be made for it. Not while a
-        run holds the devices."""
+    def _request_setup(self, change: SetupChange) -> bool:
         if self.running:
             self.error_raised.emit("stop the run before changing the set-up")
             return False
-        old = self.state.setup
-        setup = Setup(old.nominal, rig, rig.camera_preset or rig.camera.name, old.robot_file)
-        try:
-            plan = plan_for(setup, neighbours=self.state.neighbours, frames=self.state.frames)
-        except InputError as error:
-            self.error_raised.emit(f"the edited rig cannot be used: {error}")
-            return False
-        self._use(setup, plan)
+        self._setup_changes.append(change)
+        if self._setup_job is None:
+            self._next_setup_change()
         return True
 
-    def _use(self, setup: Setup, plan: Plan, truth: RobotModel | None = None) -> None:
+    def _next_setup_change(self) -> None:
+        """Make the oldest change asked for, from the set-up the ones before it left."""
+        if not self._setup_changes or self._closed:
+            return
+        state = self.state
+        work = make_setup(self._setup_changes.popleft(), state.setup, state.truth,
+                          neighbours=state.neighbours, frames=state.frames, seed=self.seed)
+        self._setup_job = self._workers.start(work, "plan", yielded=self._setup_progressed,
+                                      returned=self._setup_made, errored=self._setup_failed)
+
+    def _setup_progressed(self, progress: Progress) -> None:
+        self.state.set_progress(progress.done, progress.total, progress.message)
+
+    def _setup_made(self, made: NewSetup) -> None:
+        self._setup_job = None
+        if self._closed:
+            return
         self.stop_feed()  # it shows the old rig's world
-        self.state.set_setup(setup, plan, truth)
-        self._world = self._new_world()
+        self.state.set_setup(made.setup, made.plan, made.truth)
+        self.state.set_progress(1, 1, f"plan ready: {len(made.plan.captures())} pictures")
+        self._world = made.world
         self.start_feed()
+        self._next_setup_change()
+
+    def _setup_failed(self, error: BaseException) -> None:
+        self._setup_job = None
+        if self._closed:
+            return
+        reason = str(error) if isinstance(error, SetupRefusedError) else \
+            f"the set-up cannot be made: {type(error).__name__}: {error}"
+        self.state.set_progress(0, 1, "the set-up was not changed")
+        self.setup_refused.emit(reason)
+        self.error_raised.emit(reason)
+        self._next_setup_change()
 
     def set_drivers(self, robot: str, camera: str) -> bool:
         """The drivers of the next run and the live picture, as DRIVER[:ADDRESS]; False (and
@@ -239,6 +256,10 @@ class Controller(QObject):
         or, with `resume`, the recorded session in `session_folder`. False (and the reason
         reported) when it cannot start now; a session that cannot be opened fails the run."""
         if self.running or self._closed:
+            return False
+        if self.setup_pending:
+            self.error_raised.emit("the plan is still being made; start the run when it is "
+                                   "ready")
             return False
         self._fault_session = ""
         state = self.state
@@ -395,13 +416,14 @@ class Controller(QObject):
     # --- the end --------------------------------------------------------------------
     def shutdown(self) -> list[str]:
         """Leave nothing running: abort a run (the runner stops the robot), stop the feed
-        and join their threads for a bounded time; the names of the
+        and the plan making, and join their threads for a bounded time; the names of the
         workers still running after it."""
         self._closed = True
+        self._setup_changes.clear()
         if self._control is not None:
             self._control.abort()
         left = self._workers.shutdown(RUN_JOIN_TIMEOUT_S)
-        self._run, self._control, self._feed = None, None, None
+        self._run, self._control, self._feed, self._setup_job = None, None, None, None
         return left
 
     # --- teaching -----------------------------------------------------------------------

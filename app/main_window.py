@@ -225,6 +225,7 @@ class MainWindow(QMainWindow):
     def closeEvent(self, event: QCloseEvent) -> None:
         self.settings.setValue("window/geometry", self.saveGeometry())
         self.plots_panel.shutdown()
+        self.sequence_panel.shutdown()
         self.export_menu.shutdown()
         self.controller.shutdown()
         super().closeEvent(event)

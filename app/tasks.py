@@ -1,5 +1,5 @@
 """The window's long work as Qt-free generators for app.worker.Worker: each yields its progress
-and returns its result. The shim study, the exports.
+and returns its result. Plan making for a changed set-up, the shim study, the exports.
 
 Much of the core reports through callbacks (run_shim_study's `progress`, filter_program_text's
 `progress`, armcal.service.run's `on_event`); `reports_of` turns such a call into a generator
@@ -15,12 +15,18 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
 
+import numpy as np
+
+from armcal.acquisition.session import Session
+from armcal.base.errors import InputError
 from armcal.base.files import write_atomic
 from armcal.model.rig import Rig
 from armcal.model.robot import RobotModel
 from armcal.output.export import calibrated_model, export_text
 from armcal.output.program_filter import filter_program_text
 from armcal.procedure.plan import Plan
+from armcal.service import Setup, load_setup, make_world, plan_for
+from armcal.sim.simulation import SimWorld
 from armcal.sim.studies import StudyOptions, run_shim_study
 
 T = TypeVar("T")
@@ -107,6 +113,73 @@ def returning(call: Callable[[], R]) -> Generator[None, None, R]:
     return call()
 
 
+# --- a changed set-up: its plan ----------------------------------------------------------
+@dataclass(frozen=True)
+class SetupFiles:
+    """Files to load a set-up from, as armcal.service.load_setup takes them (None: its
+    default), and the simulated arm's truth file (None: the truth in use when it has the
+    robot's joints, else the nominal model)."""
+
+    robot: str | None = None
+    rig: str | None = None
+    camera: str | None = None
+    truth: str | None = None
+
+
+@dataclass(frozen=True)
+class SetupChange:
+    """A set-up the window asks for, as changes to the one in use (None: keep)."""
+
+    files: SetupFiles | None = None
+    rig: Rig | None = None  # an edited rig, put in after the files are loaded
+    neighbours: bool | None = None
+    frames: int | None = None
+    refusal: str = ""  # introduces why the plan cannot be made ("no plan of 0 frames ...")
+
+
+@dataclass(frozen=True)
+class NewSetup:
+    """A set-up ready to use: its plan, the simulated arm's truth and the simulated rig."""
+
+    setup: Setup
+    plan: Plan
+    truth: RobotModel
+    world: SimWorld
+
+
+class SetupRefusedError(InputError):
+    """A set-up change that cannot be used; the message says why, for the user."""
+
+
+def make_setup(change: SetupChange, setup: Setup, truth: RobotModel, *, neighbours: bool,
+               frames: int, seed: int) -> Generator[Progress, None, NewSetup]:
+    """Load what `change` names and make the plan (the slow part: a second or so of root
+    finding). Raises SetupRefusedError with the reason when a file or the plan cannot be
+    used."""
+    steps = 1 if change.files is None else 2
+    if change.files is not None:
+        files = change.files
+        yield Progress(0, steps, "loading the set-up")
+        try:
+            setup = load_setup(files.robot, files.rig, files.camera)
+            truth = RobotModel.load(files.truth) if files.truth else (
+                truth if truth.dof == setup.nominal.dof else setup.nominal)
+        except (InputError, OSError, ValueError) as error:
+            raise SetupRefusedError(str(error)) from error
+    if change.rig is not None:
+        rig = change.rig
+        setup = Setup(setup.nominal, rig, rig.camera_preset or rig.camera.name, setup.robot_file)
+    neighbours = neighbours if change.neighbours is None else change.neighbours
+    frames = frames if change.frames is None else change.frames
+    yield Progress(steps - 1, steps, f"making the plan for {setup.nominal.name}")
+    try:
+        plan = plan_for(setup, neighbours=neighbours, frames=frames)
+    except (InputError, ValueError) as error:
+        raise SetupRefusedError(f"{change.refusal}: {error}" if change.refusal
+                                else str(error)) from error
+    return NewSetup(setup, plan, truth, make_world(truth, setup.rig, seed))
+
+
 # --- studies --------------------------------------------------------------------------
 def shim_study(nominal: RobotModel, rig: Rig, plan: Plan,
                options: StudyOptions) -> Generator[Progress, None, dict[str, Any]]:
@@ -173,3 +246,25 @@ def filter_program(source: str | Path, target: str | Path, nominal: RobotModel,
 
     return (yield from reports_of(run_filter, name="filter"))
 
+
+# --- pictures ---------------------------------------------------------------------------
+@dataclass(frozen=True)
+class SessionPicture:
+    """A session's picture as read from disk, or why it cannot be."""
+
+    folder: str
+    relative_path: str
+    image: np.ndarray | None
+    error: str = ""
+
+
+def load_session_picture(folder: str, relative_path: str
+                         ) -> Generator[None, None, SessionPicture]:
+    def load() -> SessionPicture:
+        try:
+            image = Session.open(folder).load_image(relative_path)
+        except (InputError, OSError) as error:
+            return SessionPicture(folder, relative_path, None, str(error))
+        return SessionPicture(folder, relative_path, image)
+
+    return (yield from returning(load))

@@ -41,8 +41,8 @@ from PySide6.QtWidgets import (
 
 from app.controller import Controller
 from app.state import AppState, RunState, StepState
-from armcal.acquisition.session import Session
-from armcal.base.errors import InputError
+from app.tasks import SessionPicture, load_session_picture
+from app.worker import WorkerGroup
 from armcal.views.flowchart import RUN_CONTROLS, FlowNode, flowchart, run_controls, step_details
 
 STATE_COLOURS: Final = {StepState.PENDING: "#e6e6e6", StepState.RUNNING: "#ffdc00",
@@ -183,6 +183,8 @@ class SequencePanel(QWidget):
         self.thumbnail = QLabel()
         self.thumbnail.setAlignment(Qt.AlignmentFlag.AlignLeft)
         self._thumbnail_source = ("", "")
+        self._workers = WorkerGroup()  # reading the thumbnails' pictures
+        self._closing = False
         details = QWidget()
         self.details_layout = QVBoxLayout(details)
         self.sections: dict[str, tuple[QLabel, QLabel]] = {}
@@ -357,21 +359,26 @@ class SequencePanel(QWidget):
         self._thumbnail_source = (folder, relative_path)
         self.thumbnail.clear()
         self.thumbnail.setVisible(bool(folder and relative_path))
-        if not (folder and relative_path):
+        if folder and relative_path:
+            self.thumbnail.setText(f"reading {relative_path}...")
+            self._workers.start(load_session_picture(folder, relative_path), "thumbnail",
+                                returned=self._thumbnail_read)
+
+    def _thumbnail_read(self, picture: SessionPicture) -> None:
+        if (picture.folder, picture.relative_path) != self._thumbnail_source or self._closing:
+            return  # another step was chosen meanwhile
+        image = picture.image
+        if image is None:
+            self.thumbnail.setText(f"the picture cannot be shown: {picture.error}")
             return
-        try:
-            image = Session.open(folder).load_image(relative_path)
-        except (InputError, OSError) as error:
-            self.thumbnail.setText(f"the picture cannot be shown: {error}")
-            return
-        picture = _qimage(image)
-        if picture is None:
-            self.thumbnail.setText(f"{relative_path}: a {image.dtype} picture of shape "
+        shown = _qimage(image)
+        if shown is None:
+            self.thumbnail.setText(f"{picture.relative_path}: a {image.dtype} picture of shape "
                                    f"{image.shape} cannot be shown")
             return
-        self.thumbnail.setPixmap(QPixmap.fromImage(picture).scaledToWidth(
+        self.thumbnail.setPixmap(QPixmap.fromImage(shown).scaledToWidth(
             THUMBNAIL_WIDTH_PX, Qt.TransformationMode.SmoothTransformation))
-        self.thumbnail.setToolTip(relative_path)
+        self.thumbnail.setToolTip(picture.relative_path)
 
     # --- the run ------------------------------------------------------------------------
     def show_run_state(self, run_state: RunState) -> None:
@@ -379,6 +386,11 @@ class SequencePanel(QWidget):
         for name, button in self.buttons.items():
             button.setEnabled(name in enabled)
         self.run_state_label.setText(f"run: {run_state.value}")
+
+    def shutdown(self) -> None:
+        """Leave no thread running: wait (a bounded time) for a picture being read."""
+        self._closing = True
+        self._workers.shutdown()
 
 
 def _qimage(image: np.ndarray) -> QImage | None:

@@ -1,7 +1,9 @@
 """The set-up panel: the robot and camera drivers from the registry (with why one failed to
 load), the camera preset, the solver method, the robot, rig and truth files, and the rig
 editor: each reference's position and taped uncertainties and each light's height, applied to
-the set-up or saved as a rig file. The values are checked by armcal.views.rig_edit."""
+the set-up or saved as a rig file. The values are checked by armcal.views.rig_edit. A set-up
+change is made by the controller off the window's thread: the panel says it is under way, then
+how it ended."""
 
 from __future__ import annotations
 
@@ -129,10 +131,12 @@ class SetupPanel(QWidget):
         self.message = QLabel("")
         self.message.setWordWrap(True)
         self.message.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
+        self._said_when_made = ""  # for the set-up change under way, once it is made
         self._build_layout()
         state.setup_changed.connect(self.show_setup)
         state.method_changed.connect(self._show_method)
         state.run_state_changed.connect(self._run_state)
+        controller.setup_refused.connect(self._setup_refused)
         self.show_setup()
 
     def _build_layout(self) -> None:
@@ -202,6 +206,8 @@ class SetupPanel(QWidget):
     def show_setup(self) -> None:
         self._show_choices()
         self.show_rig()
+        self._say(self._said_when_made)
+        self._said_when_made = ""
 
     def _show_method(self, method: str) -> None:
         self.method.setCurrentText(method)
@@ -224,23 +230,18 @@ class SetupPanel(QWidget):
         self.truth_file.setText(f"{self.state.truth.name} (the simulated arm)")
 
     def choose_neighbours(self, on: bool) -> bool:
-        """The plan again with or without the neighbours; the box follows the plan in use."""
-        done = self._reporting(lambda: self.controller.set_neighbours(on))
-        with QSignalBlocker(self.neighbours):
-            self.neighbours.setChecked(self.state.neighbours)
-        return done
+        """The plan again with or without the neighbours; the box follows the plan in use
+        once it is made (or refused)."""
+        return self._request(lambda: self.controller.set_neighbours(on))
 
     def choose_frames(self, frames: int) -> bool:
         """The plan again with each picture averaging `frames`; the box follows the plan."""
-        done = (frames == self.state.frames
-                or self._reporting(lambda: self.controller.set_frames(frames)))
-        with QSignalBlocker(self.frames):
-            self.frames.setValue(self.state.frames)
-        return done
+        return frames == self.state.frames or self._request(
+            lambda: self.controller.set_frames(frames))
 
     def choose_preset(self, name: str) -> bool:
         """The preset's camera with its own rig; the robot stays."""
-        return self._reporting(lambda: self.controller.change_setup(
+        return self._request(lambda: self.controller.change_setup(
             robot=self.state.setup.robot_file or None, camera=name))
 
     def open_robot(self, path: str | Path) -> bool:
@@ -250,7 +251,7 @@ class SetupPanel(QWidget):
         return self._change_keeping_rig(truth=str(path))
 
     def open_rig(self, path: str | Path) -> bool:
-        return self._reporting(lambda: self.controller.change_setup(
+        return self._request(lambda: self.controller.change_setup(
             robot=self.state.setup.robot_file or None, rig=str(path)))
 
     def _change_keeping_rig(self, *, robot: str | None = None, truth: str | None = None) -> bool:
@@ -262,13 +263,9 @@ class SetupPanel(QWidget):
         # Without a rig file the preset's rig is loaded first; the edited rig replaces it.
         camera = None if rig_file else (setup.camera if setup.camera in CAMERA_NAMES else None)
 
-        def change() -> bool:
-            loaded = self.controller.change_setup(
-                robot=robot or setup.robot_file or None, rig=rig_file, camera=camera,
-                truth=truth)
-            return loaded and (edited is None or self.controller.change_rig(edited))
-
-        return self._reporting(change)
+        return self._request(lambda: self.controller.change_setup(
+            robot=robot or setup.robot_file or None, rig=rig_file, camera=camera, truth=truth,
+            edited_rig=edited))
 
     def _ask_open(self, title: str, folder: Path) -> str:
         path, _ = QFileDialog.getOpenFileName(self, title, str(folder), "JSON files (*.json)")
@@ -344,10 +341,8 @@ class SetupPanel(QWidget):
         rig = self.edited("The rig was not applied").rig
         if rig is None:
             return False
-        if not self._reporting(lambda: self.controller.change_rig(rig)):
-            return False
-        self._say("Applied: the plan is made for the edited rig.")
-        return True
+        return self._request(lambda: self.controller.change_rig(rig),
+                             made="Applied: the plan is made for the edited rig.")
 
     def save_rig(self, path: str | Path) -> bool:
         """Write the rig as edited (applied or not)."""
@@ -373,6 +368,21 @@ class SetupPanel(QWidget):
     def _say(self, text: str, *, error: bool = False) -> None:
         self.message.setText(text)
         self.message.setStyleSheet(ERROR_STYLE if error else "")
+
+    def _request(self, action: Callable[[], bool], made: str = "") -> bool:
+        """Ask the controller for a set-up change: True when it took it (the plan is then
+        made off the window's thread, and `made` said once it is used); False, with why
+        here, when it refused at once. A change it cannot make is said by _setup_refused."""
+        if not self._reporting(action):
+            return False
+        self._said_when_made = made
+        self._say("Making the plan...")
+        return True
+
+    def _setup_refused(self, reason: str) -> None:
+        self._said_when_made = ""
+        self._say(reason, error=True)
+        self._show_choices()  # the set-up still in use; the rig's edits stay to be fixed
 
     def _reporting(self, action: Callable[[], bool]) -> bool:
         """Run a controller request and show here why it was refused (the controller reports

@@ -1,7 +1,7 @@
 """The set-up panel: drivers from the registry with their status, the camera preset and the
 solver, the robot, rig and truth files, and the rig editor (apply, refuse with the reason,
-save). `Controller` adds the two requests the panel makes that app/controller.py
-does not have yet (change_rig, set_drivers), implemented as proposed for it."""
+save). A set-up change is made on a worker: the tests wait for its outcome
+(tests.app.waiting)."""
 
 from __future__ import annotations
 
@@ -21,6 +21,7 @@ from armcal.acquisition.registry import DriverInfo, DriverKind
 from armcal.model.presets import CALIBRATION_FRAMES, DEFAULT_ROBOT, camera_preset
 from armcal.model.rig import Rig
 from armcal.views.rig_edit import rig_rows
+from tests.app.waiting import applied, settled
 
 EDITABLE = Qt.ItemFlag.ItemIsEditable
 
@@ -92,7 +93,8 @@ def test_a_chosen_driver_goes_to_the_controller_or_is_refused(
     assert panel.message.text() == "the robot driver 'sim' is not installed (installed: none)"
 
 
-def test_the_solver_and_the_camera_preset(panel: SetupPanel, state: AppState) -> None:
+def test_the_solver_and_the_camera_preset(
+        qtbot: QtBot, editing: Controller, panel: SetupPanel, state: AppState) -> None:
     assert panel.method.currentText() == state.method == "thesis"
     panel.method.setCurrentText("lsq")
     panel.method.activated.emit(1)
@@ -100,6 +102,7 @@ def test_the_solver_and_the_camera_preset(panel: SetupPanel, state: AppState) ->
     robot_file = state.setup.robot_file
     panel.preset.setCurrentText("hd")
     panel.preset.activated.emit(1)
+    settled(qtbot, editing)
     assert state.setup.camera == "hd" and state.setup.rig_file == str(camera_preset("hd").rig_file)
     assert state.setup.robot_file == robot_file
     assert panel.rig_file.text() == camera_preset("hd").rig_file.name
@@ -107,7 +110,8 @@ def test_the_solver_and_the_camera_preset(panel: SetupPanel, state: AppState) ->
     assert rig_rows(state.setup.rig)[1][0].z_mm == panel.lights.item(0, 2).text() == "150"
 
 
-def test_the_neighbours_box_makes_the_plan_again(panel: SetupPanel, state: AppState) -> None:
+def test_the_neighbours_box_makes_the_plan_again(
+        qtbot: QtBot, editing: Controller, panel: SetupPanel, state: AppState) -> None:
     """Ticked (the default), the thesis camera's twist pictures record the line's other
     lights in view; unticked, the thesis's one light per picture, and the plan keeps the
     choice across a change of preset."""
@@ -117,15 +121,19 @@ def test_the_neighbours_box_makes_the_plan_again(panel: SetupPanel, state: AppSt
     assert state.setup.camera == "thesis"
     assert panel.neighbours.isChecked() and state.neighbours and lights() > 1
     panel.neighbours.setChecked(False)
+    settled(qtbot, editing)
     assert not state.neighbours and not state.plan.options["neighbours"] and lights() == 1
     panel.preset.setCurrentText("thesis")
     panel.preset.activated.emit(0)
+    settled(qtbot, editing)
     assert not panel.neighbours.isChecked() and lights() == 1
     panel.neighbours.setChecked(True)
+    settled(qtbot, editing)
     assert state.neighbours and lights() > 1
 
 
-def test_the_frames_box_makes_the_plan_again(panel: SetupPanel, state: AppState) -> None:
+def test_the_frames_box_makes_the_plan_again(
+        qtbot: QtBot, editing: Controller, panel: SetupPanel, state: AppState) -> None:
     """The plan's frames a picture (CALIBRATION_FRAMES by default); another number makes the
     plan again, kept across a change of preset, with the neighbours as they were."""
     def frames() -> set[int]:
@@ -135,30 +143,36 @@ def test_the_frames_box_makes_the_plan_again(panel: SetupPanel, state: AppState)
     assert frames() == {CALIBRATION_FRAMES}
     panel.frames.setValue(10)
     panel.frames.editingFinished.emit()
+    settled(qtbot, editing)
     assert state.frames == 10 and frames() == {10} and state.neighbours
     panel.preset.setCurrentText("thesis")
     panel.preset.activated.emit(0)
+    settled(qtbot, editing)
     assert panel.frames.value() == 10 and frames() == {10}
     panel.neighbours.setChecked(False)
+    settled(qtbot, editing)
     assert frames() == {10} and not state.neighbours
 
 
-def test_a_bad_file_is_reported_and_the_set_up_kept(panel: SetupPanel, state: AppState,
-                                                     tmp_path: Path) -> None:
+def test_a_bad_file_is_reported_and_the_set_up_kept(
+        qtbot: QtBot, editing: Controller, panel: SetupPanel, state: AppState,
+        tmp_path: Path) -> None:
     broken = tmp_path / "broken.json"
     broken.write_text("{", encoding="utf-8")
     setup = state.setup
-    assert not panel.open_robot(broken)
+    assert not applied(qtbot, editing, lambda: panel.open_robot(broken))
     assert state.setup is setup
     assert panel.message.text().startswith(f"{broken}: ")
-    assert not panel.open_rig(tmp_path / "missing.json")
+    assert not applied(qtbot, editing, lambda: panel.open_rig(tmp_path / "missing.json"))
     assert "file not found" in panel.message.text()
 
 
-def test_opening_a_rig_and_a_truth_file(panel: SetupPanel, state: AppState) -> None:
-    assert panel.open_rig(camera_preset("hd").rig_file)
+def test_opening_a_rig_and_a_truth_file(
+        qtbot: QtBot, editing: Controller, panel: SetupPanel, state: AppState) -> None:
+    assert applied(qtbot, editing, lambda: panel.open_rig(camera_preset("hd").rig_file))
     assert state.setup.rig_file == str(camera_preset("hd").rig_file) and state.setup.camera == "hd"
-    assert panel.open_truth(DEFAULT_ROBOT)  # a truth file is a robot file
+    # A truth file is a robot file.
+    assert applied(qtbot, editing, lambda: panel.open_truth(DEFAULT_ROBOT))
     assert state.truth.to_dict() == state.setup.nominal.to_dict()
     assert state.setup.rig_file == str(camera_preset("hd").rig_file)
     assert panel.truth_file.text() == f"{state.truth.name} (the simulated arm)"
@@ -176,11 +190,12 @@ def test_the_editor_shows_the_rig_and_what_can_be_edited(panel: SetupPanel,
     assert light_editable == [False, False, True, False]
 
 
-def test_apply_uses_the_edited_rig(panel: SetupPanel, state: AppState) -> None:
+def test_apply_uses_the_edited_rig(
+        qtbot: QtBot, editing: Controller, panel: SetupPanel, state: AppState) -> None:
     before = state.plan
     _set(panel.references, 0, 2, "2950")
     _set(panel.lights, 3, 2, "600")
-    assert panel.apply_rig()
+    assert applied(qtbot, editing, panel.apply_rig)
     line = state.setup.rig.reference("A")
     assert line.targets[0].position_mm == (2950.0, 0.0, 100.0)
     assert line.targets[3].position_mm[2] == 600.0
@@ -192,11 +207,12 @@ def test_apply_uses_the_edited_rig(panel: SetupPanel, state: AppState) -> None:
     assert panel.references.item(0, 2).text() == "2950"
 
 
-def test_bad_values_are_named_and_nothing_changes(panel: SetupPanel, state: AppState) -> None:
+def test_bad_values_are_named_and_nothing_changes(
+        qtbot: QtBot, editing: Controller, panel: SetupPanel, state: AppState) -> None:
     rig = state.setup.rig
     _set(panel.lights, 2, 2, "abc")
     _set(panel.lights, 5, 2, "50")
-    assert not panel.apply_rig()
+    assert not applied(qtbot, editing, panel.apply_rig)
     assert state.setup.rig is rig
     assert panel.message.text() == (
         "The rig was not applied:\n"
@@ -206,11 +222,11 @@ def test_bad_values_are_named_and_nothing_changes(panel: SetupPanel, state: AppS
     assert panel.lights.item(2, 2).text() == "abc"  # left for the user to fix
 
 
-def test_a_rig_the_plan_cannot_use_is_refused_with_the_reason(panel: SetupPanel,
-                                                               state: AppState) -> None:
+def test_a_rig_the_plan_cannot_use_is_refused_with_the_reason(
+        qtbot: QtBot, editing: Controller, panel: SetupPanel, state: AppState) -> None:
     rig = state.setup.rig
     _set(panel.references, 0, 2, "100")
-    assert not panel.apply_rig()
+    assert not applied(qtbot, editing, panel.apply_rig)
     assert state.setup.rig is rig
     assert panel.message.text().startswith("the edited rig cannot be used: no angle of joint 1")
     assert panel.references.item(0, 2).text() == "100"
@@ -218,13 +234,14 @@ def test_a_rig_the_plan_cannot_use_is_refused_with_the_reason(panel: SetupPanel,
     assert panel.references.item(0, 2).text() == "3000"
 
 
-def test_opening_a_robot_keeps_the_edited_rig(panel: SetupPanel, state: AppState,
-                                              tmp_path: Path) -> None:
+def test_opening_a_robot_keeps_the_edited_rig(
+        qtbot: QtBot, editing: Controller, panel: SetupPanel, state: AppState,
+        tmp_path: Path) -> None:
     _set(panel.references, 1, 3, "2900")
-    assert panel.apply_rig()
+    assert applied(qtbot, editing, panel.apply_rig)
     robot_file = tmp_path / "robot.json"
     state.setup.nominal.save(robot_file)
-    assert panel.open_robot(robot_file)
+    assert applied(qtbot, editing, lambda: panel.open_robot(robot_file))
     assert state.setup.robot_file == str(robot_file)
     assert state.setup.rig.reference("B").targets[0].position_mm[1] == 2900.0
 

@@ -12,6 +12,7 @@ from app.controller import Controller
 from app.panels.teaching import TeachingPanel
 from app.state import AppState
 from armcal.views.teaching import explain_what_if, lesson, turn_note
+from tests.app.waiting import applied
 
 
 def _panel(qtbot: QtBot, state: AppState, controller: Controller) -> TeachingPanel:
@@ -132,7 +133,7 @@ def test_a_new_plan_refills_the_list_and_keeps_the_step(qtbot: QtBot, state: App
                                                         controller: Controller) -> None:
     panel = _panel(qtbot, state, controller)
     state.select_step("elbow.skew.first")
-    assert controller.change_setup(camera="hd")
+    assert applied(qtbot, controller, lambda: controller.change_setup(camera="hd"))
     assert panel.step_ids() == [step.id for step in state.plan.steps]
     assert panel.current_step == "elbow.skew.first"
     assert panel.title.text() == lesson(state.plan, "elbow.skew.first").title
