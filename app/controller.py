@@ -146,8 +146,9 @@ class Controller(QObject):
         state = self.state
         work = make_setup(self._setup_changes.popleft(), state.setup, state.truth,
                           neighbours=state.neighbours, frames=state.frames, seed=self.seed)
-        self._setup_job = self._workers.start(work, "plan", yielded=self._setup_progressed,
-                                      returned=self._setup_made, errored=self._setup_failed)
+        self._setup_job = self._workers.start(
+            work, "plan", yielded=self._setup_progressed, returned=self._setup_made,
+            errored=self._setup_failed)
 
     def _setup_progressed(self, progress: Progress) -> None:
         self.state.set_progress(progress.done, progress.total, progress.message)
@@ -207,7 +208,7 @@ class Controller(QObject):
         work = camera_feed(self._world, setup.nominal, setup.rig, self.camera_driver,
                            self.feed_settings, self._camera_lock)
         self._feed = self._workers.start(work, "feed", yielded=self.state.set_frame,
-                                 errored=self._feed_failed)
+                                         errored=self._feed_failed)
 
     @property
     def feed_running(self) -> bool:
@@ -290,7 +291,7 @@ class Controller(QObject):
         work = calibration_run(request, self._control, self._camera_lock,
                                realtime_factor=self.realtime_factor)
         self._run = self._workers.start(work, "run", yielded=self._run_progressed,
-                                returned=self._run_returned, errored=self._run_failed)
+                                        returned=self._run_returned, errored=self._run_failed)
         state.set_run_state(RunState.RUNNING)
         state.log_message(f"run started; session {folder}")
         return True
