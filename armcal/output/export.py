@@ -50,7 +50,7 @@ def calibrated_model(nominal: RobotModel,
     fingerprint = document.get("robot_fingerprint")
     if fingerprint is not None and fingerprint != robot_fingerprint(nominal):
         raise ResultDocumentError(
-            f"the result was solved for another nominal robot than '{nominal.name}' (its "
+            f"the result was solved for another robot than '{nominal.name}' (its "
             f"fingerprint {fingerprint}, this robot's {robot_fingerprint(nominal)}); give the "
             "robot file it was solved with (--robot)")
     known = set(nominal.parameter_names())

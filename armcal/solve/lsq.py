@@ -39,10 +39,20 @@ from armcal.model.presets import LENGTH_SIGMA_MM, MOUNT_SIGMA_MM, MOUNT_SIGMA_RA
 from armcal.model.rig import Rig
 from armcal.model.robot import RobotModel, axis_parameters, is_angular
 from armcal.procedure.plan import Plan
+from armcal.solve.checks import (
+    MIN_REDUNDANCY,
+    FitCheck,
+    check_fit,
+    gate_reason,
+    max_rejections,
+    rejection,
+    without_light,
+)
 from armcal.solve.result import (
     CalibrationResult,
     ParameterEstimate,
     PictureResidual,
+    RejectedMeasurement,
     UnobservableCombination,
     degrees_or_none,
     robot_fingerprint,
@@ -60,6 +70,8 @@ SIGMA_LIMIT_RAD: Final = math.radians(2.0)
 SIGMA_LIMIT_MM: Final = 20.0  # and px for the intrinsics
 PIXEL_SIGMA_FLOOR_PX: Final = 0.01
 METHOD: Final = "lsq"
+# The robust pre-fit's soft-l1 scale in sigmas: residuals within it count as in the plain fit.
+ROBUST_SCALE: Final = 3.0
 Loss = Literal["linear", "soft_l1", "huber", "cauchy"]
 
 
@@ -677,15 +689,75 @@ class LeastSquaresMethod:
 
     def solve(self, nominal: RobotModel, rig: Rig, plan: Plan,
               observations: Mapping[str, Observation]) -> CalibrationResult:
-        solver = LsqSolver(nominal, rig, observations,
-                           self.options or calibration_options(nominal))
-        result = solver.solve()
-        residuals = None
-        if result.ok:
+        """Fit, set aside the outliers one by one (data snooping), then hold the fit to the
+        chi-square gate: a fit that fails it is not ok, naming the pictures to retake."""
+        options = self.options or calibration_options(nominal)
+        kept = dict(observations)
+        rejected: list[RejectedMeasurement] = []
+        limit = max_rejections(sum(len(o.targets) for o in observations.values()))
+        # A robust fit first, so that a gross error (a reflection, a mislabelled light) neither
+        # drags the plain fit astray nor hides among the residuals it spreads.
+        robust_solver = LsqSolver(nominal, rig, kept,
+                                  replace(options, loss="soft_l1", loss_scale=ROBUST_SCALE))
+        robust = robust_solver.solve()
+        if robust.ok:
+            check = fit_check(robust_solver, robust)
+            problem = robust_solver.problem
+            offsets = problem.predict(robust.values) - problem.measured
+            scores = np.max(np.abs(check.standardised), axis=1)
+            for index in np.argsort(-scores)[:limit]:
+                if scores[index] <= check.critical():
+                    break
+                step_id = problem.observations[int(problem.picture[index])].step_id
+                light = problem.target_ids[int(problem.target[index])]
+                rejected.append(rejection(step_id, light, float(scores[index]),
+                                          float(np.hypot(*offsets[index])), check.critical()))
+                kept = without_light(kept, step_id, light)
+        while True:
+            solver = LsqSolver(nominal, rig, kept, options)
+            result = solver.solve()
+            if not result.ok:
+                return to_result(result, nominal)
             problem = solver.problem
+            check = fit_check(solver, result)
             offsets = problem.predict(result.values) - problem.measured
-            residuals = tuple(
-                PictureResidual(problem.observations[int(p)].step_id,
-                                problem.target_ids[int(t)], float(d[0]), float(d[1]))
-                for p, t, d in zip(problem.picture, problem.target, offsets, strict=True))
-        return to_result(result, nominal, residuals)
+            worst = int(np.argmax(np.max(np.abs(check.standardised), axis=1)))
+            score = float(np.max(np.abs(check.standardised[worst])))
+            if score <= check.critical() or len(rejected) >= limit:
+                break
+            step_id = problem.observations[int(problem.picture[worst])].step_id
+            light = problem.target_ids[int(problem.target[worst])]
+            rejected.append(rejection(step_id, light, score,
+                                      float(np.hypot(*offsets[worst])), check.critical()))
+            kept = without_light(kept, step_id, light)
+        residuals = tuple(
+            PictureResidual(problem.observations[int(p)].step_id, problem.target_ids[int(t)],
+                            float(d[0]), float(d[1]))
+            for p, t, d in zip(problem.picture, problem.target, offsets, strict=True))
+        solved = replace(to_result(result, nominal, residuals), rejected=tuple(rejected))
+        warnings = list(solved.warnings)
+        unchecked = int(np.count_nonzero(np.all(check.redundancy < MIN_REDUNDANCY, axis=1)))
+        if unchecked:
+            warnings.append(f"{unchecked} measurement(s) cannot be checked by the other "
+                            "pictures (nothing else sees what they see): an error in them "
+                            "would go unnoticed; add pictures of those lights")
+        if rejected and len(rejected) >= limit:
+            warnings.append(f"{len(rejected)} measurements set aside, the most allowed: the "
+                            "session itself may be off (labels, rig, nominal model)")
+        if not check.passed:
+            by_picture: dict[str, float] = {}
+            for index, w in enumerate(check.standardised):
+                step = problem.observations[int(problem.picture[index])].step_id
+                by_picture[step] = by_picture.get(step, 0.0) + float(w @ w)
+            pictures = sorted(by_picture, key=by_picture.__getitem__, reverse=True)[:3]
+            return replace(solved, ok=False, reason=gate_reason(check, pictures),
+                           warnings=tuple(warnings))
+        return replace(solved, warnings=tuple(warnings))
+
+
+def fit_check(solver: LsqSolver, result: LsqResult) -> FitCheck:
+    """The gate and the standardised residuals of a solved problem."""
+    problem = solver.problem
+    free = np.flatnonzero(np.array(result.identifiable, dtype=bool))
+    return check_fit(problem.residuals(result.values),
+                     problem.derivative(result.values)[:, free], len(problem.measured))

@@ -182,7 +182,7 @@ def test_a_result_for_another_robot_is_refused(tmp_path: Path,
     with pytest.raises(ResultDocumentError, match="the result is for another robot"):
         calibrated_model(other, document)
     stamped = dict(document, robot_fingerprint="sha256:0000000000000000")
-    with pytest.raises(ResultDocumentError, match="solved for another nominal robot"):
+    with pytest.raises(ResultDocumentError, match="solved for another robot"):
         calibrated_model(other, stamped)
     truth_file = Path(__file__).resolve().parents[2] / "resources" / "robots" / \
         "rm101-truth-example.json"

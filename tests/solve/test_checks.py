@@ -1,0 +1,123 @@
+"""A least-squares solve that knows when it is wrong: a gross error in one light is set aside
+and named, the result staying within 3 of its sigmas of where the clean pictures put it;
+pictures that cannot fit fail the chi-square gate naming the pictures to retake; clean
+sessions pass."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from armcal.imaging.observation import Observation, TargetMeasurement
+from armcal.model.presets import TRUTH_EXAMPLE, camera_preset
+from armcal.model.robot import RobotModel
+from armcal.procedure.plan import Plan
+from armcal.service import Setup, load_setup, plan_for
+from armcal.sim.simulation import SimWorld, acquire_synthetic, perturbed_rig
+from armcal.sim.studies import random_truth
+from armcal.solve.checks import GATE_FALSE_ALARM, check_fit
+from armcal.solve.lsq import PIXEL_SIGMA_FLOOR_PX, LeastSquaresMethod
+from armcal.solve.result import CalibrationResult
+
+
+@pytest.fixture(scope="module", params=["hd", "thesis"])
+def setup(request: pytest.FixtureRequest) -> Setup:
+    return load_setup(None, None, request.param)
+
+
+@pytest.fixture(scope="module")
+def plan(setup: Setup) -> Plan:
+    return plan_for(setup, frames=10)
+
+
+def _session(setup: Setup, plan: Plan, seed: int,
+             truth: RobotModel | None = None) -> dict[str, Observation]:
+    rng = np.random.default_rng(seed)
+    world = SimWorld(truth or RobotModel.load(TRUTH_EXAMPLE), perturbed_rig(setup.rig, rng),
+                     seed=seed)
+    return acquire_synthetic(world, plan, setup.nominal, setup.rig,
+                             camera_preset(setup.camera).frame_noise_px)
+
+
+def _solve(setup: Setup, plan: Plan, observations: dict[str, Observation]) -> CalibrationResult:
+    return LeastSquaresMethod().solve(setup.nominal, setup.rig, plan, observations)
+
+
+def _moved(observations: dict[str, Observation], step_id: str, shift_px: float
+           ) -> tuple[dict[str, Observation], str]:
+    picture = observations[step_id]
+    light = sorted(picture.targets)[0]
+    measured = picture.targets[light]
+    moved = replace(measured, x_px=measured.x_px + shift_px, y_px=measured.y_px - shift_px / 2)
+    return {**observations, step_id: replace(picture, targets={**picture.targets,
+                                                               light: moved})}, light
+
+
+@pytest.mark.parametrize("shift_px", [10.0, 30.0, 100.0])
+@pytest.mark.parametrize("role", ["vertical", "py", "first", "second"])
+def test_a_moved_light_is_set_aside_and_the_result_stays(setup: Setup, plan: Plan, role: str,
+                                                         shift_px: float) -> None:
+    observations = _session(setup, plan, seed=1)
+    clean = _solve(setup, plan, observations)
+    assert clean.ok and not clean.rejected
+    for step in (s for s in plan.captures() if s.role == role):
+        moved, light = _moved(observations, step.id, shift_px)
+        result = _solve(setup, plan, moved)
+        assert (step.id, light) in [(r.step_id, r.light) for r in result.rejected], step.id
+        assert result.ok, result.reason
+        # Within 3 of the sigmas the result gives itself: a picture whose one light is set
+        # aside leaves its misalignment to the others, less well known, and the sigma says so.
+        for axis, kinds in clean.misalignments.items():
+            for kind, value in kinds.items():
+                sigma = result.sigma_deg(axis, kind)
+                if value is None or sigma is None:
+                    continue
+                measured = result.misalignments[axis][kind]
+                assert measured is not None and abs(measured - value) < 3 * sigma, (
+                    f"{step.id} moved {shift_px} px: {axis} {kind} off by "
+                    f"{(measured - value) / sigma:.1f} sigma")
+
+
+def test_pictures_noisier_than_they_say_fail_the_gate(setup: Setup, plan: Plan) -> None:
+    """Every light five times as far off as its sigma says (a shaking arm): no single light
+    is to blame, so the fit is not ok, and the reason names the gate and the pictures."""
+    rng = np.random.default_rng(5)
+
+    def shaken(measured: TargetMeasurement) -> TargetMeasurement:
+        scale = [5 * max(s, PIXEL_SIGMA_FLOOR_PX) / np.sqrt(measured.frames)
+                 for s in (measured.sigma_x_px, measured.sigma_y_px)]
+        dx, dy = rng.normal(0.0, scale)
+        return replace(measured, x_px=measured.x_px + dx, y_px=measured.y_px + dy)
+
+    observations = {step: replace(picture, targets={i: shaken(m)
+                                                    for i, m in picture.targets.items()})
+                    for step, picture in _session(setup, plan, seed=2).items()}
+    result = _solve(setup, plan, observations)
+    assert not result.ok
+    assert "do not fit the model" in result.reason and "retake them" in result.reason
+    assert any(step in result.reason for step in observations)
+
+
+@pytest.mark.slow
+def test_clean_sessions_pass_the_gate(setup: Setup, plan: Plan) -> None:
+    """Twenty random arms, every picture as noisy as its sigma says: none fails the gate and
+    at most one loses a light (the gate's false alarms 0.1 %, a light's 1 % a session)."""
+    nominal = setup.nominal
+    results = [_solve(setup, plan, _session(setup, plan, seed,
+                                            random_truth(nominal, np.random.default_rng(seed))))
+               for seed in range(20)]
+    assert all(r.ok for r in results), [r.reason for r in results if not r.ok]
+    assert sum(len(r.rejected) for r in results) <= 1
+
+
+def test_the_gate_is_the_chi_square_quantile() -> None:
+    rng = np.random.default_rng(0)
+    jacobian = rng.normal(size=(200, 5))
+    check = check_fit(rng.normal(size=200), jacobian, 100)
+    assert check.dof == 195
+    assert check.gate == pytest.approx(stats.chi2.isf(GATE_FALSE_ALARM, 195))
+    # Redundancy: the diagonal of I - H sums to rows - unknowns.
+    assert float(check.redundancy.sum()) == pytest.approx(200 - 5, abs=1e-9)
