@@ -92,15 +92,15 @@ def check_outputs(args: argparse.Namespace) -> None:
         option = OUTPUT_OPTIONS[name]
         path = Path(value)
         if path.is_dir():
-            raise CommandError(f"{option} {value} is a folder; name a file to write")
+            raise CommandError(f"cannot write {option} {value}: it is a folder; name a file")
         parent = path.parent if str(path.parent) else Path(".")
         if not path.exists() and not parent.is_dir():
-            raise CommandError(f"{option} {value}: the folder {parent} does not exist; "
-                               "create it or name another")
+            raise CommandError(f"cannot write {option} {value}: the folder {parent} does not "
+                               "exist; create it or name another")
         for source in inputs:
             if path.exists() and os.path.samefile(path, source):
-                raise CommandError(f"{option} {value} is also an input of the command; "
-                                   "write the output elsewhere")
+                raise CommandError(f"cannot write {option} {value}: it is also an input of "
+                                   "the command; write the output elsewhere")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -20,6 +20,9 @@ from app.state import AppState, RunState, StepState
 from armcal.acquisition.session import Session
 from armcal.model.robot import axis_parameters
 
+# Whole calibrations through the window: seconds each (make test-fast skips them).
+pytestmark = pytest.mark.slow
+
 ENDED = (RunState.FINISHED, RunState.FAILED)
 
 

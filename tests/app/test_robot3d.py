@@ -340,6 +340,7 @@ def test_a_new_rig_redraws_its_references(panel: RobotPanel, state: AppState,
     assert _in_view(panel, expected.points).all()
 
 
+@pytest.mark.slow
 @pytest.mark.gl
 def test_follows_a_simulated_run(qtbot: QtBot, panel: RobotPanel, state: AppState,
                                  tmp_path: Path) -> None:

@@ -70,6 +70,7 @@ def test_the_design_beats_the_thesis_pose_set_at_equal_count(design: tuple[Desig
     assert all(table[name]["meets_goal"] for name in FIVE), table
 
 
+@pytest.mark.slow
 def test_the_body_axes_are_limited_by_the_taped_light_heights(design: tuple[Design, dict]
                                                                ) -> None:
     # A tilt of the body axis moves each line's lights up or down in the base frame as a whole,

@@ -63,6 +63,7 @@ def _arm(world: SimWorld, robot: Scp1Robot, fault: str) -> None:
         setattr(firmware.faults, switch, values[switch])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("when", ["move", "capture"])
 @pytest.mark.parametrize("fault", list(FAULTS))
 def test_fault_stops_safely_and_the_session_resumes(tmp_path: Path, fault: str,

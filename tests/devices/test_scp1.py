@@ -174,6 +174,7 @@ def test_driver_faults_fail_the_move_with_a_reason(world: SimWorld, fault: str,
     assert expected in status.reason
 
 
+@pytest.mark.slow
 def test_calibration_through_scp1_equals_the_in_process_robot(tmp_path: Path) -> None:
     """The must-show: the same seed through the real driver code over the simulated controller
     gives the same misalignments as the simulated robot, within 0.001 deg."""
