@@ -53,6 +53,7 @@ def _new_run(setup: Setup, plan: Plan, truth: RobotModel, folder: Path) -> NewRu
     return NewRun(setup, plan, options, folder, make_world(truth, setup.rig, 0))
 
 
+@pytest.mark.slow
 def test_a_run_yields_what_happens_and_returns_the_solve(setup: Setup, plan: Plan,
                                                          truth: RobotModel,
                                                          tmp_path: Path) -> None:
@@ -80,6 +81,7 @@ def test_a_run_yields_what_happens_and_returns_the_solve(setup: Setup, plan: Pla
     assert kinds[JointsMoved] >= pictures and SessionResumed not in kinds
 
 
+@pytest.mark.slow
 def test_closing_a_run_aborts_it_and_a_resume_finishes_it(setup: Setup, plan: Plan,
                                                           truth: RobotModel,
                                                           tmp_path: Path) -> None:

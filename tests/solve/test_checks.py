@@ -56,6 +56,7 @@ def _moved(observations: dict[str, Observation], step_id: str, shift_px: float
                                                                light: moved})}, light
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("shift_px", [10.0, 30.0, 100.0])
 @pytest.mark.parametrize("role", ["vertical", "py", "first", "second"])
 def test_a_moved_light_is_set_aside_and_the_result_stays(setup: Setup, plan: Plan, role: str,
