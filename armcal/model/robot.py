@@ -1,25 +1,37 @@
 """The robot model: modified Denavit-Hartenberg links, a tilted base and a tool.
 
 Inside the code lengths are mm and angles radians; the JSON file (`armcal.robot/1`) holds mm
-and degrees. Loading validates everything and raises one `RobotFileError` naming the file, the
-field and the offending value.
+and degrees. Loading validates it with `RobotDocument` (armcal.base.schema) and raises one
+`RobotFileError` naming the file, the field and the offending value.
 """
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 from pathlib import Path
-from typing import Any, Final
+from typing import Annotated, Any, Final
 
 import numpy as np
 from numpy.typing import ArrayLike
+from pydantic import field_validator
 
 from armcal.base.errors import InputError
 from armcal.base.files import write_json_atomic
+from armcal.base.schema import (
+    Document,
+    DocumentError,
+    Number,
+    Schema,
+    Text,
+    describe,
+    list_of,
+    located,
+    problem,
+    read_json,
+)
 from armcal.base.transforms import (
     FloatArray,
     rot_x,
@@ -56,8 +68,7 @@ class RobotFileError(InputError):
         self.source = source
         self.field_path = field_path
         self.problem = problem
-        where = f"field '{field_path}': " if field_path else ""
-        super().__init__(f"{source}: {where}{problem}")
+        super().__init__(located(source, field_path, problem))
 
 
 class JointVectorError(InputError):
@@ -268,30 +279,20 @@ class RobotModel:
 
     @classmethod
     def from_dict(cls, document: Any, *, source: str = "<robot model>") -> RobotModel:
-        return _RobotReader(source).read(document)
+        """The model of an `armcal.robot/1` document (mm and degrees); a `RobotFileError`
+        naming `source`, the field and the value when it cannot be used."""
+        try:
+            return RobotDocument.parse(document).to_model()
+        except DocumentError as problem:
+            raise RobotFileError(source, problem.field_path, problem.problem) from None
 
     @classmethod
     def load(cls, path: str | Path) -> RobotModel:
-        file_path = Path(path)
-        source = str(file_path)
         try:
-            text = file_path.read_text(encoding="utf-8")
-        except FileNotFoundError:
-            raise RobotFileError(source, "", "file not found; check the path") from None
-        except (OSError, UnicodeDecodeError) as error:
-            raise RobotFileError(source, "", f"cannot be read: {error}") from None
-        try:
-            document = json.loads(text, parse_constant=_reject_constant)
-        except _NonFiniteConstantError as error:
-            raise RobotFileError(
-                source, "", f"contains the non-finite number {error.args[0]}; use a finite value"
-            ) from None
-        except json.JSONDecodeError as error:
-            raise RobotFileError(
-                source, "", f"is not valid JSON (line {error.lineno}, column {error.colno}: "
-                f"{error.msg})"
-            ) from None
-        return cls.from_dict(document, source=source)
+            document = read_json(path)
+        except DocumentError as problem:
+            raise RobotFileError(str(path), problem.field_path, problem.problem) from None
+        return cls.from_dict(document, source=str(path))
 
 
 def is_angular(parameter_name: str) -> bool:
@@ -314,144 +315,106 @@ def _deg(angle_rad: float) -> float:
     return round(math.degrees(angle_rad), _DEGREE_DECIMALS) + 0.0
 
 
-class _NonFiniteConstantError(ValueError):
-    pass
+# --- the armcal.robot/1 schema -----------------------------------------------------------
+
+Xyz = Annotated[tuple[Number, Number, Number], list_of(3, "numbers (x, y, z)")]
+Angles = Annotated[tuple[Number, Number, Number], list_of(3, "angles (roll, pitch, yaw) in deg")]
+Limits = Annotated[tuple[Number, Number], list_of(2, "numbers [min_deg, max_deg]")]
 
 
-def _reject_constant(name: str) -> float:
-    raise _NonFiniteConstantError(name)
+class LinkDocument(Schema):
+    """One link of `links`: mm and degrees."""
+
+    name: Text
+    joint: Text = ""
+    theta_offset: Number = 0.0
+    r: Number = 0.0
+    l: Number = 0.0
+    alpha: Number = 0.0
+    gamma: Number = 0.0
+    limits: Limits
+
+    @field_validator("name")
+    @classmethod
+    def _usable_as_parameter_prefix(cls, name: str) -> str:
+        if not name or "." in name:
+            raise problem(f"expected a non-empty name without '.', got {describe(name)}; "
+                          "parameters are named <link>.<parameter>")
+        return name
+
+    @field_validator("limits")
+    @classmethod
+    def _ordered(cls, limits: tuple[float, float]) -> tuple[float, float]:
+        low, high = limits
+        if low >= high:
+            raise problem(f"inverted joint limits [{low}, {high}] deg; the minimum must be "
+                          "below the maximum")
+        return limits
+
+    def to_link(self) -> Link:
+        return Link(name=self.name, joint=self.joint,
+                    theta_offset=math.radians(self.theta_offset), r=self.r, l=self.l,
+                    alpha=math.radians(self.alpha), gamma=math.radians(self.gamma),
+                    limits=(math.radians(self.limits[0]), math.radians(self.limits[1])))
 
 
-class _RobotReader:
-    """Validates an `armcal.robot/1` document field by field."""
+class BaseDocument(Schema):
+    """`base`: B = Trans(u) Rot(x, twist) Rot(y, skew) Trans(v), mm and degrees."""
 
-    def __init__(self, source: str) -> None:
-        self.source = source
+    u: Xyz = (0.0, 0.0, 0.0)
+    twist: Number = 0.0
+    skew: Number = 0.0
+    v: Xyz = (0.0, 0.0, 0.0)
 
-    def fail(self, field_path: str, problem: str) -> RobotFileError:
-        return RobotFileError(self.source, field_path, problem)
+    def to_base(self) -> Base:
+        return Base(u=self.u, twist=math.radians(self.twist), skew=math.radians(self.skew),
+                    v=self.v)
 
-    def read(self, document: Any) -> RobotModel:
-        if not isinstance(document, dict):
-            raise self.fail("", f"expected a JSON object at the top, got {_describe(document)}")
-        file_format = self.require(document, "format", "format")
-        if file_format != ROBOT_FORMAT:
-            raise self.fail(
-                "format",
-                f"unknown format version {file_format!r}; this ArmCal reads {ROBOT_FORMAT!r}",
-            )
-        name = self.string(document, "name", "name", default="robot")
-        links_value = self.require(document, "links", "links")
-        if not isinstance(links_value, list) or not links_value:
-            raise self.fail("links", f"expected a non-empty list of links, got "
-                            f"{_describe(links_value)}")
-        links = tuple(self.link(entry, f"links[{i}]") for i, entry in enumerate(links_value))
+
+class ToolDocument(Schema):
+    """`tool`: flange to tool point, mm and URDF roll-pitch-yaw in degrees."""
+
+    xyz: Xyz = (0.0, 0.0, 0.0)
+    rpy: Angles = (0.0, 0.0, 0.0)
+
+    def to_tool(self) -> Tool:
+        roll, pitch, yaw = (math.radians(angle) for angle in self.rpy)
+        return Tool(xyz=self.xyz, rpy=(roll, pitch, yaw))
+
+
+class RobotDocument(Document):
+    """An `armcal.robot/1` file: a nominal model, or a truth file of the simulated rig."""
+
+    FORMAT = ROBOT_FORMAT
+    NOUN = "a robot model"
+    REMEDY = "give a robot model file such as resources/robots/rm101.json"
+    IF_MISSING = "add it (see resources/robots/rm101.json)"
+
+    name: Text = "robot"
+    description: Text = ""
+    source: Text = ""
+    base: BaseDocument = BaseDocument()
+    links: list[LinkDocument]
+    tool: ToolDocument = ToolDocument()
+
+    @field_validator("links")
+    @classmethod
+    def _unique_names(cls, links: list[LinkDocument]) -> list[LinkDocument]:
+        if not links:
+            raise problem("expected a non-empty list of links, got list []; add one link per "
+                          "joint")
         seen: set[str] = set()
         for index, link in enumerate(links):
             if link.name in seen or link.name == "base":
-                raise self.fail(f"links[{index}].name",
-                                f"duplicate or reserved link name {link.name!r}; names must be "
-                                "unique and not 'base'")
+                raise problem(f"duplicate or reserved link name {link.name!r}; names must be "
+                              "unique and not 'base'", index, "name")
             seen.add(link.name)
-        base = self.base(document.get("base", {}), "base")
-        tool = self.tool(document.get("tool", {}), "tool")
-        return RobotModel(
-            name=name,
-            links=links,
-            base=base,
-            tool=tool,
-            description=self.string(document, "description", "description", default=""),
-            source=self.string(document, "source", "source", default=""),
-        )
+        return links
 
-    def require(self, mapping: dict[str, Any], key: str, field_path: str) -> Any:
-        if key not in mapping:
-            raise self.fail(field_path, "missing field; add it (see resources/robots/rm101.json)")
-        return mapping[key]
-
-    def string(self, mapping: dict[str, Any], key: str, field_path: str, default: str) -> str:
-        value = mapping.get(key, default)
-        if not isinstance(value, str):
-            raise self.fail(field_path, f"expected a string, got {_describe(value)}")
-        return value
-
-    def number(self, mapping: dict[str, Any], key: str, field_path: str,
-               default: float | None = None) -> float:
-        if key not in mapping:
-            if default is None:
-                raise self.fail(field_path, "missing field; add a number")
-            return default
-        return self.finite(mapping[key], field_path)
-
-    def finite(self, value: Any, field_path: str) -> float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise self.fail(field_path, f"expected a number, got {_describe(value)}")
-        if not math.isfinite(value):
-            raise self.fail(field_path, f"expected a finite number, got {value!r}")
-        return float(value)
-
-    def vector3(self, mapping: dict[str, Any], key: str, field_path: str) -> tuple[float, ...]:
-        value = mapping.get(key, [0.0, 0.0, 0.0])
-        if not isinstance(value, list) or len(value) != 3:
-            raise self.fail(field_path, f"expected a list of 3 numbers, got {_describe(value)}")
-        return tuple(self.finite(x, f"{field_path}[{i}]") for i, x in enumerate(value))
-
-    def mapping(self, value: Any, field_path: str) -> dict[str, Any]:
-        if not isinstance(value, dict):
-            raise self.fail(field_path, f"expected a JSON object, got {_describe(value)}")
-        return value
-
-    def link(self, value: Any, path: str) -> Link:
-        entry = self.mapping(value, path)
-        name = self.require(entry, "name", f"{path}.name")
-        if not isinstance(name, str) or not name or "." in name:
-            raise self.fail(f"{path}.name", f"expected a non-empty name without '.', got "
-                            f"{_describe(name)}")
-        angles = {
-            key: math.radians(self.number(entry, key, f"{path}.{key}", default=0.0))
-            for key in ("theta_offset", "alpha", "gamma")
-        }
-        lengths = {key: self.number(entry, key, f"{path}.{key}", default=0.0) for key in ("r", "l")}
-        limits_value = self.require(entry, "limits", f"{path}.limits")
-        if not isinstance(limits_value, list) or len(limits_value) != 2:
-            raise self.fail(f"{path}.limits", "expected [min_deg, max_deg], got "
-                            f"{_describe(limits_value)}")
-        low = self.finite(limits_value[0], f"{path}.limits[0]")
-        high = self.finite(limits_value[1], f"{path}.limits[1]")
-        if low >= high:
-            raise self.fail(f"{path}.limits", f"inverted joint limits [{low}, {high}] deg; "
-                            "the minimum must be below the maximum")
-        return Link(
-            name=name,
-            joint=self.string(entry, "joint", f"{path}.joint", default=""),
-            limits=(math.radians(low), math.radians(high)),
-            r=lengths["r"],
-            l=lengths["l"],
-            **angles,
-        )
-
-    def base(self, value: Any, path: str) -> Base:
-        entry = self.mapping(value, path)
-        u, v = self.vector3(entry, "u", f"{path}.u"), self.vector3(entry, "v", f"{path}.v")
-        return Base(
-            u=(u[0], u[1], u[2]),
-            twist=math.radians(self.number(entry, "twist", f"{path}.twist", default=0.0)),
-            skew=math.radians(self.number(entry, "skew", f"{path}.skew", default=0.0)),
-            v=(v[0], v[1], v[2]),
-        )
-
-    def tool(self, value: Any, path: str) -> Tool:
-        entry = self.mapping(value, path)
-        xyz = self.vector3(entry, "xyz", f"{path}.xyz")
-        rpy = [math.radians(a) for a in self.vector3(entry, "rpy", f"{path}.rpy")]
-        return Tool(xyz=(xyz[0], xyz[1], xyz[2]), rpy=(rpy[0], rpy[1], rpy[2]))
-
-
-def _describe(value: Any) -> str:
-    text = json.dumps(value) if not isinstance(value, float) else repr(value)
-    if len(text) > 60:
-        text = text[:57] + "..."
-    return f"{type(value).__name__} {text}"
+    def to_model(self) -> RobotModel:
+        return RobotModel(name=self.name, links=tuple(link.to_link() for link in self.links),
+                          base=self.base.to_base(), tool=self.tool.to_tool(),
+                          description=self.description, source=self.source)
 
 
 def parse_joint_list_deg(text: str, model: RobotModel) -> FloatArray:

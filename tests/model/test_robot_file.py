@@ -13,7 +13,7 @@ from armcal.model.robot import (
     RobotModel,
     parse_joint_list_deg,
 )
-from tests.conftest import ROBOT_FILES
+from tests.conftest import ROBOT_FILES, ROBOTS
 
 
 def _document() -> dict[str, Any]:
@@ -182,3 +182,38 @@ def test_from_dict_does_not_mutate_input() -> None:
     snapshot = copy.deepcopy(document)
     RobotModel.from_dict(document)
     assert document == snapshot
+
+
+@pytest.mark.parametrize("path", sorted(ROBOTS.glob("*.json")), ids=lambda path: path.name)
+def test_every_shipped_robot_and_truth_file_loads_and_round_trips(path: Path) -> None:
+    model = RobotModel.load(path)
+    assert RobotModel.from_dict(json.loads(json.dumps(model.to_dict()))) == model
+
+
+@pytest.mark.parametrize(("change", "field_path", "suggestion"), [
+    (lambda d: d.update(nmae="RM-101"), "", "name"),
+    (lambda d: d["links"][0].update(alpah=90), "links[0]", "alpha"),
+    (lambda d: d["base"].update(twsit=0.1), "base", "twist"),
+    (lambda d: d["tool"].update(xzy=[0, 0, 1]), "tool", "xyz"),
+])
+def test_a_misspelt_field_is_refused_naming_the_field_meant(
+        tmp_path: Path, change: Any, field_path: str, suggestion: str) -> None:
+    document = _document()
+    change(document)
+    error = _load_error(tmp_path, document)
+    assert error.field_path == field_path
+    assert error.problem.startswith("unknown field '") and \
+        error.problem.endswith(f"did you mean '{suggestion}'?")
+
+
+def test_a_non_finite_number_names_its_field_and_value(tmp_path: Path) -> None:
+    text = ROBOT_FILES["rm101"].read_text().replace('"twist": 0.0', '"twist": NaN')
+    error = _load_error(tmp_path, text)
+    assert error.field_path == "base.twist" and "got number nan" in str(error)
+
+
+def test_another_format_is_named(tmp_path: Path) -> None:
+    document = dict(_document(), format="armcal.rig/1")
+    error = _load_error(tmp_path, document)
+    assert error.field_path == "format"
+    assert "this is an armcal.rig/1 file, not a robot model" in str(error)
