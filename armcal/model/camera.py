@@ -11,13 +11,26 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 from functools import cached_property
-from typing import Any, Final, Literal
+from typing import Annotated, Any, Final, Literal
 
 import cv2
 import numpy as np
 from numpy.typing import ArrayLike
+from pydantic import Field
 
 from armcal.base.errors import InputError
+from armcal.base.schema import (
+    Document,
+    DocumentError,
+    Flag,
+    Number,
+    OpenObject,
+    Positive,
+    Schema,
+    Text,
+    Whole,
+    list_of,
+)
 from armcal.base.transforms import FloatArray, rot_x, rot_y, rot_z, skew
 
 CAMERA_FORMAT: Final = "armcal.camera/1"
@@ -153,47 +166,64 @@ class CameraModel:
 
     @classmethod
     def from_dict(cls, document: Any, *, source: str = "<camera>") -> CameraModel:
-        if not isinstance(document, dict):
-            raise CameraFileError(f"{source}: expected a JSON object")
-        if document.get("format") != CAMERA_FORMAT:
-            raise CameraFileError(
-                f"{source}: field 'format': expected {CAMERA_FORMAT!r}, got "
-                f"{document.get('format')!r}")
+        """The camera of an `armcal.camera/1` document; a `CameraFileError` naming `source`,
+        the field and the value when it cannot be used."""
+        try:
+            return CameraDocument.parse(document).to_camera()
+        except DocumentError as problem:
+            raise CameraFileError(problem.located(source)) from None
 
-        def number(key: str) -> float:
-            value = document.get(key)
-            if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(
-                    value):
-                raise CameraFileError(f"{source}: field '{key}': expected a finite number, got "
-                                      f"{value!r}")
-            return float(value)
 
-        distortion = document.get("distortion", [0.0] * 5)
-        if (not isinstance(distortion, list) or len(distortion) != 5
-                or not all(isinstance(v, int | float) and math.isfinite(v) for v in distortion)):
-            raise CameraFileError(f"{source}: field 'distortion': expected 5 finite numbers "
-                                  f"(k1, k2, p1, p2, k3), got {distortion!r}")
-        sensor_fields = document.get("sensor", {})
-        if not isinstance(sensor_fields, dict):
-            raise CameraFileError(f"{source}: field 'sensor': expected a JSON object")
-        unknown = set(sensor_fields) - set(Sensor.__dataclass_fields__)
-        if unknown:
-            raise CameraFileError(f"{source}: field 'sensor': unknown keys {sorted(unknown)}")
-        intrinsics = Intrinsics(
-            width_px=int(number("width_px")),
-            height_px=int(number("height_px")),
-            fx=number("fx_px"),
-            fy=number("fy_px"),
-            cx=number("cx_px"),
-            cy=number("cy_px"),
-            distortion=(float(distortion[0]), float(distortion[1]), float(distortion[2]),
-                        float(distortion[3]), float(distortion[4])),
-        )
-        if intrinsics.width_px <= 0 or intrinsics.height_px <= 0 or intrinsics.fx <= 0 or \
-                intrinsics.fy <= 0:
-            raise CameraFileError(f"{source}: image size and focal lengths must be positive")
-        return cls(str(document.get("name", "camera")), intrinsics, Sensor(**sensor_fields),
-                   str(document.get("description", "")))
+# --- the armcal.camera/1 schema ----------------------------------------------------------
+
+_SENSOR_DEFAULTS: Final = Sensor()
+NonNegative = Annotated[Number, Field(ge=0)]
+PositiveWhole = Annotated[Whole, Field(gt=0)]
+Distortion = Annotated[tuple[Number, Number, Number, Number, Number],
+                       list_of(5, "numbers (k1, k2, p1, p2, k3)")]
+
+
+class SensorDocument(Schema):
+    """`sensor`: the fields of `Sensor`, each defaulting to its value there."""
+
+    bit_depth: PositiveWhole = _SENSOR_DEFAULTS.bit_depth
+    binary: Flag = _SENSOR_DEFAULTS.binary
+    honeycomb: Flag = _SENSOR_DEFAULTS.honeycomb
+    full_well_e: Positive = _SENSOR_DEFAULTS.full_well_e
+    read_noise_e: NonNegative = _SENSOR_DEFAULTS.read_noise_e
+    background_e: NonNegative = _SENSOR_DEFAULTS.background_e
+    psf_sigma_px: Positive = _SENSOR_DEFAULTS.psf_sigma_px
+    threshold: Number = _SENSOR_DEFAULTS.threshold
+    row_threshold_noise: NonNegative = _SENSOR_DEFAULTS.row_threshold_noise
+    exposure_ms: Positive = _SENSOR_DEFAULTS.exposure_ms
+    frames_averaged: PositiveWhole = _SENSOR_DEFAULTS.frames_averaged
+
+
+class CameraDocument(Document):
+    """An `armcal.camera/1` object: a file of its own, or a rig's `camera`."""
+
+    FORMAT = CAMERA_FORMAT
+    NOUN = "a camera"
+    REMEDY = "give a camera file (`armcal camera-calibrate --json` writes one) or a preset name"
+
+    name: Text = "camera"
+    description: Text = ""
+    width_px: PositiveWhole
+    height_px: PositiveWhole
+    fx_px: Positive
+    fy_px: Positive
+    cx_px: Number
+    cy_px: Number
+    distortion: Distortion = (0.0, 0.0, 0.0, 0.0, 0.0)
+    sensor: SensorDocument = SensorDocument()
+    # How `armcal camera-calibrate` measured the camera: a record for the user, never read.
+    calibration: OpenObject = Field(default_factory=dict)
+
+    def to_camera(self) -> CameraModel:
+        intrinsics = Intrinsics(self.width_px, self.height_px, self.fx_px, self.fy_px,
+                                self.cx_px, self.cy_px, self.distortion)
+        return CameraModel(self.name, intrinsics, Sensor(**self.sensor.model_dump()),
+                           self.description)
 
 
 def _distort(

@@ -1,6 +1,6 @@
 """The rig: the camera model, its mount on the tool (the nominal guess) and the references.
 
-File `armcal.rig/1` (JSON, mm and degrees):
+File `armcal.rig/1` (JSON, mm and degrees; validated by `RigDocument`):
 
     {"format": "armcal.rig/1",
      "camera": "thesis" | "hd" | {an armcal.camera/1 object},
@@ -13,16 +13,38 @@ File `armcal.rig/1` (JSON, mm and degrees):
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Final
+from typing import Annotated, Any, Final, Literal, Self
+
+from pydantic import AfterValidator, Field, field_validator, model_validator
 
 from armcal.base.errors import InputError
 from armcal.base.files import write_json_atomic
-from armcal.model.camera import CameraFileError, CameraModel, CameraMount
-from armcal.model.presets import camera_model
+from armcal.base.schema import (
+    AS_OBJECT,
+    AS_TEXT,
+    Document,
+    DocumentError,
+    Number,
+    Positive,
+    Schema,
+    Text,
+    describe,
+    list_of,
+    name_or_object,
+    problem,
+    read_json,
+)
+from armcal.model.camera import CAMERA_FORMAT, CameraDocument, CameraModel, CameraMount
+from armcal.model.presets import (
+    CAMERA_NAMES,
+    DEFAULT_CAMERA,
+    PresetError,
+    camera_model,
+    camera_preset,
+)
 from armcal.model.targets import (
     DEFAULT_HEIGHT_SIGMA_MM,
     DEFAULT_POSITION_SIGMA_MM,
@@ -79,98 +101,132 @@ class Rig:
 
     @classmethod
     def load(cls, path: str | Path) -> Rig:
-        source = str(path)
         try:
-            document = json.loads(Path(path).read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise RigFileError(f"{source}: file not found; check the path") from None
-        except json.JSONDecodeError as error:
-            raise RigFileError(f"{source}: is not valid JSON (line {error.lineno}: "
-                               f"{error.msg})") from None
-        return cls.from_dict(document, source=source)
+            document = read_json(path)
+        except DocumentError as problem:
+            raise RigFileError(problem.located(str(path))) from None
+        return cls.from_dict(document, source=str(path))
 
     @classmethod
     def from_dict(cls, document: Any, *, source: str = "<rig>") -> Rig:
-        if not isinstance(document, dict):
-            raise RigFileError(f"{source}: expected a JSON object")
-        if document.get("format") != RIG_FORMAT:
-            raise RigFileError(f"{source}: field 'format': expected {RIG_FORMAT!r}, got "
-                               f"{document.get('format')!r}")
-        camera_value = document.get("camera", "thesis")
+        """The rig of an `armcal.rig/1` document; a `RigFileError` naming `source`, the field
+        and the value when it cannot be used."""
         try:
-            if isinstance(camera_value, str):
-                camera, preset = camera_model(camera_value), camera_value
-            else:
-                camera = CameraModel.from_dict(camera_value, source=f"{source} camera")
-                preset = None
-        except CameraFileError as error:
-            raise RigFileError(f"{source}: field 'camera': {error}") from None
-        mount_value = document.get("mount", {})
-        if not isinstance(mount_value, dict):
-            raise RigFileError(f"{source}: field 'mount': expected a JSON object")
-        offset = mount_value.get("offset_mm", [0.0, 0.0, 0.0])
-        _check_numbers(source, "mount.offset_mm", offset, 3)
-        angles = {}
-        for key in ("roll_deg", "pitch_deg", "yaw_deg"):
-            value = mount_value.get(key, 0.0)
-            _check_numbers(source, f"mount.{key}", [value], 1)
-            angles[key] = math.radians(value)
-        mount = CameraMount((float(offset[0]), float(offset[1]), float(offset[2])),
-                            angles["roll_deg"], angles["pitch_deg"], angles["yaw_deg"])
-        specs = document.get("references", [])
-        if not isinstance(specs, list):
-            raise RigFileError(f"{source}: field 'references': expected a list")
-        references = tuple(_reference(source, f"references[{i}]", spec)
-                           for i, spec in enumerate(specs))
-        ids = [t.id for r in references for t in r.targets]
+            return RigDocument.parse(document).to_rig()
+        except DocumentError as problem:
+            raise RigFileError(problem.located(source)) from None
+
+
+# --- the armcal.rig/1 schema -------------------------------------------------------------
+
+Xyz = Annotated[tuple[Number, Number, Number], list_of(3, "numbers (x, y, z) in mm")]
+CROSS_FIELDS: Final = ("horizontal_height_mm", "horizontal_half_span_mm", "azimuth_deg")
+
+
+class MountDocument(Schema):
+    """`mount`: the nominal camera mount on the tool, mm and degrees."""
+
+    offset_mm: Xyz = (0.0, 0.0, 0.0)
+    roll_deg: Number = 0.0
+    pitch_deg: Number = 0.0
+    yaw_deg: Number = 0.0
+
+    def to_mount(self) -> CameraMount:
+        return CameraMount(self.offset_mm, math.radians(self.roll_deg),
+                           math.radians(self.pitch_deg), math.radians(self.yaw_deg))
+
+
+class ReferenceDocument(Schema):
+    """One of `references`: a plumb line, or a cross (the line plus a horizontal pair)."""
+
+    name: Annotated[Text, Field(min_length=1)]
+    kind: Literal["plumb", "cross"] = "plumb"
+    x_mm: Number
+    y_mm: Number
+    heights_mm: tuple[Number, ...]
+    position_sigma_mm: Positive = DEFAULT_POSITION_SIGMA_MM
+    height_sigma_mm: Positive = DEFAULT_HEIGHT_SIGMA_MM
+    horizontal_height_mm: Number | None = None
+    horizontal_half_span_mm: Number | None = None
+    azimuth_deg: Number | None = None
+
+    @field_validator("heights_mm")
+    @classmethod
+    def _a_line(cls, heights: tuple[float, ...]) -> tuple[float, ...]:
+        if len(heights) < 2:
+            raise problem(f"expected at least two light heights, got {describe(heights)}; a "
+                          "line needs two lights to show its direction")
+        return heights
+
+    @model_validator(mode="after")
+    def _cross_fields_on_crosses_only(self) -> Self:
+        for key in CROSS_FIELDS:
+            if self.kind == "cross" and getattr(self, key) is None:
+                raise problem("missing field; a cross reference needs it (see "
+                              "resources/rigs/rm101-cross.json)", key)
+            if self.kind == "plumb" and key in self.model_fields_set:
+                raise problem("only a cross reference has this field; remove it or give the "
+                              "reference \"kind\": \"cross\"", key)
+        return self
+
+    def to_reference(self) -> Reference:
+        sigmas = {"position_sigma_mm": self.position_sigma_mm,
+                  "height_sigma_mm": self.height_sigma_mm}
+        if self.kind == "plumb":
+            return Reference.plumb_line(self.name, self.x_mm, self.y_mm, self.heights_mm,
+                                        **sigmas)
+        # The validator above makes these numbers.
+        assert self.horizontal_height_mm is not None and self.azimuth_deg is not None
+        assert self.horizontal_half_span_mm is not None
+        return Reference.cross(self.name, self.x_mm, self.y_mm, self.heights_mm,
+                               horizontal_height_mm=self.horizontal_height_mm,
+                               horizontal_half_span_mm=self.horizontal_half_span_mm,
+                               azimuth_rad=math.radians(self.azimuth_deg), **sigmas)
+
+
+def _known_preset(name: str) -> str:
+    try:
+        camera_preset(name)
+    except PresetError as error:
+        raise problem(str(error)) from None
+    return name
+
+
+PresetName = Annotated[Text, AfterValidator(_known_preset)]
+
+
+class RigDocument(Document):
+    """An `armcal.rig/1` file."""
+
+    FORMAT = RIG_FORMAT
+    NOUN = "a rig"
+    REMEDY = "give a rig file such as resources/rigs/rm101.json"
+    IF_MISSING = "add it (see resources/rigs/rm101.json)"
+
+    camera: Annotated[Annotated[PresetName, AS_TEXT] | Annotated[CameraDocument, AS_OBJECT],
+                      name_or_object(f"a camera preset name ({', '.join(CAMERA_NAMES)}) or an "
+                                     f"{CAMERA_FORMAT} object")] = DEFAULT_CAMERA
+    mount: MountDocument = MountDocument()
+    references: tuple[ReferenceDocument, ...] = ()
+
+    @field_validator("references")
+    @classmethod
+    def _one_id_per_light(cls, references: tuple[ReferenceDocument, ...]
+                          ) -> tuple[ReferenceDocument, ...]:
+        ids = [target.id for spec in references for target in spec.to_reference().targets]
         duplicates = sorted({i for i in ids if ids.count(i) > 1})
         if duplicates:
-            raise RigFileError(f"{source}: field 'references': duplicate target ids {duplicates}; "
-                               "give each reference its own name")
-        return cls(camera, mount, references, preset, tuple(dict(s) for s in specs))
+            raise problem(f"duplicate target ids {duplicates}; give each reference its own "
+                          "name")
+        return references
 
-
-def _check_numbers(source: str, field_path: str, value: Any, count: int) -> None:
-    if (not isinstance(value, list) or len(value) != count
-            or not all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
-                       for v in value)):
-        shown = value[0] if count == 1 and isinstance(value, list) else value
-        raise RigFileError(f"{source}: field '{field_path}': expected "
-                           f"{'a finite number' if count == 1 else f'{count} finite numbers'}, "
-                           f"got {shown!r}")
-
-
-def _reference(source: str, path: str, spec: Any) -> Reference:
-    if not isinstance(spec, dict):
-        raise RigFileError(f"{source}: field '{path}': expected a JSON object")
-    name = spec.get("name")
-    if not isinstance(name, str) or not name:
-        raise RigFileError(f"{source}: field '{path}.name': expected a non-empty string")
-    kind = spec.get("kind", "plumb")
-    if kind not in ("plumb", "cross"):
-        raise RigFileError(f"{source}: field '{path}.kind': expected 'plumb' or 'cross', got "
-                           f"{kind!r}")
-    for key in ("x_mm", "y_mm"):
-        _check_numbers(source, f"{path}.{key}", [spec.get(key)], 1)
-    heights = spec.get("heights_mm")
-    if not isinstance(heights, list) or len(heights) < 2:
-        raise RigFileError(f"{source}: field '{path}.heights_mm': expected at least two light "
-                           f"heights, got {heights!r}")
-    _check_numbers(source, f"{path}.heights_mm", heights, len(heights))
-    sigmas = {}
-    for key, default in (("position_sigma_mm", DEFAULT_POSITION_SIGMA_MM),
-                         ("height_sigma_mm", DEFAULT_HEIGHT_SIGMA_MM)):
-        value = spec.get(key, default)
-        _check_numbers(source, f"{path}.{key}", [value], 1)
-        if value <= 0:
-            raise RigFileError(f"{source}: field '{path}.{key}': must be positive, got {value}")
-        sigmas[key] = float(value)
-    if kind == "plumb":
-        return Reference.plumb_line(name, spec["x_mm"], spec["y_mm"], heights, **sigmas)
-    for key in ("horizontal_height_mm", "horizontal_half_span_mm", "azimuth_deg"):
-        _check_numbers(source, f"{path}.{key}", [spec.get(key)], 1)
-    return Reference.cross(
-        name, spec["x_mm"], spec["y_mm"], heights,
-        horizontal_height_mm=spec["horizontal_height_mm"],
-        horizontal_half_span_mm=spec["horizontal_half_span_mm"],
-        azimuth_rad=math.radians(spec["azimuth_deg"]), **sigmas)
+    def to_rig(self) -> Rig:
+        if isinstance(self.camera, str):
+            camera, preset = camera_model(self.camera), self.camera
+        else:
+            camera, preset = self.camera.to_camera(), None
+        # The references' own fields, as given, so that the file round-trips.
+        specs = tuple(spec.model_dump(mode="json", exclude_unset=True)
+                      for spec in self.references)
+        return Rig(camera, self.mount.to_mount(),
+                   tuple(spec.to_reference() for spec in self.references), preset, specs)

@@ -88,7 +88,7 @@ def test_camera_file_round_trip_and_errors() -> None:
     document = DISTORTED.to_dict()
     assert CameraModel.from_dict(json.loads(json.dumps(document))) == DISTORTED
     broken = dict(document, fx_px="wide")
-    with pytest.raises(CameraFileError, match=r"'fx_px'.*'wide'"):
+    with pytest.raises(CameraFileError, match=r"'fx_px'.*\"wide\""):
         CameraModel.from_dict(broken)
     with pytest.raises(CameraFileError, match="distortion"):
         CameraModel.from_dict(dict(document, distortion=[0, 0]))
