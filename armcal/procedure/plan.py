@@ -7,10 +7,24 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Final, Literal
+from typing import Annotated, Any, Final, Literal
+
+from pydantic import Field, field_validator
 
 from armcal.base.errors import InputError
 from armcal.base.files import write_json_atomic
+from armcal.base.schema import (
+    Count,
+    Document,
+    DocumentError,
+    Flag,
+    Number,
+    Schema,
+    Text,
+    Whole,
+    problem,
+    read_json,
+)
 
 PLAN_FORMAT: Final = "armcal.plan/1"
 
@@ -23,7 +37,8 @@ AXES: Final = ("body", "shoulder", "elbow")
 
 
 class PlanError(InputError):
-    """The plan cannot be made for this robot and rig, with the reason."""
+    """The plan cannot be made for this robot and rig, or a plan file cannot be used, with the
+    reason."""
 
 
 @dataclass(frozen=True)
@@ -97,20 +112,21 @@ class Plan:
 
     @classmethod
     def from_dict(cls, document: Any, *, source: str = "<plan>") -> Plan:
-        if not isinstance(document, dict) or document.get("format") != PLAN_FORMAT:
-            raise PlanError(f"{source}: not an {PLAN_FORMAT} document")
-        steps = []
-        for index, entry in enumerate(document.get("steps", [])):
-            fields: dict[str, Any] = {
-                key: (tuple(value) if isinstance(value, list) else value)
-                for key, value in entry.items()}
-            fields.setdefault("misalignment", _legacy_misalignment(fields))
-            try:
-                steps.append(Step(**fields))
-            except TypeError as error:
-                raise PlanError(f"{source}: field 'steps[{index}]': {error}") from None
-        return cls(str(document.get("robot", "")), str(document.get("camera", "")),
-                   tuple(steps), dict(document.get("options", {})))
+        """The plan of an `armcal.plan/1` document, from this version or 0.1.0 (whose steps
+        do not name their misalignment); a `PlanError` naming `source`, the field and the
+        value when it cannot be used."""
+        try:
+            return PlanDocument.parse(document).to_plan()
+        except DocumentError as problem:
+            raise PlanError(problem.located(source)) from None
+
+    @classmethod
+    def load(cls, path: str | Path) -> Plan:
+        try:
+            document = read_json(path)
+        except DocumentError as problem:
+            raise PlanError(problem.located(str(path))) from None
+        return cls.from_dict(document, source=str(path))
 
     def save(self, path: str | Path) -> None:
         write_json_atomic(path, self.to_dict())
@@ -149,11 +165,90 @@ class PlanOptions:
     line_tilt_deg: float = 5.0
 
 
+# --- the armcal.plan/1 schema ------------------------------------------------------------
 
-def _legacy_misalignment(fields: dict[str, Any]) -> str:
+_PLAN_OPTION_DEFAULTS: Final = PlanOptions()
+
+
+class PlanOptionsDocument(Schema):
+    """`options`: how the plan was made, as its builders record it (the thesis plan, the cross
+    plan, a repeated or a designed plan). Only the keys given are kept."""
+
+    frames_per_picture: Annotated[Whole, Field(gt=0)] = _PLAN_OPTION_DEFAULTS.frames_per_picture
+    include_wrist: Flag = _PLAN_OPTION_DEFAULTS.include_wrist
+    neighbours: Flag = _PLAN_OPTION_DEFAULTS.neighbours
+    body_reference: Text = _PLAN_OPTION_DEFAULTS.body_reference
+    skew_reference: Text = _PLAN_OPTION_DEFAULTS.skew_reference
+    cross_references: tuple[Text, ...] = ()
+    repeated: Count = 0
+    designed: Flag = False
+    camera_preset: Text = ""
+
+
+class StepDocument(Schema):
+    """One of `steps`: the fields of `Step`, each defaulting to its value there."""
+
+    id: Annotated[Text, Field(min_length=1)]
+    kind: StepKind
+    explanation: Text
+    axis: Text = ""
+    joints_deg: tuple[Number, ...] = ()
+    targets: tuple[Text, ...] = ()
+    reference: Text = ""
+    frames: Annotated[Whole, Field(gt=0)] = 1
+    equation: Text = ""
+    depends_on: tuple[Text, ...] = ()
+    role: Text = ""
+    min_targets: Count = 0
+    misalignment: Literal["", "twist", "skew"] = ""
+
+    def to_step(self) -> Step:
+        misalignment = (self.misalignment if "misalignment" in self.model_fields_set
+                        else _legacy_misalignment(self.id, self.kind))
+        return Step(id=self.id, kind=self.kind, explanation=self.explanation, axis=self.axis,
+                    joints_deg=self.joints_deg, targets=self.targets,
+                    reference=self.reference, frames=self.frames, equation=self.equation,
+                    depends_on=self.depends_on, role=self.role,
+                    min_targets=self.min_targets, misalignment=misalignment)
+
+
+class PlanDocument(Document):
+    """An `armcal.plan/1` file (`Plan.to_dict`)."""
+
+    FORMAT = PLAN_FORMAT
+    NOUN = "a plan"
+    REMEDY = "give a plan file (`armcal plan --json` writes one)"
+
+    robot: Text
+    camera: Text
+    options: PlanOptionsDocument = PlanOptionsDocument()
+    steps: tuple[StepDocument, ...]
+
+    @field_validator("steps")
+    @classmethod
+    def _a_graph(cls, steps: tuple[StepDocument, ...]) -> tuple[StepDocument, ...]:
+        ids = {step.id for step in steps}
+        seen: set[str] = set()
+        for index, step in enumerate(steps):
+            if step.id in seen:
+                raise problem(f"duplicate step id {step.id!r}; give each step its own id",
+                              index, "id")
+            seen.add(step.id)
+            for position, needed in enumerate(step.depends_on):
+                if needed not in ids:
+                    raise problem(f"{needed!r} is no step of the plan; depend on steps the "
+                                  "plan has", index, "depends_on", position)
+        return steps
+
+    def to_plan(self) -> Plan:
+        return Plan(self.robot, self.camera, tuple(step.to_step() for step in self.steps),
+                    self.options.model_dump(mode="json", exclude_unset=True))
+
+
+def _legacy_misalignment(step_id: str, kind: str) -> str:
     """The equation of a capture in a plan written before steps named it (armcal 0.1.0):
     its id was "<axis>.<twist|skew>.<role>"."""
-    parts = str(fields.get("id", "")).split(".")
-    if fields.get("kind") == "capture" and len(parts) == 3 and parts[1] in ("twist", "skew"):
+    parts = step_id.split(".")
+    if kind == "capture" and len(parts) == 3 and parts[1] in ("twist", "skew"):
         return parts[1]
     return ""
