@@ -12,10 +12,25 @@ import json
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Final, Protocol
+from pathlib import Path
+from typing import Annotated, Any, Final, Protocol
+
+from pydantic import Field
 
 from armcal import __version__
 from armcal.base.errors import InputError
+from armcal.base.schema import (
+    Count,
+    Document,
+    DocumentError,
+    Flag,
+    Number,
+    OpenObject,
+    Schema,
+    Text,
+    list_of,
+    read_json,
+)
 from armcal.imaging.observation import Observation
 from armcal.model.rig import Rig
 from armcal.model.robot import RobotModel
@@ -140,46 +155,131 @@ class CalibrationResult:
     @classmethod
     def from_document(cls, document: Any, *, source: str = "<result>") -> CalibrationResult:
         """A result read back, from this version or an earlier one (whose documents lack
-        the keys added since: they read as null or empty)."""
-        if not isinstance(document, dict):
-            raise ResultFileError(f"{source}: expected a JSON object")
-        if document.get("format") != RESULT_FORMAT:
-            raise ResultFileError(f"{source}: field 'format': expected {RESULT_FORMAT!r}, got "
-                                  f"{document.get('format')!r}; is it a result file?")
+        the keys added since: they read as null or empty); a `ResultFileError` naming `source`,
+        the field and the value when it cannot be used."""
         try:
-            return cls(
-                method=str(document.get("method", "")),
-                ok=bool(document.get("ok", False)),
-                reason=str(document.get("reason", "")),
-                misalignments=dict(document.get("misalignments") or {}),
-                misalignment_sigma=document.get("misalignment_sigma"),
-                unobservable=dict(document.get("unobservable") or {}),
-                unobservable_combinations=(
-                    None if document.get("unobservable_combinations") is None else tuple(
-                        UnobservableCombination(tuple(u["parameters"]), tuple(u["weights"]),
-                                                str(u["description"]))
-                        for u in document["unobservable_combinations"])),
-                parameters=tuple(ParameterEstimate(**p) for p in document.get("parameters", ())),
-                residual_rms_px=document.get("residual_rms_px"),
-                chi2_per_dof=document.get("chi2_per_dof"),
-                images=int(document.get("images") or 0),
-                measurements=document.get("measurements"),
-                mount_roll_deg=document.get("mount_roll_deg"),
-                solver=dict(document.get("solver") or {}),
-                solve_time_s=float(document.get("solve_time_s") or 0.0),
-                warnings=tuple(str(w) for w in document.get("warnings") or ()),
-                rejected=tuple(RejectedMeasurement(**r) for r in document.get("rejected") or ()),
-                residuals=(None if document.get("residuals") is None else tuple(
-                    PictureResidual(str(s), str(t), float(x), float(y))
-                    for s, t, x, y in document["residuals"])),
-                robot_fingerprint=document.get("robot_fingerprint"),
-                session=document.get("session"),
-                software=str(document.get("software", "")),
-            )
-        except (KeyError, TypeError, ValueError) as error:
-            raise ResultFileError(f"{source}: a malformed entry ({type(error).__name__}: "
-                                  f"{error}); write the result again with armcal solve"
-                                  ) from None
+            return ResultDocument.parse(document).to_result()
+        except DocumentError as problem:
+            raise ResultFileError(problem.located(source)) from None
+
+    @classmethod
+    def load(cls, path: str | Path) -> CalibrationResult:
+        try:
+            document = read_json(path)
+        except DocumentError as problem:
+            raise ResultFileError(problem.located(str(path))) from None
+        return cls.from_document(document, source=str(path))
+
+
+# --- the armcal.result/1 schema ----------------------------------------------------------
+
+OptionalNumber = Number | None
+ResidualRow = Annotated[tuple[Text, Text, Number, Number],
+                        list_of(4, "values [step_id, target_id, dx_px, dy_px]")]
+
+
+class KindsDocument(Schema):
+    """One axis of `misalignments` or `misalignment_sigma`: deg, null where not observable."""
+
+    twist: OptionalNumber = None
+    skew: OptionalNumber = None
+
+
+class AxisTableDocument(Schema):
+    """`misalignments` or `misalignment_sigma`: the joint axes the method solved."""
+
+    body: KindsDocument = KindsDocument()
+    shoulder: KindsDocument = KindsDocument()
+    elbow: KindsDocument = KindsDocument()
+    wrist: KindsDocument = KindsDocument()
+
+    def to_table(self) -> AxisTable:
+        return self.model_dump(exclude_unset=True)
+
+
+class CombinationDocument(Schema):
+    """One of `unobservable_combinations`."""
+
+    parameters: tuple[Text, ...]
+    weights: tuple[Number, ...]
+    description: Text
+
+    def to_combination(self) -> UnobservableCombination:
+        return UnobservableCombination(self.parameters, self.weights, self.description)
+
+
+class ParameterDocument(Schema):
+    """One of `parameters`: a `ParameterEstimate`."""
+
+    name: Text
+    nominal: Number
+    value: Number
+    sigma: OptionalNumber
+    unit: Text
+    identifiable: Flag
+
+
+class RejectedDocument(Schema):
+    """One of `rejected`: a `RejectedMeasurement`."""
+
+    step_id: Text
+    light: Text
+    residual_px: Number
+    reason: Text
+
+
+class ResultDocument(Document):
+    """An `armcal.result/1` file (`CalibrationResult.to_document`). Only `format`, `method`,
+    `ok` and `misalignments` are required: documents of earlier versions lack the keys added
+    since."""
+
+    FORMAT = RESULT_FORMAT
+    NOUN = "a result"
+    REMEDY = "give a result file (`armcal calibrate --json` or `armcal solve --json` writes one)"
+    IF_MISSING = "write the result again with `armcal solve`"
+
+    method: Text
+    software: Text = ""
+    ok: Flag
+    reason: Text = ""
+    robot_fingerprint: Text | None = None
+    misalignments: AxisTableDocument
+    misalignment_sigma: AxisTableDocument | None = None
+    unobservable: dict[str, Text] = Field(default_factory=dict)
+    unobservable_combinations: tuple[CombinationDocument, ...] | None = None
+    parameters: tuple[ParameterDocument, ...] = ()
+    residual_rms_px: OptionalNumber = None
+    chi2_per_dof: OptionalNumber = None
+    images: Count = 0
+    measurements: Count | None = None
+    mount_roll_deg: OptionalNumber = None
+    warnings: tuple[Text, ...] = ()
+    rejected: tuple[RejectedDocument, ...] = ()
+    residuals: tuple[ResidualRow, ...] | None = None
+    solver: OpenObject = Field(default_factory=dict)  # each method's own diagnostics
+    solve_time_s: Number = 0.0
+    session: Text | None = None
+
+    def to_result(self) -> CalibrationResult:
+        return CalibrationResult(
+            method=self.method, ok=self.ok, reason=self.reason,
+            misalignments=self.misalignments.to_table(),
+            misalignment_sigma=(None if self.misalignment_sigma is None
+                                else self.misalignment_sigma.to_table()),
+            unobservable=dict(self.unobservable),
+            unobservable_combinations=(
+                None if self.unobservable_combinations is None else
+                tuple(u.to_combination() for u in self.unobservable_combinations)),
+            parameters=tuple(ParameterEstimate(**p.model_dump()) for p in self.parameters),
+            residual_rms_px=self.residual_rms_px, chi2_per_dof=self.chi2_per_dof,
+            images=self.images, measurements=self.measurements,
+            mount_roll_deg=self.mount_roll_deg, solver=dict(self.solver),
+            solve_time_s=self.solve_time_s, warnings=self.warnings,
+            rejected=tuple(RejectedMeasurement(**r.model_dump()) for r in self.rejected),
+            residuals=(None if self.residuals is None else
+                       tuple(PictureResidual(*row) for row in self.residuals)),
+            robot_fingerprint=self.robot_fingerprint, session=self.session,
+            software=self.software)
 
 
 def _finite_or_none(value: float | None) -> float | None:

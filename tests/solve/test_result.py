@@ -4,7 +4,9 @@ round trip through the document, and errors that name the file and field."""
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -55,10 +57,61 @@ def test_fingerprints_tell_robots_apart() -> None:
 
 @pytest.mark.parametrize(("document", "message"), [
     ([], "expected a JSON object"),
-    ({"format": "armcal.plan/1"}, "field 'format'.*is it a result file"),
-    ({"format": "armcal.result/1", "parameters": [{"name": "x"}]}, "a malformed entry"),
+    ({"format": "armcal.plan/1"},
+     "field 'format': this is an armcal.plan/1 file, not a result; give a result file"),
+    ({"format": "armcal.result/1", "method": "lsq", "ok": True, "misalignments": {},
+      "parameters": [{"name": "x"}]},
+     "field 'parameters\\[0\\].nominal': missing field; write the result again"),
 ])
 def test_unreadable_documents_say_what_is_wrong(document: object, message: str,
                                                 tmp_path: Path) -> None:
     with pytest.raises(ResultFileError, match=message):
         CalibrationResult.from_document(document, source="result.json")
+
+
+OLD_RESULT = Path(__file__).resolve().parents[1] / "fixtures" / "armcal-0.1.0" / "result-lsq.json"
+Change = Callable[[dict[str, Any]], object]
+
+
+def _result_error(change: Change) -> str:
+    document = json.loads(OLD_RESULT.read_text(encoding="utf-8"))
+    change(document)
+    with pytest.raises(ResultFileError) as caught:
+        CalibrationResult.from_document(document, source="result.json")
+    return str(caught.value).removeprefix("result.json: ")
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    (lambda d: d.update(warning=[]), "unknown field 'warning'; did you mean 'warnings'?"),
+    (lambda d: d["misalignments"].update(elbw={}),
+     "field 'misalignments': unknown field 'elbw'; did you mean 'elbow'?"),
+    (lambda d: d["misalignment_sigma"]["body"].update(twsit=0.1),
+     "field 'misalignment_sigma.body': unknown field 'twsit'; did you mean 'twist'?"),
+    (lambda d: d["parameters"][2].update(sigmaa=0.1),
+     "field 'parameters[2]': unknown field 'sigmaa'; did you mean 'sigma'?"),
+])
+def test_a_misspelt_field_is_refused_naming_the_field_meant(change: Change,
+                                                            message: str) -> None:
+    assert _result_error(change) == message
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    (lambda d: d["misalignments"]["body"].update(twist="0.4"),
+     "field 'misalignments.body.twist': expected a number, got string \"0.4\""),
+    (lambda d: d.update(residual_rms_px=float("inf")),
+     "field 'residual_rms_px': expected a finite number, got number inf"),
+    (lambda d: d.update(ok="yes"), "field 'ok': expected true or false, got string \"yes\""),
+    (lambda d: d.update(residuals=[["body.twist.first", "A1", 0.1]]),
+     "field 'residuals[0]': expected a list of 4 values [step_id, target_id, dx_px, dy_px]"),
+    (lambda d: d.update(images=-1), "field 'images': must be at least 0, got -1"),
+])
+def test_a_wrong_value_names_the_field_and_the_value(change: Change, message: str) -> None:
+    assert _result_error(change).startswith(message)
+
+
+def test_a_result_file_loads(tmp_path: Path) -> None:
+    result = CalibrationResult.load(OLD_RESULT)
+    (tmp_path / "result.json").write_text(json.dumps(result.to_document()), encoding="utf-8")
+    assert CalibrationResult.load(tmp_path / "result.json") == result
+    with pytest.raises(ResultFileError, match=r"nope\.json: file not found"):
+        CalibrationResult.load(tmp_path / "nope.json")
