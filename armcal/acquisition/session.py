@@ -24,25 +24,39 @@ import re
 import threading
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any, Final
+from typing import Annotated, Any, Final, Literal, get_args
 
 import cv2
 import numpy as np
+from pydantic import Field
 
 from armcal import __version__
 from armcal.base.errors import InputError
 from armcal.base.files import write_atomic
+from armcal.base.schema import (
+    Count,
+    Document,
+    DocumentError,
+    Flag,
+    Number,
+    OpenObject,
+    Schema,
+    Text,
+    Whole,
+    read_json,
+)
 from armcal.imaging.observation import Observation
-from armcal.model.rig import Rig
-from armcal.model.robot import RobotModel
-from armcal.procedure.plan import Plan, Step
+from armcal.model.rig import Rig, RigDocument
+from armcal.model.robot import RobotDocument, RobotModel
+from armcal.procedure.plan import Plan, PlanDocument, Step
 
 SESSION_FORMAT: Final = "armcal.session/1"
 SESSION_FILE: Final = "session.json"
 OBSERVATIONS_FILE: Final = "observations.jsonl"
 EVENTS_FILE: Final = "events.jsonl"
 IMAGES_FOLDER: Final = "images"
-STATUSES: Final = ("running", "finished", "failed")
+Status = Literal["running", "finished", "failed"]
+STATUSES: Final = get_args(Status)
 STEP_EVENTS: Final = ("step_started", "step_finished", "step_failed")
 _RESERVED_EVENT_KEYS: Final = frozenset({"record", "seq", "time", "time_s"})
 # Step ids become file names, so keep them to characters every file system accepts.
@@ -184,32 +198,16 @@ class Session:
         source = path / SESSION_FILE
         if not path.is_dir():
             raise SessionError(f"{path}: no such folder; check the session path")
-        try:
-            text = source.read_text(encoding="utf-8")
-        except FileNotFoundError:
+        if not source.exists():
             raise SessionError(f"{path} is not an ArmCal session folder: it has no "
-                               f"{SESSION_FILE}; check the path") from None
-        except (OSError, UnicodeDecodeError) as error:
-            raise SessionError(f"{source}: cannot be read ({error})") from None
+                               f"{SESSION_FILE}; check the path")
         try:
-            document = json.loads(text)
-        except json.JSONDecodeError as error:
-            raise SessionError(f"{source}: is not valid JSON (line {error.lineno}: {error.msg}); "
-                               "the session description is damaged") from None
-        if not isinstance(document, dict) or document.get("format") != SESSION_FORMAT:
-            found = document.get("format") if isinstance(document, dict) else None
-            raise SessionError(f"{source}: field 'format': expected {SESSION_FORMAT!r}, got "
-                               f"{found!r}; this ArmCal ({__version__}) cannot read it")
-        for key, kind in (("robot", dict), ("rig", dict), ("plan", dict), ("options", dict),
-                          ("created", str), ("status", str)):
-            if not isinstance(document.get(key), kind):
-                raise SessionError(f"{source}: field {key!r}: expected a JSON "
-                                   f"{'object' if kind is dict else 'string'}, got "
-                                   f"{document.get(key)!r}")
-        robot = RobotModel.from_dict(document["robot"], source=f"{source} field 'robot'")
-        rig = Rig.from_dict(document["rig"], source=f"{source} field 'rig'")
-        plan = Plan.from_dict(document["plan"], source=f"{source} field 'plan'")
-        return cls(path, document, robot, rig, plan)
+            document = read_json(source)
+            described = SessionDocument.parse(document)
+        except DocumentError as problem:
+            raise SessionError(problem.located(str(source))) from None
+        return cls(path, document, described.robot.to_model(), described.rig.to_rig(),
+                   described.plan.to_plan())
 
     def _check_same(self, wanted: dict[str, Any]) -> None:
         different = [key for key in ("robot", "rig", "plan") if self._document[key] != wanted[key]]
@@ -378,22 +376,18 @@ class Session:
         raises SessionError naming its line; with `strict=False` it is skipped and listed in
         `warnings`."""
         path = self._folder / OBSERVATIONS_FILE
-        values, bad, warnings = _read_lines(path)
+        values, unreadable, warnings = _read_lines(path)
+        bad = [(number, f"the record {problem}") for number, problem in unreadable]
         found: dict[str, Observation] = {}
         for number, value in values:
-            try:
-                if not isinstance(value, dict):
-                    raise TypeError(f"expected a JSON object, got {type(value).__name__}")
-                if value.get("record", "observation") != "observation":
-                    warnings.append(f"{path}, line {number}: record type {value['record']!r} is "
-                                    "not known to this version and was skipped")
-                    continue
-                observation = Observation.from_dict(value)
-            except KeyError as error:
-                bad.append((number, f"is missing field {error.args[0]!r}"))
+            if isinstance(value, dict) and value.get("record", "observation") != "observation":
+                warnings.append(f"{path}, line {number}: record type {value['record']!r} is "
+                                "not known to this version and was skipped")
                 continue
-            except (TypeError, ValueError, AttributeError) as error:
-                bad.append((number, f"has a bad value ({error})"))
+            try:
+                observation = ObservationRecord.parse(value).to_observation()
+            except DocumentError as error:
+                bad.append((number, error.located("the record")))
                 continue
             found[observation.step_id] = observation
             warnings += [f"{path}, line {number}: step {observation.step_id}: image {image} is "
@@ -403,10 +397,9 @@ class Session:
         if bad and strict:
             number, problem = bad[0]
             more = f" ({len(bad) - 1} more damaged lines)" if len(bad) > 1 else ""
-            raise SessionError(f"{path}, line {number}: the record {problem}{more}; repair or "
-                               "delete the line, or read with strict=False to skip it")
-        warnings += [f"{path}, line {number}: skipped: the record {problem}"
-                     for number, problem in bad]
+            raise SessionError(f"{path}, line {number}: {problem}{more}; repair or delete the "
+                               "line, or read with strict=False to skip it")
+        warnings += [f"{path}, line {number}: skipped: {problem}" for number, problem in bad]
         with self._lock:
             self._warnings[OBSERVATIONS_FILE] = warnings
         return found
@@ -478,3 +471,56 @@ def _check_image(step_id: str, image: Any) -> None:
     if image.dtype not in (np.uint8, np.uint16):
         raise SessionError(f"{what}: pixel type {image.dtype} is not supported; expected uint8 "
                            "or uint16")
+
+
+# --- the armcal.session/1 schema ---------------------------------------------------------
+
+
+class SessionDocument(Document):
+    """`session.json`: what the run was made from (the robot, rig and plan documents, each
+    checked as a file of its own format) and its status. `options` are the caller's own
+    (armcal.service.SessionOptions reads them)."""
+
+    FORMAT = SESSION_FORMAT
+    NOUN = "a session description"
+    REMEDY = f"give the {SESSION_FILE} of a session folder (`armcal calibrate --session` makes one)"
+    IF_MISSING = "the session description is damaged; add it or run the calibration again"
+
+    created: Text
+    software_version: Text = ""
+    status: Status
+    status_reason: Text = ""
+    updated: Text = ""
+    robot: RobotDocument
+    rig: RigDocument
+    plan: PlanDocument
+    options: OpenObject
+
+
+class TargetRecord(Schema):
+    """One light of an observation record: mean centroid and repeatability, px."""
+
+    x: Number
+    y: Number
+    sigma_x: Annotated[Number, Field(ge=0)]
+    sigma_y: Annotated[Number, Field(ge=0)]
+    frames: Annotated[Whole, Field(gt=0)] = 1
+
+
+class ObservationRecord(Schema):
+    """One line of `observations.jsonl`: `Observation.to_dict()` plus `record` and `seq`."""
+
+    record: Literal["observation"] = "observation"
+    seq: Count = 0
+    step_id: Text
+    joints_deg: tuple[Number, ...]
+    commanded_deg: tuple[Number, ...] = ()
+    timestamp_s: Number = 0.0
+    targets: dict[str, TargetRecord]
+    images: tuple[Text, ...] = ()
+    camera_settings: OpenObject = Field(default_factory=dict)  # the camera driver's own
+    ok: Flag = True
+    reason: Text = ""
+
+    def to_observation(self) -> Observation:
+        return Observation.from_dict(self.model_dump(exclude={"record", "seq"}))

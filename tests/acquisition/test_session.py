@@ -3,6 +3,7 @@ import math
 import os
 import threading
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -270,3 +271,71 @@ def test_concurrent_appends_give_whole_lines(tmp_path: Path, rm101: RobotModel) 
     assert sorted(json.loads(line)["seq"] for line in lines) == list(range(1, 201))
     assert len(Session.open(tmp_path / "run").observations()) == threads * per_thread
     assert len(session.events()) == threads * per_thread and session.warnings == []
+
+
+def _open_error(tmp_path: Path, rm101: RobotModel, change: Any) -> str:
+    _create(tmp_path / "run", rm101)
+    path = tmp_path / "run" / SESSION_FILE
+    document = json.loads(path.read_text())
+    change(document)
+    path.write_text(json.dumps(document))
+    with pytest.raises(SessionError) as caught:
+        Session.open(tmp_path / "run")
+    return str(caught.value).removeprefix(f"{path}: ")
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    (lambda d: d.update(stauts=d.pop("status")), "unknown field 'stauts'; did you mean 'status'?"),
+    (lambda d: d["robot"]["links"][0].update(alpah=90),
+     "field 'robot.links[0]': unknown field 'alpah'; did you mean 'alpha'?"),
+    (lambda d: d["rig"]["references"][0].update(y=0),
+     "field 'rig.references[0]': unknown field 'y'; did you mean 'y_mm'?"),
+    (lambda d: d["plan"]["steps"][0].update(joints=[]),
+     "field 'plan.steps[0]': unknown field 'joints'; did you mean 'joints_deg'?"),
+])
+def test_a_misspelt_field_of_the_description_is_refused(tmp_path: Path, rm101: RobotModel,
+                                                        change: Any, message: str) -> None:
+    assert _open_error(tmp_path, rm101, change) == message
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    (lambda d: d.update(status="done"),
+     "field 'status': expected 'running', 'finished' or 'failed', got string \"done\""),
+    (lambda d: d.update(options=[]), "field 'options': expected a JSON object, got list []"),
+    (lambda d: d["rig"]["mount"].update(yaw_deg=float("nan")),
+     "field 'rig.mount.yaw_deg': expected a finite number, got number nan"),
+    (lambda d: d["plan"].update(format="armcal.result/1"),
+     "field 'plan.format': this is an armcal.result/1 file, not a plan"),
+    (lambda d: d.pop("created"), "field 'created': missing field; the session description is "
+                                 "damaged"),
+])
+def test_a_wrong_value_of_the_description_names_its_field(tmp_path: Path, rm101: RobotModel,
+                                                          change: Any, message: str) -> None:
+    assert _open_error(tmp_path, rm101, change).startswith(message)
+
+
+@pytest.mark.parametrize(("change", "problem"), [
+    (lambda r: r.update(joint_deg=r.pop("joints_deg")),
+     "unknown field 'joint_deg'; did you mean 'joints_deg'?"),
+    (lambda r: r["targets"]["A1"].update(sigma_xx=0.1),
+     "field 'targets.A1': unknown field 'sigma_xx'; did you mean 'sigma_x'?"),
+    (lambda r: r["targets"]["A1"].update(x="320"),
+     "field 'targets.A1.x': expected a number, got string \"320\""),
+    (lambda r: r.update(joints_deg=[0.0, float("inf")]),
+     "field 'joints_deg[1]': expected a finite number, got number inf"),
+    (lambda r: r.update(ok=1), "field 'ok': expected true or false, got number 1"),
+])
+def test_a_damaged_record_names_its_line_field_and_value(tmp_path: Path, rm101: RobotModel,
+                                                         change: Any, problem: str) -> None:
+    session = _create(tmp_path / "run", rm101)
+    session.append(_observation("a"))
+    session.append(_observation("b"))
+    path = tmp_path / "run" / OBSERVATIONS_FILE
+    lines = path.read_text().splitlines()
+    record = json.loads(lines[1])
+    change(record)
+    path.write_text("\n".join([lines[0], json.dumps(record)]) + "\n")
+    with pytest.raises(SessionError) as caught:
+        session.observations()
+    assert str(caught.value).startswith(f"{path}, line 2: the record: {problem}")
+    assert set(session.observations(strict=False)) == {"a"}
