@@ -47,6 +47,8 @@ def read_json(path: str | Path, what: str = "") -> Any:
         raise CommandError(f"{label}: file not found") from None
     except json.JSONDecodeError as error:
         raise CommandError(f"{label}: not JSON (line {error.lineno}: {error.msg})") from None
+    except RecursionError:
+        raise CommandError(f"{label}: its JSON nests too deeply to be an ArmCal file") from None
 
 
 def write_json(path: str | Path, document: Any) -> None:

@@ -67,6 +67,18 @@ _FORMAT_NAME: Final = re.compile(r"armcal\.(?P<kind>[A-Za-z0-9_.-]+)/(?P<version
 
 # A finite number: JSON integers are accepted, booleans and strings are not.
 Number = Annotated[float, Strict(), AllowInfNan(False)]
+# Magnitudes no arm or cell has: a length beyond 100 m or an angle beyond two turns is a typing
+# error (1e308 mm once overflowed the sensitivity analysis), refused naming the field.
+MAX_LENGTH_MM: Final = 1e5
+MAX_ANGLE_DEG: Final = 720.0
+# More joints than any serial arm has (a 60-link file exhausted the memory).
+MAX_JOINTS: Final = 32
+# Deeper JSON than any ArmCal file has: refused before Python's recursion limit is met.
+MAX_NESTING: Final = 64
+Length = Annotated[float, Strict(), AllowInfNan(False),
+                   Field(ge=-MAX_LENGTH_MM, le=MAX_LENGTH_MM)]
+Angle = Annotated[float, Strict(), AllowInfNan(False),
+                  Field(ge=-MAX_ANGLE_DEG, le=MAX_ANGLE_DEG)]
 Positive = Annotated[float, Strict(), AllowInfNan(False), Field(gt=0)]
 Whole = Annotated[int, Strict()]
 Count = Annotated[int, Strict(), Field(ge=0)]
@@ -280,11 +292,27 @@ def read_json(path: str | Path) -> Any:
         raise DocumentError("", "is a folder, not a file; check the path") from None
     except (OSError, UnicodeDecodeError) as error:
         raise DocumentError("", f"cannot be read: {error}") from None
+    if _nesting(text) > MAX_NESTING:
+        raise DocumentError("", f"nests its JSON more than {MAX_NESTING} levels deep; no "
+                                "ArmCal file does: is it the right file?")
     try:
         return json.loads(text)
     except json.JSONDecodeError as error:
         raise DocumentError("", f"is not valid JSON (line {error.lineno}, column "
                                   f"{error.colno}: {error.msg}); correct it there") from None
+
+
+def _nesting(text: str) -> int:
+    """How deep the JSON text's arrays and objects nest (brackets inside strings ignored)."""
+    depth = deepest = 0
+    for match in re.finditer(r'"(?:\\.|[^"\\])*"|[\[{]|[\]}]', text):
+        token = match.group()
+        if token in "[{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif token in "]}":
+            depth -= 1
+    return deepest
 
 
 def first_problem(errors: Sequence[ErrorDetails], schema: type[Schema]) -> DocumentError:

@@ -13,7 +13,7 @@ import cv2
 import numpy as np
 
 from armcal.acquisition.runner import RunEvent
-from armcal.cli import CommandError, read_json, write_json
+from armcal.cli import CommandError, write_json
 from armcal.design.prediction import predicted_document
 from armcal.model.presets import (
     CALIBRATION_FRAMES,
@@ -69,7 +69,7 @@ def _default_plan(setup: Setup, args: argparse.Namespace) -> Plan:
 
 def load_plan(path: str) -> Plan:
     """A plan file (armcal.plan/1: from `plan --json`, `design --plan-out`, `cross-plan`)."""
-    return Plan.from_dict(read_json(path, "--plan"), source=path)
+    return Plan.load(path)
 
 
 def _prepare(args: argparse.Namespace) -> Calibration:

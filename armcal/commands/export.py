@@ -14,16 +14,16 @@ from armcal.model.presets import DEFAULT_ROBOT
 from armcal.model.robot import RobotModel
 from armcal.output.export import FORMATS, ExportError, export_text
 from armcal.output.program_filter import ProgramError, filter_program_text
+from armcal.solve.result import CalibrationResult
 
 
 def load_result(path: str) -> dict[str, Any]:
-    document = read_json(path)
-    if not isinstance(document, dict) or document.get("format") != "armcal.result/1":
-        raise CommandError(f"{path}: not an armcal.result/1 file (from calibrate or solve)")
-    if not document.get("ok", False):
-        raise CommandError(f"{path}: the calibration failed ({document.get('reason', '')}); "
-                           "there is nothing to export")
-    return document
+    """A successful result's document, checked by the result file's schema."""
+    result = CalibrationResult.load(path)
+    if not result.ok:
+        raise CommandError(f"{path}: the calibration failed ({result.reason}); there is "
+                           "nothing to export")
+    return result.to_document()
 
 
 def _write_text(path: str, text: str) -> None:

@@ -21,8 +21,11 @@ from pydantic import field_validator
 from armcal.base.errors import InputError
 from armcal.base.files import write_json_atomic
 from armcal.base.schema import (
+    MAX_JOINTS,
+    Angle,
     Document,
     DocumentError,
+    Length,
     Number,
     Schema,
     Text,
@@ -317,8 +320,8 @@ def _deg(angle_rad: float) -> float:
 
 # --- the armcal.robot/1 schema -----------------------------------------------------------
 
-Xyz = Annotated[tuple[Number, Number, Number], list_of(3, "numbers (x, y, z)")]
-Angles = Annotated[tuple[Number, Number, Number], list_of(3, "angles (roll, pitch, yaw) in deg")]
+Xyz = Annotated[tuple[Length, Length, Length], list_of(3, "numbers (x, y, z)")]
+Angles = Annotated[tuple[Angle, Angle, Angle], list_of(3, "angles (roll, pitch, yaw) in deg")]
 Limits = Annotated[tuple[Number, Number], list_of(2, "numbers [min_deg, max_deg]")]
 
 
@@ -327,11 +330,11 @@ class LinkDocument(Schema):
 
     name: Text
     joint: Text = ""
-    theta_offset: Number = 0.0
-    r: Number = 0.0
-    l: Number = 0.0
-    alpha: Number = 0.0
-    gamma: Number = 0.0
+    theta_offset: Angle = 0.0
+    r: Length = 0.0
+    l: Length = 0.0
+    alpha: Angle = 0.0
+    gamma: Angle = 0.0
     limits: Limits
 
     @field_validator("name")
@@ -362,8 +365,8 @@ class BaseDocument(Schema):
     """`base`: B = Trans(u) Rot(x, twist) Rot(y, skew) Trans(v), mm and degrees."""
 
     u: Xyz = (0.0, 0.0, 0.0)
-    twist: Number = 0.0
-    skew: Number = 0.0
+    twist: Angle = 0.0
+    skew: Angle = 0.0
     v: Xyz = (0.0, 0.0, 0.0)
 
     def to_base(self) -> Base:
@@ -403,6 +406,9 @@ class RobotDocument(Document):
         if not links:
             raise problem("expected a non-empty list of links, got list []; add one link per "
                           "joint")
+        if len(links) > MAX_JOINTS:
+            raise problem(f"expected at most {MAX_JOINTS} links (joints), got {len(links)}; "
+                          "is it a serial arm's file?")
         seen: set[str] = set()
         for index, link in enumerate(links):
             if link.name in seen or link.name == "base":

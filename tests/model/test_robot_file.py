@@ -217,3 +217,26 @@ def test_another_format_is_named(tmp_path: Path) -> None:
     error = _load_error(tmp_path, document)
     assert error.field_path == "format"
     assert "this is an armcal.rig/1 file, not a robot model" in str(error)
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    (lambda d: d["links"][1].update(l=1e308), r"links\[1\]\.l.*100000"),
+    (lambda d: d["links"][0].update(alpha=1e5), r"links\[0\]\.alpha.*720"),
+    (lambda d: d["base"].update(u=[0, 0, -2e5]), r"base\.u"),
+    (lambda d: d.update(links=[dict(d["links"][0], name=f"l{i}") for i in range(60)]),
+     "at most 32 links"),
+])
+def test_magnitudes_no_arm_has_are_refused(change: Any, message: str, tmp_path: Path) -> None:
+    document = json.loads(ROBOT_FILES["rm101"].read_text())
+    change(document)
+    path = tmp_path / "robot.json"
+    path.write_text(json.dumps(document))
+    with pytest.raises(RobotFileError, match=message):
+        RobotModel.load(path)
+
+
+def test_deeply_nested_json_is_refused(tmp_path: Path) -> None:
+    path = tmp_path / "robot.json"
+    path.write_text('{"format": "armcal.robot/1", "name": ' + "[" * 5000 + "]" * 5000 + "}")
+    with pytest.raises(RobotFileError, match="nests its JSON more than 64 levels"):
+        RobotModel.load(path)
