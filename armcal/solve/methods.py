@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import replace
 from typing import Final
 
 from armcal.base.errors import InputError
@@ -10,6 +11,7 @@ from armcal.imaging.observation import Observation
 from armcal.model.rig import Rig
 from armcal.model.robot import RobotModel
 from armcal.procedure.plan import Plan
+from armcal.solve.checks import without_light
 from armcal.solve.lsq import LeastSquaresMethod
 from armcal.solve.result import CalibrationResult, Solver
 from armcal.solve.thesis_solver import ThesisMethod
@@ -22,10 +24,45 @@ class MethodError(InputError):
     """A calibration method ArmCal does not have."""
 
 
+class CheckedThesisMethod:
+    """The thesis's equations, checked by least squares on the same pictures: the lights the
+    least-squares fit sets aside (data snooping) are left out of the equations too, and the
+    result carries the check (`solver["least_squares_check"]`) and warns when it fails."""
+
+    method = ThesisMethod.method
+
+    def solve(self, nominal: RobotModel, rig: Rig, plan: Plan,
+              observations: Mapping[str, Observation]) -> CalibrationResult:
+        check = LeastSquaresMethod().solve(nominal, rig, plan, observations)
+        kept = dict(observations)
+        for rejected in check.rejected:
+            kept = without_light(kept, rejected.step_id, rejected.light)
+        result = ThesisMethod().solve(nominal, rig, plan, kept)
+        warnings = list(result.warnings)
+        if check.rejected:
+            warnings.append(
+                "the least-squares check set aside "
+                + ", ".join(f"{r.step_id} light {r.light}" for r in check.rejected)
+                + ": the thesis equations were solved without them")
+        if not check.ok:
+            warnings.append(f"the least-squares check of the same pictures fails: "
+                            f"{check.reason}")
+        reason = result.reason
+        if not result.ok and check.rejected:
+            pictures = sorted({r.step_id for r in check.rejected})
+            reason += f"; retake {', '.join(pictures)}"
+        summary = {"ok": check.ok, "reason": check.reason, "chi2_per_dof": check.chi2_per_dof,
+                   "residual_rms_px": check.residual_rms_px,
+                   "rejected": len(check.rejected)}
+        return replace(result, reason=reason, rejected=check.rejected,
+                       warnings=tuple(warnings),
+                       solver={**result.solver, "least_squares_check": summary})
+
+
 def solver_for(method: str) -> Solver:
     """The solver of `method` ("thesis" or "lsq"); an unknown name is a `MethodError`."""
     if method == "thesis":
-        return ThesisMethod()
+        return CheckedThesisMethod()
     if method == "lsq":
         return LeastSquaresMethod()
     raise MethodError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")

@@ -122,7 +122,8 @@ def equation_residuals_text(document: dict[str, Any]) -> str:
 
 def _thesis_axes(document: dict[str, Any]) -> dict[str, dict[str, Any]]:
     solver = document.get("solver") or {}
-    return {axis: entry for axis, entry in solver.items() if isinstance(entry, dict)}
+    return {axis: entry for axis, entry in solver.items()
+            if isinstance(entry, dict) and "history_deg" in entry}
 
 
 @dataclass(frozen=True)

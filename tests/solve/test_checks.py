@@ -20,6 +20,7 @@ from armcal.sim.simulation import SimWorld, acquire_synthetic, perturbed_rig
 from armcal.sim.studies import random_truth
 from armcal.solve.checks import GATE_FALSE_ALARM, check_fit
 from armcal.solve.lsq import PIXEL_SIGMA_FLOOR_PX, LeastSquaresMethod
+from armcal.solve.methods import solve_observations
 from armcal.solve.result import CalibrationResult
 
 
@@ -122,3 +123,22 @@ def test_the_gate_is_the_chi_square_quantile() -> None:
     assert check.gate == pytest.approx(stats.chi2.isf(GATE_FALSE_ALARM, 195))
     # Redundancy: the diagonal of I - H sums to rows - unknowns.
     assert float(check.redundancy.sum()) == pytest.approx(200 - 5, abs=1e-9)
+
+
+def test_the_thesis_method_leaves_out_what_its_check_sets_aside(setup: Setup,
+                                                                plan: Plan) -> None:
+    """A light of a body picture moved by 30 px (it moved the body twist by degrees): the
+    least-squares check sets it aside, the equations are solved without it, and the result
+    says so."""
+    observations = _session(setup, plan, seed=3)
+    clean = solve_observations(setup.nominal, setup.rig, plan, observations, "thesis")
+    moved, light = _moved(observations, "body.twist.first", 30.0)
+    result = solve_observations(setup.nominal, setup.rig, plan, moved, "thesis")
+    assert result.ok and ("body.twist.first", light) in [(r.step_id, r.light)
+                                                         for r in result.rejected]
+    assert any("least-squares check set aside" in w for w in result.warnings)
+    assert result.solver["least_squares_check"]["ok"]
+    goal = camera_preset(setup.camera).accuracy_goal_deg["body"]
+    for kind in ("twist", "skew"):
+        assert abs(result.misalignments["body"][kind] - clean.misalignments["body"][kind]) \
+            < goal / 2
