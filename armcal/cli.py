@@ -18,7 +18,7 @@ import sys
 from collections.abc import Callable, Sequence
 from importlib.metadata import entry_points
 from pathlib import Path
-from typing import Any, Final
+from typing import Any, Final, NoReturn
 
 from armcal.base.errors import InputError
 from armcal.base.files import write_json_atomic
@@ -57,10 +57,27 @@ def write_json(path: str | Path, document: Any) -> None:
         write_json_atomic(path, document)
     except OSError as error:
         raise CommandError(f"cannot write --json {path}: {error.strerror or error}") from None
+    except ValueError as error:  # a NaN the command computed: its bug, said in one line
+        raise CommandError(f"cannot write --json {path}: the result holds a value JSON cannot "
+                           f"hold ({error}); please report it with the command") from None
+
+
+MAX_MESSAGE_CHARS: Final = 300
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """An argument parser whose complaints are one line (and exit 2), as every other error of
+    the command line is: the usage is what `--help` is for."""
+
+    def error(self, message: str) -> NoReturn:
+        text = " ".join(f"{self.prog}: error: {message}".split())
+        if len(text) > MAX_MESSAGE_CHARS - 30:
+            text = text[: MAX_MESSAGE_CHARS - 33] + "..."
+        self.exit(2, f"{text}; see {self.prog} --help\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="armcal",
         description="ArmCal: joint-axis misalignment calibration of robot arms.",
     )
@@ -79,6 +96,13 @@ def build_parser() -> argparse.ArgumentParser:
             print(f"armcal: skipped the {point.name!r} command ({point.value}): "
                   f"{type(error).__name__}: {error}", file=sys.stderr)
     return parser
+
+
+def one_line(text: str) -> str:
+    """A message as one line of at most MAX_MESSAGE_CHARS characters (a long list of values
+    shortened: the first of them say what is wrong)."""
+    flat = " ".join(text.split())
+    return flat if len(flat) <= MAX_MESSAGE_CHARS else flat[: MAX_MESSAGE_CHARS - 3] + "..."
 
 
 def check_outputs(args: argparse.Namespace) -> None:
@@ -113,7 +137,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         check_outputs(args)
         return handler(args)
     except InputError as error:
-        print(f"armcal {args.command}: error: {error}", file=sys.stderr)
+        print(one_line(f"armcal {args.command}: error: {error}"), file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"armcal {args.command}: interrupted (Ctrl-C); the robot was told to stop and a "

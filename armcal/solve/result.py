@@ -122,8 +122,9 @@ class CalibrationResult:
         return (self.misalignment_sigma or {}).get(axis, {}).get(kind)
 
     def to_document(self) -> dict[str, Any]:
-        """The `armcal.result/1` document: the same keys for every method."""
-        return {
+        """The `armcal.result/1` document: the same keys for every method. A number that
+        came out non-finite (a failed solve's NaN) is written as null: JSON has no NaN."""
+        return _finite_json({
             "format": RESULT_FORMAT,
             "method": self.method,
             "software": self.software,
@@ -150,7 +151,7 @@ class CalibrationResult:
             "solver": self.solver,
             "solve_time_s": self.solve_time_s,
             "session": self.session,
-        }
+        })
 
     @classmethod
     def from_document(cls, document: Any, *, source: str = "<result>") -> CalibrationResult:
@@ -280,6 +281,17 @@ class ResultDocument(Document):
                        tuple(PictureResidual(*row) for row in self.residuals)),
             robot_fingerprint=self.robot_fingerprint, session=self.session,
             software=self.software)
+
+
+def _finite_json(value: Any) -> Any:
+    """`value` with every non-finite float (at any depth) replaced by None."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {key: _finite_json(item) for key, item in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite_json(item) for item in value]
+    return value
 
 
 def _finite_or_none(value: float | None) -> float | None:

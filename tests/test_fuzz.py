@@ -1,0 +1,175 @@
+"""Bad input never gives a traceback: files of every format corrupted at random (a field
+deleted, misspelt or given a wrong value, the text cut or garbled) and random arguments, given
+to the commands that read them. Each run either works or exits 2 with one line of at most 300
+characters, and no input file is changed."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from armcal.cli import MAX_MESSAGE_CHARS, main
+
+ROOT = Path(__file__).resolve().parent.parent
+FIXTURES = ROOT / "tests" / "fixtures" / "armcal-0.1.0"
+ROBOT = ROOT / "resources" / "robots" / "rm101.json"
+RIG = ROOT / "resources" / "rigs" / "rm101.json"
+EXAMPLES = settings(max_examples=15, deadline=None, derandomize=True,
+                    suppress_health_check=[HealthCheck.function_scoped_fixture,
+                                           HealthCheck.too_slow])
+
+ODD_VALUES = st.one_of(
+    st.none(), st.booleans(), st.integers(-10**30, 10**30),
+    st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=30),
+    st.lists(st.integers(), max_size=4), st.dictionaries(st.text(max_size=5), st.integers(),
+                                                        max_size=3),
+    st.just(1e308), st.just(-1e308), st.just("1e400"))
+
+
+@st.composite
+def corrupted(draw: st.DrawFn, document: Any) -> str:
+    """The JSON text of `document` with one thing broken."""
+    paths = list(_paths(document))
+    kind = draw(st.sampled_from(["delete", "misspell", "value", "cut", "garble"]))
+    if kind in ("cut", "garble"):
+        text = json.dumps(document)
+        if kind == "cut":
+            return text[: draw(st.integers(0, max(len(text) - 1, 0)))]
+        position = draw(st.integers(0, max(len(text) - 1, 0)))
+        return text[:position] + draw(st.sampled_from(["{", "]", "\x00", '"', "\\"])) \
+            + text[position + 1:]
+    path = draw(st.sampled_from(paths))
+    copy = json.loads(json.dumps(document))
+    parent, key = _walk(copy, path)
+    if kind == "delete" and isinstance(parent, dict):
+        del parent[key]
+    elif kind == "misspell" and isinstance(parent, dict):
+        parent[str(key)[::-1] + "x"] = parent.pop(key)
+    else:
+        parent[key] = draw(ODD_VALUES)
+    return json.dumps(copy, allow_nan=True)
+
+
+def _paths(node: Any, prefix: tuple[Any, ...] = ()) -> Any:
+    items = node.items() if isinstance(node, dict) else enumerate(node) \
+        if isinstance(node, list) else ()
+    for key, value in items:
+        yield (*prefix, key)
+        if len(prefix) < 3:
+            yield from _paths(value, (*prefix, key))
+
+
+def _walk(node: Any, path: tuple[Any, ...]) -> tuple[Any, Any]:
+    for key in path[:-1]:
+        node = node[key]
+    return node, path[-1]
+
+
+def _digest(paths: list[Path]) -> dict[Path, str]:
+    return {p: hashlib.sha256(p.read_bytes()).hexdigest() for p in paths
+            for p in ([p] if p.is_file() else sorted(q for q in p.rglob("*") if q.is_file()))}
+
+
+def _run(arguments: list[str], inputs: list[Path], capsys: pytest.CaptureFixture[str]) -> None:
+    """It works (0), the solve fails with its reason (1: a session whose pictures no longer fit
+    its robot), or the input is refused (2): one line each, no traceback, inputs unchanged."""
+    before = _digest(inputs)
+    code = main(arguments)
+    error = capsys.readouterr().err
+    assert code in (0, 1, 2), (arguments, code, error)
+    if code != 0:
+        lines = error.strip().splitlines()
+        assert lines and len(lines[-1]) <= MAX_MESSAGE_CHARS, error
+        assert "Traceback" not in error and lines[-1].startswith("armcal"), error
+    assert _digest(inputs) == before, f"{arguments} changed an input"
+
+
+def _file_case(name: str, document: Any,
+               arguments: Callable[[Path, Path], list[str]]) -> Any:
+    @EXAMPLES
+    @given(text=corrupted(document))
+    def case(tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str) -> None:
+        folder = Path(tempfile.mkdtemp(dir=tmp_path))
+        path = folder / name
+        path.write_text(text, encoding="utf-8")
+        _run(arguments(path, folder), [path], capsys)
+
+    return case
+
+
+def _read(path: Path) -> Any:
+    return json.loads(path.read_text(encoding="utf-8"))
+
+
+test_a_broken_robot_file = _file_case(
+    "robot.json", _read(ROBOT),
+    lambda path, out: ["fk", "--robot", str(path), "--joints", "0,10,-20,0,0",
+                       "--json", str(out / "fk.json")])
+test_a_broken_robot_file_in_the_sensitivity = _file_case(
+    "robot.json", _read(ROBOT),
+    lambda path, out: ["sensitivity", "--robot", str(path), "--json", str(out / "s.json")])
+test_a_broken_rig_file = _file_case(
+    "rig.json", _read(RIG),
+    lambda path, out: ["render", "--truth", str(ROBOT), "--rig", str(path), "--joints",
+                       "0,0,0,0,0", "--out", str(out / "picture.png")])
+test_a_broken_result_file = _file_case(
+    "result.json", _read(FIXTURES / "result-lsq.json"),
+    lambda path, out: ["export", str(path), "--format", "mdh-csv", "--out",
+                       str(out / "table.csv")])
+test_a_broken_plan_file = _file_case(
+    "plan.json", _read(FIXTURES / "plan.json"),
+    lambda path, out: ["predict", "--plan", str(path), "--json", str(out / "p.json")])
+
+
+@EXAMPLES
+@given(text=corrupted(_read(FIXTURES / "session" / "session.json")))
+def test_a_broken_session_file(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                               text: str) -> None:
+    folder = Path(tempfile.mkdtemp(dir=tmp_path))
+    shutil.copytree(FIXTURES / "session", folder / "session")
+    (folder / "session" / "session.json").write_text(text, encoding="utf-8")
+    _run(["solve", str(folder / "session"), "--json", str(folder / "r.json")],
+         [folder / "session"], capsys)
+
+
+# The commands a random argument list may really run (quickly); those that run calibrations,
+# studies or designs get an unknown option first, so their parsing is what is tried.
+COMMANDS = ["fk", "sensitivity", "plan", "predict", "render", "export", "filter-program",
+            "detect", "joint-offsets", "solve", "report", "devices"]
+PARSED_ONLY = ["calibrate", "design", "cross-plan", "study", "demo", "camera-calibrate"]
+ARGUMENT = st.one_of(st.sampled_from(["--robot", "--rig", "--camera", "--joints", "--json",
+                                      "--frames", "--seed", "--method", "--plan", "--out",
+                                      "--truth", "--resume", "--session", "-1", "nan",
+                                      "1e400", "", "--", "thesis", "hd", str(ROBOT)]),
+                     st.text(max_size=12))
+
+
+@settings(max_examples=40, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(command=st.sampled_from(COMMANDS + PARSED_ONLY), arguments=st.lists(ARGUMENT, max_size=5))
+def test_random_arguments(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                          capsys: pytest.CaptureFixture[str], command: str,
+                          arguments: list[str]) -> None:
+    """Random arguments, run in a scratch folder (what they write lands there)."""
+    monkeypatch.chdir(tmp_path)
+    if command in PARSED_ONLY:
+        arguments = ["--no-such-option", *arguments]
+    try:
+        code = main([command, *arguments])
+    except SystemExit as stop:  # argparse: --help, or an unusable argument
+        code = int(stop.code or 0)
+    error = capsys.readouterr().err
+    assert code in (0, 1, 2), (command, arguments, code, error)
+    assert "Traceback" not in error
+    if code == 2:
+        last = error.strip().splitlines()[-1]
+        assert len(last) <= MAX_MESSAGE_CHARS and last.startswith("armcal"), error
