@@ -27,6 +27,7 @@ from armcal.output.export import (
     ur_yaml_text,
     urdf_text,
 )
+from armcal.solve.result import CalibrationResult
 from armcal.solve.validation import workspace_joints
 from tests.conftest import ROBOT_FILES
 
@@ -165,8 +166,8 @@ def test_export_command_writes_each_format(kind: str, tmp_path: Path) -> None:
 def test_export_of_a_failed_result_says_why(tmp_path: Path,
                                             capsys: pytest.CaptureFixture[str]) -> None:
     result = tmp_path / "failed.json"
-    result.write_text(json.dumps({"format": "armcal.result/1", "ok": False,
-                                  "reason": "no light seen"}), encoding="utf-8")
+    failed = CalibrationResult("thesis", False, "no light seen", {})  # as solve writes one
+    result.write_text(json.dumps(failed.to_document()), encoding="utf-8")
     assert main(["export", str(result), "--format", "urdf", "--out",
                  str(tmp_path / "x.urdf")]) == 2
     assert "no light seen" in capsys.readouterr().err

@@ -17,6 +17,7 @@ from armcal.cli import main
 from armcal.model.presets import DEFAULT_ROBOT, TRUTH_EXAMPLE
 from armcal.model.robot import RobotModel
 from armcal.output.report import build_report
+from armcal.solve.result import CalibrationResult
 
 
 @pytest.fixture(scope="module")
@@ -62,8 +63,7 @@ def test_pdf_renders(calibrated_session: tuple[Path, Path], tmp_path: Path) -> N
 
 def test_a_failed_result_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     result = tmp_path / "failed.json"
-    result.write_text(json.dumps({"format": "armcal.result/1", "ok": False,
-                                  "reason": "the body equation did not converge"}),
-                      encoding="utf-8")
+    failed = CalibrationResult("thesis", False, "the body equation did not converge", {})
+    result.write_text(json.dumps(failed.to_document()), encoding="utf-8")
     assert main(["report", str(result), "--html", str(tmp_path / "r.html")]) == 2
     assert "did not converge" in capsys.readouterr().err
