@@ -315,6 +315,14 @@ def _nesting(text: str) -> int:
     return deepest
 
 
+def read_file(path: str | Path, error: type[Exception]) -> Any:
+    """`read_json`, its problem raised as `error` naming the file (the loaders' own type)."""
+    try:
+        return read_json(path)
+    except DocumentError as problem:
+        raise error(problem.located(str(path))) from None
+
+
 def first_problem(errors: Sequence[ErrorDetails], schema: type[Schema]) -> DocumentError:
     """The problem to report of pydantic's `errors`: a wrong format first (nothing else
     matters then), then an unknown field (it explains a missing one), else the first found."""

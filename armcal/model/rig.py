@@ -35,7 +35,7 @@ from armcal.base.schema import (
     list_of,
     name_or_object,
     problem,
-    read_json,
+    read_file,
 )
 from armcal.model.camera import CAMERA_FORMAT, CameraDocument, CameraModel, CameraMount
 from armcal.model.presets import (
@@ -101,10 +101,7 @@ class Rig:
 
     @classmethod
     def load(cls, path: str | Path) -> Rig:
-        try:
-            document = read_json(path)
-        except DocumentError as problem:
-            raise RigFileError(problem.located(str(path))) from None
+        document = read_file(path, RigFileError)
         return cls.from_dict(document, source=str(path))
 
     @classmethod

@@ -23,7 +23,7 @@ from armcal.base.schema import (
     Text,
     Whole,
     problem,
-    read_json,
+    read_file,
 )
 from armcal.model.presets import CALIBRATION_FRAMES, THESIS_FRAMES
 
@@ -123,10 +123,7 @@ class Plan:
 
     @classmethod
     def load(cls, path: str | Path) -> Plan:
-        try:
-            document = read_json(path)
-        except DocumentError as problem:
-            raise PlanError(problem.located(str(path))) from None
+        document = read_file(path, PlanError)
         return cls.from_dict(document, source=str(path))
 
     def save(self, path: str | Path) -> None:

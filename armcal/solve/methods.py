@@ -27,7 +27,7 @@ class MethodError(InputError):
 class CheckedThesisMethod:
     """The thesis's equations, checked by least squares on the same pictures: the lights the
     least-squares fit sets aside (data snooping) are left out of the equations too, and the
-    result carries the check (`solver["least_squares_check"]`) and warns when it fails."""
+    result carries the check (`check`) and warns when it fails."""
 
     method = ThesisMethod.method
 
@@ -51,12 +51,11 @@ class CheckedThesisMethod:
         if not result.ok and check.rejected:
             pictures = sorted({r.step_id for r in check.rejected})
             reason += f"; retake {', '.join(pictures)}"
-        summary = {"ok": check.ok, "reason": check.reason, "chi2_per_dof": check.chi2_per_dof,
-                   "residual_rms_px": check.residual_rms_px,
-                   "rejected": len(check.rejected)}
+        summary = {"method": check.method, "ok": check.ok, "reason": check.reason,
+                   "chi2_per_dof": check.chi2_per_dof,
+                   "residual_rms_px": check.residual_rms_px, "rejected": len(check.rejected)}
         return replace(result, reason=reason, rejected=check.rejected,
-                       warnings=tuple(warnings),
-                       solver={**result.solver, "least_squares_check": summary})
+                       warnings=tuple(warnings), check=summary)
 
 
 def solver_for(method: str) -> Solver:

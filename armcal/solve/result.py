@@ -28,7 +28,7 @@ from armcal.base.schema import (
     Schema,
     Text,
     list_of,
-    read_json,
+    read_file,
 )
 from armcal.base.version import __version__
 from armcal.imaging.observation import Observation
@@ -109,6 +109,9 @@ class CalibrationResult:
     measurements: int | None = None
     mount_roll_deg: float | None = None
     solver: dict[str, Any] = field(default_factory=dict)
+    # The thesis method's least-squares check of the same pictures: its method, ok, reason,
+    # chi2_per_dof, residual_rms_px and how many lights it set aside (None for least squares).
+    check: dict[str, Any] | None = None
     solve_time_s: float = 0.0
     warnings: tuple[str, ...] = ()
     rejected: tuple[RejectedMeasurement, ...] = ()
@@ -149,6 +152,7 @@ class CalibrationResult:
             "residuals": (None if self.residuals is None else
                           [[r.step_id, r.target_id, r.dx_px, r.dy_px] for r in self.residuals]),
             "solver": self.solver,
+            "check": self.check,
             "solve_time_s": self.solve_time_s,
             "session": self.session,
         })
@@ -165,10 +169,7 @@ class CalibrationResult:
 
     @classmethod
     def load(cls, path: str | Path) -> CalibrationResult:
-        try:
-            document = read_json(path)
-        except DocumentError as problem:
-            raise ResultFileError(problem.located(str(path))) from None
+        document = read_file(path, ResultFileError)
         return cls.from_document(document, source=str(path))
 
 
@@ -258,6 +259,7 @@ class ResultDocument(Document):
     rejected: tuple[RejectedDocument, ...] = ()
     residuals: tuple[ResidualRow, ...] | None = None
     solver: OpenObject = Field(default_factory=dict)  # each method's own diagnostics
+    check: OpenObject | None = None  # another method's fit of the same pictures
     solve_time_s: Number = 0.0
     session: Text | None = None
 
@@ -275,6 +277,7 @@ class ResultDocument(Document):
             residual_rms_px=self.residual_rms_px, chi2_per_dof=self.chi2_per_dof,
             images=self.images, measurements=self.measurements,
             mount_roll_deg=self.mount_roll_deg, solver=dict(self.solver),
+            check=None if self.check is None else dict(self.check),
             solve_time_s=self.solve_time_s, warnings=self.warnings,
             rejected=tuple(RejectedMeasurement(**r.model_dump()) for r in self.rejected),
             residuals=(None if self.residuals is None else

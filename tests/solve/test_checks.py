@@ -137,7 +137,7 @@ def test_the_thesis_method_leaves_out_what_its_check_sets_aside(setup: Setup,
     assert result.ok and ("body.twist.first", light) in [(r.step_id, r.light)
                                                          for r in result.rejected]
     assert any("least-squares check set aside" in w for w in result.warnings)
-    assert result.solver["least_squares_check"]["ok"]
+    assert result.check is not None and result.check["ok"] and result.check["method"] == "lsq"
     goal = camera_preset(setup.camera).accuracy_goal_deg["body"]
     for kind in ("twist", "skew"):
         assert abs(result.misalignments["body"][kind] - clean.misalignments["body"][kind]) \
