@@ -20,11 +20,15 @@ from typing import Any, Final
 
 import numpy as np
 
+from armcal.acquisition.loop import AcquisitionError
 from armcal.model.presets import CALIBRATION_FRAMES, camera_preset
 from armcal.model.robot import RobotModel, axis_parameters
-from armcal.service import SessionOptions, Setup, plan_for, run, start
+from armcal.procedure.plan import Plan
+from armcal.service import SessionOptions, Setup, make_world, plan_for, run, start
+from armcal.sim.simulation import acquire_synthetic
 from armcal.sim.studies import random_truth
-from armcal.solve.methods import DEFAULT_METHOD
+from armcal.solve.methods import DEFAULT_METHOD, solve_observations
+from armcal.solve.result import CalibrationResult
 
 ARM_STUDY_FORMAT: Final = "armcal.study.arms/1"
 
@@ -36,6 +40,10 @@ class ArmStudyOptions:
     method: str = DEFAULT_METHOD
     frames: int = CALIBRATION_FRAMES
     neighbours: bool = True
+    # "rendered": the calibration as `calibrate --sim` runs it; "synthetic": the fast path's
+    # pictures (each light at its true place plus the camera preset's frame noise), which is
+    # what the least-squares gate's false alarms are measured on (its sigmas are exact there).
+    pictures: str = "rendered"
 
 
 def true_misalignments_deg(truth: RobotModel, nominal: RobotModel
@@ -59,22 +67,23 @@ def run_arm_study(setup: Setup, options: ArmStudyOptions,
         for index in range(options.arms):
             truth_seed = options.first_truth_seed + index
             truth = random_truth(setup.nominal, np.random.default_rng(truth_seed))
-            session_options = SessionOptions(camera=setup.camera, seed=index,
-                                             method=options.method, truth=truth)
-            outcome = run(start(setup, plan, session_options, folder / f"arm-{index}"))
+            result, reason = _calibrate(setup, plan, options, truth, index,
+                                        folder / f"arm-{index}")
+            ok = result is not None and result.ok
             truth_deg = true_misalignments_deg(truth, setup.nominal)
             errors: dict[str, float] = {}
-            if outcome.ok and outcome.result is not None:
-                for axis, kinds in outcome.result.misalignments.items():
+            if result is not None and result.ok:
+                for axis, kinds in result.misalignments.items():
                     for kind, value in kinds.items():
                         if value is not None and axis in goal:
                             errors[f"{axis}.{kind}"] = value - truth_deg[axis][kind]
-            arms.append({"arm": index, "truth_seed": truth_seed, "rig_seed": index,
-                         "ok": outcome.ok, "reason": outcome.reason, "errors_deg": errors})
+            arms.append({"arm": index, "truth_seed": truth_seed, "rig_seed": index, "ok": ok,
+                         "reason": reason, "errors_deg": errors,
+                         "rejected": len(result.rejected) if result is not None else 0})
             worst = max(errors.items(), key=lambda item: abs(item[1]), default=("-", 0.0))
             progress(f"arm {index + 1}/{options.arms}: "
-                     + (f"largest error {worst[0]} {worst[1]:+.4f} deg" if outcome.ok
-                        else f"failed: {outcome.reason}"))
+                     + (f"largest error {worst[0]} {worst[1]:+.4f} deg" if ok
+                        else f"failed: {reason}"))
             shutil.rmtree(folder / f"arm-{index}", ignore_errors=True)
     finally:
         shutil.rmtree(folder, ignore_errors=True)
@@ -83,8 +92,28 @@ def run_arm_study(setup: Setup, options: ArmStudyOptions,
         "options": asdict(options), "accuracy_goal_deg": goal,
         "misalignments": _summary(arms, goal), "arms": arms,
         "failed_arms": [a["arm"] for a in arms if not a["ok"]],
+        "arms_with_rejected_lights": sum(1 for a in arms if a["rejected"]),
         "wall_time_s": time.perf_counter() - began,
     }
+
+
+def _calibrate(setup: Setup, plan: Plan, options: ArmStudyOptions, truth: RobotModel,
+               index: int, folder: Path) -> tuple[CalibrationResult | None, str]:
+    """One arm's calibration: (its result, or None when the run stopped; the reason)."""
+    if options.pictures == "synthetic":
+        world = make_world(truth, setup.rig, index)
+        try:
+            observations = acquire_synthetic(world, plan, setup.nominal, setup.rig,
+                                             camera_preset(setup.camera).frame_noise_px)
+        except AcquisitionError as error:
+            return None, str(error)
+        result = solve_observations(setup.nominal, setup.rig, plan, observations,
+                                    options.method)
+        return result, result.reason
+    session_options = SessionOptions(camera=setup.camera, seed=index, method=options.method,
+                                     truth=truth)
+    outcome = run(start(setup, plan, session_options, folder))
+    return outcome.result, outcome.reason
 
 
 def _summary(arms: list[dict[str, Any]], goal: dict[str, float]) -> dict[str, Any]:

@@ -148,7 +148,7 @@ def command_arms(args: argparse.Namespace) -> int:
     setup = load_setup(args.robot, None, args.camera)
     options = ArmStudyOptions(arms=args.arms, first_truth_seed=args.first_seed,
                               method=args.method, frames=args.frames,
-                              neighbours=args.neighbours)
+                              neighbours=args.neighbours, pictures=args.pictures)
     print(f"arm study: {args.arms} random true arms, {setup.camera} camera, {args.method}, "
           f"{args.frames} frames a picture", file=sys.stderr)
     document = run_arm_study(setup, options, _progress)
@@ -157,7 +157,8 @@ def command_arms(args: argparse.Namespace) -> int:
     for name, entry in document["misalignments"].items():
         print(f"{name:<16} {entry['arms']:>4} {entry['rms_deg']:>10.4f} "
               f"{entry['largest_deg']:>9.4f} {entry['goal_deg']:>6.2f} {entry['beyond_goal']}")
-    print(f"{len(document['arms'])} arms ({len(document['failed_arms'])} failed) in "
+    print(f"{len(document['arms'])} arms ({len(document['failed_arms'])} failed, "
+          f"{document['arms_with_rejected_lights']} with lights set aside) in "
           f"{document['wall_time_s']:.0f} s; result written to {args.json}")
     return 1 if document["failed_arms"] else 0
 
@@ -179,5 +180,9 @@ def register_arms(kinds: Any) -> None:
                       help=f"frames averaged per picture (default {CALIBRATION_FRAMES})")
     arms.add_argument("--neighbours", action=argparse.BooleanOptionalAction, default=True,
                       help="record the line's other lights in view (the default plan's)")
+    arms.add_argument("--pictures", choices=("rendered", "synthetic"), default="rendered",
+                      help="rendered: as calibrate --sim runs (the default); synthetic: each "
+                           "light at its true place plus the camera's frame noise, fast (the "
+                           "least-squares gate's false alarms are measured on these)")
     arms.add_argument("--json", required=True, metavar="OUT", help="result file")
     arms.set_defaults(handler=command_arms)
