@@ -7,8 +7,9 @@
   r its redundancy (the diagonal of I - H, H the hat matrix of the whitened problem); the
   light with the largest |w| beyond the critical value is set aside and the fit made again,
   until none is. The critical value keeps the chance that a clean session loses any light
-  at SESSION_FALSE_REJECTION (Bonferroni over its rows). A measurement with r near 0 cannot
-  be checked by the others, and the result says so."""
+  at SESSION_FALSE_REJECTION (Bonferroni over its rows), widened by the residuals' robust
+  spread where the model cannot hold everything. A measurement with r near 0 cannot be
+  checked by the others, and the result says so."""
 
 from __future__ import annotations
 
@@ -50,9 +51,15 @@ class FitCheck:
         return self.chi2 / self.dof
 
     def critical(self) -> float:
-        """|w| beyond which a measurement is an outlier."""
-        rows = max(int(np.count_nonzero(self.redundancy >= MIN_REDUNDANCY)), 1)
-        return float(stats.norm.isf(SESSION_FALSE_REJECTION / (2 * rows)))
+        """|w| beyond which a measurement is an outlier: the normal quantile for the session's
+        rows, times the spread of the standardised residuals when it exceeds 1 (a robust one:
+        1.4826 x their median, which one outlier does not move). What the model cannot hold
+        (parameters the pictures do not determine, held at nominal) widens every residual a
+        little; it is not a gross error of one light."""
+        checked = np.abs(self.standardised[self.redundancy.reshape(-1, 2) >= MIN_REDUNDANCY])
+        rows = max(checked.size, 1)
+        spread = 1.4826 * float(np.median(checked)) if checked.size else 1.0
+        return float(stats.norm.isf(SESSION_FALSE_REJECTION / (2 * rows))) * max(spread, 1.0)
 
 
 def check_fit(whitened_residuals: FloatArray, whitened_jacobian: FloatArray,
