@@ -40,9 +40,10 @@ unit: setup
 
 test: lint types layering unit
 
-# The edit loop: lint and the tests not marked slow (under 90 s); make test runs everything.
+# The edit loop: lint and the tests not marked slow, on two workers (about 80 s on this
+# machine's two cores); make test runs everything, in one process.
 test-fast: lint setup
-	xvfb-run -a -s "-screen 0 1600x1200x24" $(BIN)/python -m pytest -q -m "not slow"
+	xvfb-run -a -s "-screen 0 1600x1200x24" $(BIN)/python -m pytest -q -m "not slow" -n 2
 
 # The command reference in docs/commands.md, from the argument parsers (a test fails when stale).
 docs: setup
