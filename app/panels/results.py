@@ -33,7 +33,7 @@ class ResultsPanel(QWidget):
         self.tabs = QTabWidget()
         self.views: dict[str, QTableWidget] = {}
         for name, title in (("misalignments", "Misalignments"), ("parameters", "Parameters"),
-                            ("unobservable", "Not observable")):
+                            ("unobservable", "Not observable"), ("checks", "Checks")):
             view = QTableWidget(0, 0)
             view.setEditTriggers(QTableWidget.EditTrigger.NoEditTriggers)
             view.setAlternatingRowColors(True)
@@ -84,6 +84,9 @@ class ResultsPanel(QWidget):
                  f"in {outcome.solve_time_s * 1e3:.0f} ms"]
         if rms is not None:
             words.append(f"residual RMS {rms:.3g} px")
+        if outcome.warnings or outcome.rejected:
+            words.append(f"{len(outcome.warnings)} warning(s), {len(outcome.rejected)} "
+                         "light(s) set aside: see Checks")
         self.summary.setText(", ".join(words) if outcome.ok else
                              f"The solve failed: {outcome.reason}")
 

@@ -15,6 +15,7 @@ MISALIGNMENT_HEADER: Final = ("joint axis", "twist (deg)", "twist sigma (deg)", 
 PARAMETER_HEADER: Final = ("parameter", "unit", "nominal", "identified", "difference", "sigma",
                            "identifiable")
 UNOBSERVABLE_HEADER: Final = ("what", "why")
+CHECKS_HEADER: Final = ("check", "what")
 
 
 @dataclass(frozen=True)
@@ -75,10 +76,24 @@ def unobservable_table(document: dict[str, Any]) -> Table:
     return Table(UNOBSERVABLE_HEADER, tuple(rows))
 
 
+def checks_table(document: dict[str, Any]) -> Table:
+    """What the solve warns of and every measurement it set aside (step, light, px, why)."""
+    rows = [("warning", str(text)) for text in document.get("warnings") or []]
+    rows += [("set aside", f"{entry.get('step_id')} light {entry.get('light')} "
+                           f"({_number(entry.get('residual_px'), 2)} px): {entry.get('reason')}")
+             for entry in document.get("rejected") or []]
+    check = document.get("check")
+    if isinstance(check, dict):
+        rows.append((f"{check.get('method')} check",
+                     "fits" if check.get("ok") else f"fails: {check.get('reason')}"))
+    return Table(CHECKS_HEADER, tuple(rows))
+
+
 def all_tables(document: dict[str, Any]) -> dict[str, Table]:
     return {"misalignments": misalignment_table(document),
             "parameters": parameter_table(document),
-            "unobservable": unobservable_table(document)}
+            "unobservable": unobservable_table(document),
+            "checks": checks_table(document)}
 
 
 def tables_csv(tables: Sequence[tuple[str, Table]]) -> str:

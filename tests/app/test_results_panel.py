@@ -12,7 +12,7 @@ from app.panels.results import ResultsPanel
 from app.state import AppState
 from armcal.sim.simulation import SimWorld, acquire_synthetic
 from armcal.solve.methods import solve_observations
-from armcal.solve.result import CalibrationResult
+from armcal.solve.result import CalibrationResult, RejectedMeasurement
 
 
 def _solved(state: AppState, method: str) -> CalibrationResult:
@@ -68,3 +68,14 @@ def test_failed_solve_says_why(qtbot: QtBot, state: AppState) -> None:
     assert "no light was measured" in panel.summary.text()
     state.set_result(None)
     assert panel.views["misalignments"].rowCount() == 0
+
+
+def test_warnings_and_set_aside_lights_are_shown(qtbot: QtBot, state: AppState) -> None:
+    panel = ResultsPanel(state)
+    qtbot.addWidget(panel)
+    state.set_result(CalibrationResult(
+        "lsq", True, "", {}, warnings=("session: torn last line",),
+        rejected=(RejectedMeasurement("elbow.skew.py", "A3", 30.2, "9 sigma off"),)))
+    assert "1 warning(s), 1 light(s) set aside" in panel.summary.text()
+    checks = [panel.cell("checks", row, 1) for row in range(panel.views["checks"].rowCount())]
+    assert checks == ["session: torn last line", "elbow.skew.py light A3 (30.20 px): 9 sigma off"]

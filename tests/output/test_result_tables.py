@@ -5,7 +5,14 @@ from __future__ import annotations
 import csv
 import io
 
-from armcal.output.result_tables import all_tables, misalignment_table, parameter_table, tables_csv
+from armcal.output.result_tables import (
+    all_tables,
+    checks_table,
+    misalignment_table,
+    parameter_table,
+    tables_csv,
+)
+from armcal.solve.result import CalibrationResult, RejectedMeasurement
 
 DOCUMENT = {
     "method": "lsq",
@@ -41,7 +48,20 @@ def test_csv_round_trips_through_a_csv_reader() -> None:
     text = tables_csv(list(all_tables(DOCUMENT).items()))
     sections = [s for s in text.split("# ") if s]
     assert [s.splitlines()[0] for s in sections] == ["misalignments", "parameters",
-                                                      "unobservable"]
+                                                      "unobservable", "checks"]
     rows = list(csv.reader(io.StringIO(sections[1].split("\n", 1)[1])))
     assert rows[0][0] == "parameter" and rows[1][0] == "base.twist"
     assert misalignment_table(DOCUMENT).to_tsv().splitlines()[1].split("\t")[0] == "body"
+
+
+def test_the_checks_table_lists_warnings_set_aside_lights_and_the_check() -> None:
+    document = CalibrationResult(
+        "thesis", True, "", {}, warnings=("session: torn last line",),
+        rejected=(RejectedMeasurement("body.twist.first", "A2", 31.5, "9.1 sigma off"),),
+        check={"method": "lsq", "ok": False, "reason": "chi-square above the gate"},
+    ).to_document()
+    rows = checks_table(document).rows
+    assert rows == (("warning", "session: torn last line"),
+                    ("set aside", "body.twist.first light A2 (31.50 px): 9.1 sigma off"),
+                    ("lsq check", "fails: chi-square above the gate"))
+    assert "checks" in all_tables(document)
