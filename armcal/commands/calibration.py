@@ -13,7 +13,7 @@ import cv2
 import numpy as np
 
 from armcal.acquisition.runner import RunEvent
-from armcal.cli import CommandError, write_json
+from armcal.cli import CommandError, one_line, write_json
 from armcal.design.prediction import predicted_document
 from armcal.model.presets import (
     CALIBRATION_FRAMES,
@@ -127,12 +127,12 @@ def command_calibrate(args: argparse.Namespace) -> int:
 def _write_result(result: CalibrationResult, json_path: str) -> int:
     write_json(json_path, result.to_document())
     for warning in result.warnings:
-        print(f"armcal: warning: {warning}", file=sys.stderr)
+        print(one_line(f"armcal: warning: {warning}"), file=sys.stderr)
     for rejected in result.rejected:
-        print(f"armcal: set aside: {rejected.step_id} light {rejected.light} "
-              f"({rejected.residual_px:.1f} px): {rejected.reason}", file=sys.stderr)
+        print(one_line(f"armcal: set aside: {rejected.step_id} light {rejected.light} "
+                       f"({rejected.residual_px:.1f} px): {rejected.reason}"), file=sys.stderr)
     if not result.ok:
-        print(f"armcal: the solver failed: {result.reason}", file=sys.stderr)
+        print(one_line(f"armcal: the solver failed: {result.reason}"), file=sys.stderr)
         return 1
     for axis, values in result.misalignments.items():
         words = []
