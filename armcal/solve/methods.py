@@ -44,17 +44,23 @@ class CheckedThesisMethod:
                 "the least-squares check set aside "
                 + ", ".join(f"{r.step_id} light {r.light}" for r in check.rejected)
                 + ": the thesis equations were solved without them")
-        if not check.ok:
+        ok, reason = result.ok, result.reason
+        if not check.ok and check.residuals is not None and ok:
+            # The least-squares fit converged on these pictures and its residuals still
+            # exceed what their sigmas allow: the pictures contradict the model, so the
+            # thesis's equations on them cannot be trusted either.
+            ok, reason = False, f"the least-squares check of the same pictures fails: " \
+                                f"{check.reason}"
+        elif not check.ok:
             warnings.append(f"the least-squares check of the same pictures fails: "
                             f"{check.reason}")
-        reason = result.reason
-        if not result.ok and check.rejected:
+        if not ok and check.rejected and "retake" not in reason:
             pictures = sorted({r.step_id for r in check.rejected})
             reason += f"; retake {', '.join(pictures)}"
         summary = {"method": check.method, "ok": check.ok, "reason": check.reason,
                    "chi2_per_dof": check.chi2_per_dof,
                    "residual_rms_px": check.residual_rms_px, "rejected": len(check.rejected)}
-        return replace(result, reason=reason, rejected=check.rejected,
+        return replace(result, ok=ok, reason=reason, rejected=check.rejected,
                        warnings=tuple(warnings), check=summary)
 
 

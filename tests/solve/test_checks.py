@@ -83,9 +83,8 @@ def test_a_moved_light_is_set_aside_and_the_result_stays(setup: Setup, plan: Pla
                     f"{(measured - value) / sigma:.1f} sigma")
 
 
-def test_pictures_noisier_than_they_say_fail_the_gate(setup: Setup, plan: Plan) -> None:
-    """Every light five times as far off as its sigma says (a shaking arm): no single light
-    is to blame, so the fit is not ok, and the reason names the gate and the pictures."""
+def _shaken_session(setup: Setup, plan: Plan) -> dict[str, Observation]:
+    """Every light five times as far off as its sigma says (a shaking arm)."""
     rng = np.random.default_rng(5)
 
     def shaken(measured: TargetMeasurement) -> TargetMeasurement:
@@ -94,9 +93,14 @@ def test_pictures_noisier_than_they_say_fail_the_gate(setup: Setup, plan: Plan) 
         dx, dy = rng.normal(0.0, scale)
         return replace(measured, x_px=measured.x_px + dx, y_px=measured.y_px + dy)
 
-    observations = {step: replace(picture, targets={i: shaken(m)
-                                                    for i, m in picture.targets.items()})
-                    for step, picture in _session(setup, plan, seed=2).items()}
+    return {step: replace(picture, targets={i: shaken(m) for i, m in picture.targets.items()})
+            for step, picture in _session(setup, plan, seed=2).items()}
+
+
+def test_pictures_noisier_than_they_say_fail_the_gate(setup: Setup, plan: Plan) -> None:
+    """No single light is to blame, so the fit is not ok, and the reason names the gate and
+    the pictures."""
+    observations = _shaken_session(setup, plan)
     result = _solve(setup, plan, observations)
     assert not result.ok
     assert "do not fit the model" in result.reason and "retake them" in result.reason
@@ -142,3 +146,15 @@ def test_the_thesis_method_leaves_out_what_its_check_sets_aside(setup: Setup,
     for kind in ("twist", "skew"):
         assert abs(result.misalignments["body"][kind] - clean.misalignments["body"][kind]) \
             < goal / 2
+
+
+def test_the_thesis_method_fails_when_its_check_fails_the_gate(setup: Setup,
+                                                              plan: Plan) -> None:
+    """The same shaken pictures solved by the thesis's equations: they give numbers, but the
+    least-squares fit of the same pictures converged and does not pass the gate, so the
+    result is not ok and says why."""
+    result = solve_observations(setup.nominal, setup.rig, plan,
+                                _shaken_session(setup, plan), "thesis")
+    assert result.check is not None and not result.check["ok"]
+    assert not result.ok
+    assert "least-squares check" in result.reason and "retake" in result.reason
