@@ -373,11 +373,14 @@ MISALIGNMENTS: Final = (("body", "twist"), ("body", "skew"), ("shoulder", "twist
 
 
 def random_truth(nominal: RobotModel, rng: np.random.Generator, *, lengths_mm: float = 0.2,
-                 wrist_offsets: bool = True) -> RobotModel:
-    """A random true arm: misalignments (body twist and skew, shoulder twist, elbow twist and
-    skew) up to 1 deg, every link's r and l up to `lengths_mm`, joint offsets up to 0.1 deg
-    (uniform), as the calibration tests draw them. Without `wrist_offsets` the joints after
-    the elbow keep their nominal offsets."""
+                 wrist_offsets: bool = True, every_axis: bool = True) -> RobotModel:
+    """A random true arm as arms come: every joint axis misaligned (twist and skew of the body,
+    the shoulder, the elbow and the wrist axes) up to 1 deg, every link's r and l up to
+    `lengths_mm`, joint offsets up to 0.1 deg (uniform). Without `every_axis` only the five
+    misalignments the thesis measures (body twist and skew, shoulder twist, elbow twist and
+    skew) are drawn, the thesis's case; without `wrist_offsets` the joints after the elbow keep
+    their nominal offsets. The draws come in that order, so a seed's thesis misalignments,
+    lengths and offsets are the same with and without `every_axis`."""
     deltas = {name: math.radians(rng.uniform(-1, 1)) for name in
               ("base.twist", "base.skew", "link1.alpha", "link2.alpha", "link2.gamma")}
     for index, link in enumerate(nominal.links):
@@ -385,6 +388,11 @@ def random_truth(nominal: RobotModel, rng: np.random.Generator, *, lengths_mm: f
         deltas[f"{link.name}.l"] = rng.uniform(-lengths_mm, lengths_mm)
         offset = math.radians(rng.uniform(-0.1, 0.1))
         deltas[f"{link.name}.theta_offset"] = offset if wrist_offsets or index < 3 else 0.0
+    if every_axis:
+        for twist, skew in axis_parameters(nominal).values():
+            for name in (twist, skew):
+                if name not in deltas:
+                    deltas[name] = math.radians(rng.uniform(-1, 1))
     return nominal.with_parameter_deltas(deltas)
 
 
@@ -451,7 +459,8 @@ def run_monte_carlo(nominal: RobotModel, rig: Rig, plan: Plan, options: MonteCar
         rng = np.random.default_rng([options.seed, trial])
         truth = (random_truth(nominal, rng, lengths_mm=options.length_error_mm)
                  if options.truth == "full" else
-                 random_truth(nominal, rng, lengths_mm=0.0, wrist_offsets=False))
+                 random_truth(nominal, rng, lengths_mm=0.0, wrist_offsets=False,
+                              every_axis=False))
         world = SimWorld(truth, perturbed_rig(rig, rng), seed=int(rng.integers(2**31)))
         try:
             observations = acquire_synthetic(world, plan, nominal, rig, options.noise_px)
