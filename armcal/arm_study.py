@@ -41,8 +41,9 @@ class ArmStudyOptions:
     frames: int = CALIBRATION_FRAMES
     neighbours: bool = True
     # "rendered": the calibration as `calibrate --sim` runs it; "synthetic": the fast path's
-    # pictures (each light at its true place plus the camera preset's frame noise), which is
-    # what the least-squares gate's false alarms are measured on (its sigmas are exact there).
+    # pictures (each light at its true place plus the camera preset's frame noise, labelled
+    # from the spots by the runner's labeller), which is what the least-squares gate's false
+    # alarms are measured on (its sigmas are exact there).
     pictures: str = "rendered"
 
 
@@ -104,7 +105,8 @@ def _calibrate(setup: Setup, plan: Plan, options: ArmStudyOptions, truth: RobotM
         world = make_world(truth, setup.rig, index)
         try:
             observations = acquire_synthetic(world, plan, setup.nominal, setup.rig,
-                                             camera_preset(setup.camera).frame_noise_px)
+                                             camera_preset(setup.camera).frame_noise_px,
+                                             labelled=True)
         except AcquisitionError as error:
             return None, str(error)
         result = solve_observations(setup.nominal, setup.rig, plan, observations,

@@ -36,6 +36,11 @@ TOLERANCE_FRACTION: Final = 0.06  # accept offsets below this share of the image
 APPROACH_RAD: Final = math.radians(1.0)
 STILL_RAD: Final = math.radians(0.05)  # a joint this close to its target does not move
 _STEP_RAD: Final = 1e-5
+MAX_CORRECTION_RAD: Final = math.radians(15.0)  # the most a picture's aim may be corrected
+# The search for lights not in view: rings of aims around the pose, each step moving the view
+# by this share of the picture (so neighbouring views overlap).
+SEARCH_OVERLAP: Final = 0.8
+SEARCH_RINGS: Final = 3
 
 
 @dataclass(frozen=True)
@@ -134,6 +139,45 @@ class Centring:
             corrected[joint] += change
         return corrected
 
+    def search_aims(self, step: Step, joints_used: FloatArray) -> list[FloatArray]:
+        """Where to look for lights that are not in the picture at `joints_used`: the joints
+        that may correct this picture turned in a widening pattern (rings of steps that each
+        move the view by SEARCH_OVERLAP of the picture's size, nearest first), within the
+        joints' limits and MAX_CORRECTION_RAD of the pose."""
+        horizontal, vertical = self._correctors(step, group_of(step) not in self.group_corrections)
+        columns = [j for j in (horizontal, vertical) if j is not None]
+        if not columns:
+            return []
+        intrinsics = self.rig.camera.intrinsics
+        size = np.array([intrinsics.width_px, intrinsics.height_px], dtype=float)
+        jacobian = self._image_jacobian(joints_used, list(self.line_of(step)), columns)
+        # One step of each joint moves the view by SEARCH_OVERLAP of the picture along the
+        # direction that joint moves it.
+        steps = [SEARCH_OVERLAP / max(float(np.linalg.norm(jacobian[:, k] / size)), 1e-12)
+                 for k in range(len(columns))]
+        limits = self.model.limits_rad
+        rings = range(1, SEARCH_RINGS + 1)
+        offsets = sorted({(i, j) if len(columns) == 2 else (i, 0)
+                          for ring in rings for i in range(-ring, ring + 1)
+                          for j in (range(-ring, ring + 1) if len(columns) == 2 else (0,))
+                          if max(abs(i), abs(j)) == ring},
+                         key=lambda ij: (max(abs(ij[0]), abs(ij[1])), abs(ij[0]) + abs(ij[1]), ij))
+        aims = []
+        for offset in offsets:
+            aim = joints_used.copy()
+            for column, count, step_rad in zip(columns, offset, steps, strict=False):
+                aim[column] += count * step_rad
+            if (np.max(np.abs(aim - joints_used)) <= MAX_CORRECTION_RAD
+                    and np.all(aim >= limits[:, 0]) and np.all(aim <= limits[:, 1])):
+                aims.append(aim)
+        return aims
+
+    def line_of(self, step: Step) -> tuple[str, ...]:
+        """The lights of the step's line (its own lights when it has no reference line)."""
+        if step.reference:
+            return tuple(t.id for t in self.rig.reference(step.reference).targets)
+        return step.targets
+
     def judge(self, step: Step, joints_used: FloatArray, observation: Observation,
               attempt: int) -> CentringVerdict:
         """Decide on the picture taken at `joints_used` for `step`."""
@@ -180,7 +224,7 @@ class Centring:
         corrected = joints_used.copy()
         for joint, change in zip(columns, delta, strict=True):
             corrected[joint] += change
-        if np.max(np.abs(corrected - joints_used)) > math.radians(15):
+        if np.max(np.abs(corrected - joints_used)) > MAX_CORRECTION_RAD:
             return CentringVerdict(False, reason=(
                 f"{step.id}: bringing the lights into view needs more than 15 deg of correction at "
                 f"joints {pose_text} deg; check the rig"))

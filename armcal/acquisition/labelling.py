@@ -3,6 +3,7 @@ turn (or line), and, where there is none, every shift of the nominal pattern ont
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import Final
 
@@ -16,7 +17,13 @@ from armcal.procedure.plan import Step
 
 ASSOCIATION_GATE_PX: Final = 12.0
 DEEP_INSIDE_FRACTION: Final = 0.2
+# How far a line's image may be turned (a camera rolled by misaligned wrist axes and its
+# mount) and scaled (the distance to the line) from the nominal model's, for labelling.
+MAX_PATTERN_TURN_RAD: Final = math.radians(15.0)
+MAX_PATTERN_SCALE: Final = 0.15  # |ln(scale)|
 TRACKING_GATE_FRACTION: Final = 0.04  # of the picture's size, for lights tracked in a group
+# A remembered picture: the joints it was taken at (rad) and each labelled light's pixel.
+Reference = tuple[FloatArray, dict[str, FloatArray]]
 
 
 class LightLabeller:
@@ -36,32 +43,59 @@ class LightLabeller:
         intrinsics = rig.camera.intrinsics
         self.size = (intrinsics.width_px, intrinsics.height_px)
         self.tracking_gate_px = TRACKING_GATE_FRACTION * max(self.size)
-        self.references: dict[str, tuple[FloatArray, dict[str, FloatArray]]] = {}
-        self.by_line: dict[str, tuple[FloatArray, dict[str, FloatArray]]] = {}
+        self.references: dict[str, Reference] = {}
+        self.by_line: dict[str, Reference] = {}
 
     def line(self, step: Step) -> tuple[str, ...]:
-        return tuple(t.id for t in self.rig.reference(step.reference).targets)
+        return self.centring.line_of(step)
 
     def label(self, step: Step, joints: FloatArray, spots: list[AveragedSpot]
               ) -> tuple[dict[str, AveragedSpot], list[dict[str, AveragedSpot]]]:
         """(labels, the equally good labellings when they are ambiguous, else [])."""
-        line = self.line(step)
-        now = self.centring.expected_pixels(step, line, joints)
-        # The group's previous picture, else the latest picture of the same line: the arm has
-        # moved little since, so the nominal model predicts the change of the image well.
-        reference = self.references.get(group_of(step)) or self.by_line.get(step.reference)
-        if reference is not None:
-            reference_joints, reference_pixels = reference
-            before = self.centring.expected_pixels(step, line, reference_joints)
-            offset = np.mean([reference_pixels[i] - before[i] for i in reference_pixels], axis=0)
-            predicted = {i: (reference_pixels[i] if i in reference_pixels else before[i] + offset)
-                         + now[i] - before[i] for i in line}
+        predicted = self.tracked_pixels(step, joints)
+        if predicted is not None:
             moved = {i: (float(p[0]), float(p[1])) for i, p in predicted.items()}
             tracked = associate(spots, moved, gate_px=self.tracking_gate_px).by_id()
             if len(tracked) == len(spots):
                 return tracked, []
         # No reference, or the arm moved too far for tracking (e.g. into Fig. 4-4's pose).
-        return label_by_shift(spots, now, self.size)
+        return label_by_shift(spots, self.centring.expected_pixels(step, self.line(step), joints),
+                              self.size)
+
+    def tracked_pixels(self, step: Step, joints: FloatArray) -> dict[str, FloatArray] | None:
+        """Where each light of the step's line is at `joints`, from the group's previous
+        picture, else the latest picture of the same line (the arm has moved little since, so
+        the nominal model predicts the change of the image well); None without either."""
+        reference = self.references.get(group_of(step)) or self.by_line.get(step.reference)
+        if reference is None:
+            return None
+        line = self.line(step)
+        now = self.centring.expected_pixels(step, line, joints)
+        reference_joints, reference_pixels = reference
+        before = self.centring.expected_pixels(step, line, reference_joints)
+        offset = np.mean([reference_pixels[i] - before[i] for i in reference_pixels], axis=0)
+        return {i: (reference_pixels[i] if i in reference_pixels else before[i] + offset)
+                + now[i] - before[i] for i in line}
+
+    def contradiction(self, step: Step, joints: FloatArray,
+                      labels: Mapping[str, AveragedSpot]) -> str:
+        """Why the picture at `joints` contradicts the reference it was labelled from: a light
+        that the reference puts well inside the picture (by more than the tracking gate) and
+        that is not there. Empty when it does not."""
+        predicted = self.tracked_pixels(step, joints) or {}
+        width, height = self.size
+        margin = self.tracking_gate_px
+        absent = [i for i, (x, y) in predicted.items() if i not in labels
+                  and margin <= x < width - margin and margin <= y < height - margin]
+        return (f"{', '.join(absent)} should be in view and {'is' if len(absent) == 1 else 'are'}"
+                " not" if absent else "")
+
+    def state(self) -> tuple[dict[str, Reference], dict[str, Reference]]:
+        """The remembered pictures, to try a labelling and take it back (`restore`)."""
+        return dict(self.references), dict(self.by_line)
+
+    def restore(self, state: tuple[dict[str, Reference], dict[str, Reference]]) -> None:
+        self.references, self.by_line = dict(state[0]), dict(state[1])
 
     def remember(self, step: Step, joints: FloatArray, labels: Mapping[str, AveragedSpot]) -> None:
         self.remember_pixels(step, joints, {i: np.array([s.x, s.y]) for i, s in labels.items()})
@@ -79,25 +113,27 @@ def label_by_shift(spots: list[AveragedSpot], expected: Mapping[str, FloatArray]
                    size: tuple[int, int]
                    ) -> tuple[dict[str, AveragedSpot], list[dict[str, AveragedSpot]]]:
     """Which spot is which light when the model may be off by more than a light spacing:
-    every shift of the expected pattern onto a spot is tried; the shift explaining the most
-    spots (and contradicted by the fewest lights expected deep inside the picture, `size`
-    width and height px) wins, the smallest of equals. (labels, the equally good labellings
-    when they disagree and some lights are unseen, else [])."""
+    the expected pattern is moved onto the spots by every shift that puts a light on a spot
+    and by every turn and scale (within MAX_PATTERN_TURN_RAD and MAX_PATTERN_SCALE) that puts
+    two lights on two spots (a camera rolled by a misaligned wrist sees the line tilted); the
+    placement explaining the most spots (and contradicted by the fewest lights expected deep
+    inside the picture, `size` width and height px) wins, the smallest move of equals. (labels,
+    the equally good labellings when they disagree and some lights are unseen, else [])."""
     width, height = size
     margin_x, margin_y = DEEP_INSIDE_FRACTION * width, DEEP_INSIDE_FRACTION * height
+    ids = list(expected)
+    pattern = np.array([expected[i] for i in ids], dtype=float).reshape(-1, 2)
+    centre = pattern.mean(axis=0) if len(ids) else np.zeros(2)
     candidates: list[tuple[tuple[int, int], float, dict[str, AveragedSpot]]] = []
-    for spot in spots:
-        for centre in expected.values():
-            shift = np.array([spot.x, spot.y]) - centre
-            moved = {key: (float(v[0] + shift[0]), float(v[1] + shift[1]))
-                     for key, v in expected.items()}
-            matched = associate(spots, moved, gate_px=ASSOCIATION_GATE_PX).by_id()
-            # A light predicted well inside the picture but not seen contradicts a shift.
-            unseen_inside = sum(
-                1 for key, (x, y) in moved.items() if key not in matched
-                and margin_x <= x < width - margin_x and margin_y <= y < height - margin_y)
-            candidates.append(((len(matched), -unseen_inside), float(np.hypot(*shift)),
-                               matched))
+    for placed in _placements(pattern, np.array([[s.x, s.y] for s in spots], dtype=float)):
+        moved = {key: (float(x), float(y)) for key, (x, y) in zip(ids, placed, strict=True)}
+        matched = associate(spots, moved, gate_px=ASSOCIATION_GATE_PX).by_id()
+        # A light predicted well inside the picture but not seen contradicts a placement.
+        unseen_inside = sum(
+            1 for key, (x, y) in moved.items() if key not in matched
+            and margin_x <= x < width - margin_x and margin_y <= y < height - margin_y)
+        candidates.append(((len(matched), -unseen_inside),
+                           float(np.hypot(*(placed.mean(axis=0) - centre))), matched))
     if not candidates:
         return {}, []
     best_key = max(key for key, _, _ in candidates)
@@ -108,3 +144,31 @@ def label_by_shift(spots: list[AveragedSpot], expected: Mapping[str, FloatArray]
     if len(distinct) > 1 and len(spots) < len(expected):
         return {}, list(distinct.values())
     return best[0][2], []
+
+
+def _placements(pattern: FloatArray, spots: FloatArray) -> list[FloatArray]:
+    """The expected pattern (n x 2 px) moved onto the spots (m x 2 px): shifted so that a light
+    lies on a spot, and turned and scaled about one light so that two lights lie on two spots
+    (kept when the turn and the scale are within what a misaligned camera shows)."""
+    placements = [pattern + (spot - light) for spot in spots for light in pattern]
+    if len(pattern) < 2 or len(spots) < 2:
+        return placements
+    relative = pattern[:, 0] + 1j * pattern[:, 1]
+    for a in range(len(pattern)):
+        for b in range(len(pattern)):
+            if a == b:
+                continue
+            along_pattern = complex(*(pattern[b] - pattern[a]))
+            if along_pattern == 0:
+                continue
+            for k in range(len(spots)):
+                for m in range(len(spots)):
+                    if k == m:
+                        continue
+                    ratio = complex(*(spots[m] - spots[k])) / along_pattern
+                    if (abs(np.angle(ratio)) > MAX_PATTERN_TURN_RAD
+                            or abs(np.log(abs(ratio))) > MAX_PATTERN_SCALE):
+                        continue
+                    turned = (relative - relative[a]) * ratio
+                    placements.append(np.column_stack([turned.real, turned.imag]) + spots[k])
+    return placements

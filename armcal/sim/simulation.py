@@ -17,6 +17,7 @@ angle adds the home error, the backlash lag and the repeatability error.
 
 from __future__ import annotations
 
+import math
 import threading
 import zlib
 from collections.abc import Callable
@@ -27,10 +28,11 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from armcal.acquisition.centring import Centring, approach_pose
+from armcal.acquisition.labelling import LightLabeller
 from armcal.acquisition.loop import Picture, acquire_step
 from armcal.base.transforms import FloatArray
 from armcal.imaging.binary_spots import measure_picture
-from armcal.imaging.detection import associate
+from armcal.imaging.detection import AveragedSpot, associate
 from armcal.imaging.observation import Observation, TargetMeasurement
 from armcal.imaging.render import LightImage, nominal_flux_e_per_ms, render_frame
 from armcal.model.camera import CameraModel, CameraMount, world_to_camera
@@ -287,13 +289,16 @@ Observe = Callable[[SimWorld, str, ArrayLike, tuple[str, ...], int], Observation
 
 class _WorldTaker:
     """The fast path's `PictureTaker`: the simulated world moved directly (through the pose
-    just below, as the runner moves) and each picture made by `observe`, its lights named by
-    where they truly are."""
+    just below, as the runner moves) and each picture made by `observe`. Its lights are named
+    by where they truly are, or, with a `labeller`, by the runner's labeller from the spots of
+    every light in view, as a real picture is labelled (with the same ambiguities)."""
 
-    def __init__(self, world: SimWorld, observe: Observe, approach: bool) -> None:
+    def __init__(self, world: SimWorld, observe: Observe, approach: bool,
+                 labeller: LightLabeller | None = None) -> None:
         self.world = world
         self.observe = observe
         self.approach = approach
+        self.labeller = labeller
 
     def move(self, step: Step, joints_rad: FloatArray) -> None:
         if self.approach:
@@ -303,27 +308,49 @@ class _WorldTaker:
                                         still_rad=1e-9))
 
     def take(self, step: Step, joints_rad: FloatArray) -> Picture:
-        return Picture(self.observe(self.world, step.id, joints_rad, step.targets, step.frames))
+        if self.labeller is None:
+            return Picture(self.observe(self.world, step.id, joints_rad, step.targets,
+                                        step.frames))
+        every_light = tuple(t.id for t in self.world.rig.targets)
+        seen = self.observe(self.world, step.id, joints_rad, every_light, step.frames)
+        spots = [_as_spot(m) for m in seen.targets.values()]
+        measured = {id(spot): m for spot, m in zip(spots, seen.targets.values(), strict=True)}
+        matched, guesses = self.labeller.label(step, np.asarray(joints_rad, dtype=float), spots)
+        targets = {i: measured[id(spot)] for i, spot in matched.items() if i in step.targets}
+        return Picture(replace(seen, targets=targets), matched, tuple(guesses))
+
+
+def _as_spot(measured: TargetMeasurement) -> AveragedSpot:
+    """A measured light as the detector reports a spot, without its name."""
+    root = math.sqrt(max(measured.frames, 1))
+    return AveragedSpot(measured.x_px, measured.y_px, 1.0, 1.0, measured.sigma_x_px,
+                        measured.sigma_y_px, measured.sigma_x_px / root,
+                        measured.sigma_y_px / root, measured.frames)
 
 
 def acquire(world: SimWorld, plan: Plan, nominal: RobotModel, rig: Rig,
-            observe: Observe, approach: bool = True) -> dict[str, Observation]:
+            observe: Observe, approach: bool = True, labelled: bool = False
+            ) -> dict[str, Observation]:
     """Every picture of the plan through `observe`, aimed, judged and retaken by the runner's
-    own loop (armcal.acquisition.loop). Raises AcquisitionError naming the step, light and
-    pose when a picture cannot be made."""
+    own loop (armcal.acquisition.loop); with `labelled`, the lights named from their spots by
+    the runner's labeller instead of by their truth. Raises AcquisitionError naming the step,
+    light and pose when a picture cannot be made."""
     centring = Centring(nominal, rig, plan)
-    taker = _WorldTaker(world, observe, approach)
-    return {step.id: acquire_step(step, centring, taker) for step in plan.captures()}
+    labeller = LightLabeller(centring, rig) if labelled else None
+    taker = _WorldTaker(world, observe, approach, labeller)
+    return {step.id: acquire_step(step, centring, taker, labeller=labeller)
+            for step in plan.captures()}
 
 
 def acquire_synthetic(world: SimWorld, plan: Plan, nominal: RobotModel, rig: Rig,
-                      pixel_sigma_px: tuple[float, float]) -> dict[str, Observation]:
+                      pixel_sigma_px: tuple[float, float], labelled: bool = False
+                      ) -> dict[str, Observation]:
     """Every picture of the plan through `synthetic_observation` (see `acquire`)."""
     def observe(world: SimWorld, step_id: str, joints: ArrayLike, target_ids: tuple[str, ...],
                 frames: int) -> Observation:
         return synthetic_observation(world, step_id, joints, target_ids, pixel_sigma_px, frames)
 
-    return acquire(world, plan, nominal, rig, observe)
+    return acquire(world, plan, nominal, rig, observe, labelled=labelled)
 
 
 def acquire_rendered(world: SimWorld, plan: Plan, nominal: RobotModel,

@@ -14,7 +14,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from typing import Final
 
@@ -91,6 +91,27 @@ def without_light(observations: Mapping[str, Observation], step_id: str,
     kept[step_id] = replace(picture, targets={i: m for i, m in picture.targets.items()
                                               if i != light})
     return kept
+
+
+def relabellings(observations: Mapping[str, Observation], step_id: str,
+                 line: Sequence[str]) -> list[tuple[str, dict[str, Observation]]]:
+    """The observations with one picture's lights named one light further along their line
+    (`line`, the line's light ids in order), each way the names fit: the mistake a labeller
+    makes when part of the line is out of view. (how, the relabelled observations)."""
+    picture = observations[step_id]
+    position = {light: k for k, light in enumerate(line)}
+    if not picture.targets or any(i not in position for i in picture.targets):
+        return []
+    options = []
+    for shift in (1, -1):
+        moved = [position[i] + shift for i in picture.targets]
+        if min(moved) < 0 or max(moved) >= len(line):
+            continue
+        targets = {line[position[i] + shift]: m for i, m in picture.targets.items()}
+        how = (f"{step_id}'s lights {', '.join(picture.targets)} named "
+               f"{', '.join(targets)}")
+        options.append((how, {**observations, step_id: replace(picture, targets=targets)}))
+    return options
 
 
 def rejection(step_id: str, light: str, standardised: float, residual_px: float,

@@ -46,6 +46,7 @@ from armcal.solve.checks import (
     gate_reason,
     max_rejections,
     rejection,
+    relabellings,
     without_light,
 )
 from armcal.solve.result import (
@@ -72,6 +73,8 @@ PIXEL_SIGMA_FLOOR_PX: Final = 0.01
 METHOD: Final = "lsq"
 # The robust pre-fit's soft-l1 scale in sigmas: residuals within it count as in the plain fit.
 ROBUST_SCALE: Final = 3.0
+# How many of a fit's worst pictures are tried relabelled when it fails the gate.
+RELABEL_PICTURES: Final = 3
 Loss = Literal["linear", "soft_l1", "huber", "cauchy"]
 
 
@@ -690,8 +693,57 @@ class LeastSquaresMethod:
     def solve(self, nominal: RobotModel, rig: Rig, plan: Plan,
               observations: Mapping[str, Observation]) -> CalibrationResult:
         """Fit, set aside the outliers one by one (data snooping), then hold the fit to the
-        chi-square gate: a fit that fails it is not ok, naming the pictures to retake."""
+        chi-square gate: a fit that fails it is not ok, naming the pictures to retake. A fit
+        that fails, or sets aside several lights of one picture, is tried again with a
+        suspect picture's lights named one light along their line (the labeller's likely
+        mistake, which leaves the cost in a far local minimum); kept when that fits better."""
         options = self.options or calibration_options(nominal)
+        result, worst = self._checked(nominal, rig, options, observations)
+        per_picture: dict[str, int] = {}
+        for rejected in result.rejected:
+            per_picture[rejected.step_id] = per_picture.get(rejected.step_id, 0) + 1
+        suspects = [step for step, count in per_picture.items() if count > 1]
+        suspects += [step for step in worst if step not in suspects]
+        if result.ok and not [s for s in suspects if per_picture.get(s, 0) > 1]:
+            return result
+        return self._relabelled(nominal, rig, plan, options, observations, result,
+                                suspects[:RELABEL_PICTURES])
+
+    def _relabelled(self, nominal: RobotModel, rig: Rig, plan: Plan, options: LsqOptions,
+                    observations: Mapping[str, Observation], first: CalibrationResult,
+                    suspects: list[str]) -> CalibrationResult:
+        """The checked fit with one suspect picture relabelled when that is better (ok where
+        `first` is not, else fewer lights set aside); else `first`, saying it was tried."""
+        def merit(result: CalibrationResult) -> tuple[bool, int]:
+            return result.ok, -len(result.rejected)
+
+        best: tuple[CalibrationResult, str] | None = None
+        for step_id in suspects:
+            step = next((s for s in plan.steps if s.id == step_id), None)
+            reference = step.reference if step is not None else None
+            if not reference:
+                continue
+            line = [t.id for t in rig.reference(reference).targets]
+            for how, candidate in relabellings(observations, step_id, line):
+                result, _ = self._checked(nominal, rig, options, candidate)
+                if merit(result) > merit(first) and (best is None
+                                                     or merit(result) > merit(best[0])):
+                    best = (result, how)
+        if best is not None:
+            result, how = best
+            return replace(result, warnings=(
+                f"{how} fit the other pictures (as named, {len(first.rejected)} of their "
+                f"lights were set aside{'' if first.ok else ' and the fit failed the gate'}): "
+                "the picture's lights were mislabelled, check it", *result.warnings))
+        if first.ok:
+            return first
+        return replace(first, reason=first.reason + "; naming a worst picture's lights one "
+                       "light along their line does not make them fit either")
+
+    def _checked(self, nominal: RobotModel, rig: Rig, options: LsqOptions,
+                 observations: Mapping[str, Observation]) -> tuple[CalibrationResult, list[str]]:
+        """The fit with outliers set aside and the gate applied; and, when it fails the gate,
+        its worst fitting pictures, worst first."""
         kept = dict(observations)
         rejected: list[RejectedMeasurement] = []
         limit = max_rejections(sum(len(o.targets) for o in observations.values()))
@@ -717,7 +769,7 @@ class LeastSquaresMethod:
             solver = LsqSolver(nominal, rig, kept, options)
             result = solver.solve()
             if not result.ok:
-                return to_result(result, nominal)
+                return to_result(result, nominal), []
             problem = solver.problem
             check = fit_check(solver, result)
             offsets = problem.predict(result.values) - problem.measured
@@ -749,10 +801,10 @@ class LeastSquaresMethod:
             for index, w in enumerate(check.standardised):
                 step = problem.observations[int(problem.picture[index])].step_id
                 by_picture[step] = by_picture.get(step, 0.0) + float(w @ w)
-            pictures = sorted(by_picture, key=by_picture.__getitem__, reverse=True)[:3]
-            return replace(solved, ok=False, reason=gate_reason(check, pictures),
-                           warnings=tuple(warnings))
-        return replace(solved, warnings=tuple(warnings))
+            pictures = sorted(by_picture, key=by_picture.__getitem__, reverse=True)
+            return replace(solved, ok=False, reason=gate_reason(check, pictures[:3]),
+                           warnings=tuple(warnings)), pictures
+        return replace(solved, warnings=tuple(warnings)), []
 
 
 def fit_check(solver: LsqSolver, result: LsqResult) -> FitCheck:

@@ -4,18 +4,31 @@ the step with a reason naming the step, the light and the pose."""
 
 from __future__ import annotations
 
+import math
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from armcal.acquisition.centring import Centring
+from armcal.acquisition.labelling import label_by_shift
 from armcal.acquisition.loop import AcquisitionError, Picture, acquire_step
 from armcal.base.transforms import FloatArray
+from armcal.imaging.detection import AveragedSpot
 from armcal.imaging.observation import Observation
+from armcal.model.camera import CameraMount
+from armcal.model.kinematics import forward
 from armcal.model.presets import TRUTH_EXAMPLE
+from armcal.model.rig import Rig
 from armcal.model.robot import RobotModel
 from armcal.procedure.plan import Plan, Step
 from armcal.service import Setup, load_setup, plan_for
-from armcal.sim.simulation import SimWorld, synthetic_observation
+from armcal.sim.simulation import (
+    SimWorld,
+    acquire_synthetic,
+    project_lights,
+    synthetic_observation,
+)
 
 
 class FlakyTaker:
@@ -69,8 +82,81 @@ def test_a_misaligned_arm_is_re_aimed(setup: Setup, plan: Plan) -> None:
 
 
 def test_a_light_that_stays_away_fails_the_step(setup: Setup, plan: Plan) -> None:
+    """Every light dark: the picture is taken once more, the pose searched around in a widening
+    pattern, and the step fails saying how far it looked."""
     world = SimWorld(setup.nominal, setup.rig, seed=1)
+    world.faults.lights_off.update(t.id for t in setup.rig.targets)
     step = plan.captures()[0]
-    with pytest.raises(AcquisitionError, match=rf"{step.id}: light .* out of view at joints"):
-        acquire_step(step, Centring(setup.nominal, setup.rig, plan),
-                     FlakyTaker(world, empty=2))
+    reasons: list[str] = []
+    with pytest.raises(AcquisitionError, match=rf"{step.id}: light .* out of view at joints .* "
+                                               r"not found by searching \d+ aims up to"):
+        acquire_step(step, Centring(setup.nominal, setup.rig, plan), FlakyTaker(world),
+                     on_retake=reasons.append)
+    assert sum("searching around the pose" in r for r in reasons) >= 8
+
+
+def _tilted(rig: Rig, pitch_deg: float) -> Rig:
+    """The rig with its camera mounted `pitch_deg` off (the view moved along the line)."""
+    mount = rig.mount
+    return replace(rig, mount=CameraMount(mount.offset_mm, mount.roll,
+                                          mount.pitch + math.radians(pitch_deg), mount.yaw))
+
+
+def _labels_are_true(world: SimWorld, observations: dict[str, Observation]) -> None:
+    """Each measured light is where that light truly is (noise-free pictures)."""
+    for observation in observations.values():
+        pose = forward(world.truth, np.array(observation.joints_rad)) @ world.rig.mount.transform()
+        truth = {light.target_id: light for light in project_lights(world.rig, pose)}
+        for light, measured in observation.targets.items():
+            assert np.hypot(measured.x_px - truth[light].x_px,
+                            measured.y_px - truth[light].y_px) < 1e-6, (observation.step_id, light)
+
+
+@pytest.mark.parametrize("pitch_deg", [-1.3, 1.3])
+def test_a_line_partly_out_of_view_is_told_apart_by_aiming(setup: Setup, plan: Plan,
+                                                           pitch_deg: float) -> None:
+    """The camera tilted by a light spacing: the first picture shows 3 of the line's 4 lights,
+    which fit the line two ways; each way is aimed at until a picture agrees with it, and
+    every light of every picture is labelled right."""
+    world = SimWorld(setup.nominal, _tilted(setup.rig, pitch_deg), seed=1)
+    first = plan.captures()[0]
+    world.command(np.radians(plan.step(first.depends_on[0]).joints_deg))
+    assert sum(light.in_view for light in world.project_lights()
+               if light.target_id in first.targets) == 3
+    observations = acquire_synthetic(world, plan, setup.nominal, setup.rig, (0.0, 0.0),
+                                     labelled=True)
+    assert set(observations[first.id].targets) == set(first.targets)
+    _labels_are_true(world, observations)
+
+
+def test_lights_far_out_of_view_are_searched_for(setup: Setup, plan: Plan) -> None:
+    """The camera tilted by more than half its view: no light in the first picture; the search
+    around the pose finds them and the calibration's pictures are all taken, labelled right."""
+    world = SimWorld(setup.nominal, _tilted(setup.rig, 9.0), seed=1)
+    first = plan.captures()[0]
+    world.command(np.radians(plan.step(first.depends_on[0]).joints_deg))
+    assert not any(light.in_view for light in world.project_lights())
+    observations = acquire_synthetic(world, plan, setup.nominal, setup.rig, (0.0, 0.0),
+                                     labelled=True)
+    assert set(observations[first.id].targets) == set(first.targets)
+    _labels_are_true(world, observations)
+
+
+def test_a_tilted_line_is_labelled_by_turning_the_pattern() -> None:
+    """A line seen turned by 5 deg and a light spacing off (a rolled camera): shifting the
+    pattern alone matches one light at a time; turning it matches all four, the right way."""
+    expected = {f"A{k}": np.array([600.0, 600.0 - 180.0 * k]) for k in range(1, 5)}
+    turn = math.radians(5.0)
+    spots = []
+    for k in range(1, 5):
+        x, y = 0.0, -180.0 * k
+        spots.append(_spot(620.0 + x * math.cos(turn) - y * math.sin(turn),
+                           690.0 + x * math.sin(turn) + y * math.cos(turn)))
+    labels, guesses = label_by_shift(spots, expected, (1280, 960))
+    assert not guesses
+    assert {key: (spot.x, spot.y) for key, spot in labels.items()} == {
+        f"A{k}": (spots[k - 1].x, spots[k - 1].y) for k in range(1, 5)}
+
+
+def _spot(x: float, y: float) -> AveragedSpot:
+    return AveragedSpot(x, y, 1.0, 1.0, 0.01, 0.01, 0.01, 0.01, 10)

@@ -158,3 +158,31 @@ def test_the_thesis_method_fails_when_its_check_fails_the_gate(setup: Setup,
     assert result.check is not None and not result.check["ok"]
     assert not result.ok
     assert "least-squares check" in result.reason and "retake" in result.reason
+
+
+def _named_along(observations: dict[str, Observation], step_id: str, line: list[str],
+                 shift: int) -> dict[str, Observation]:
+    picture = observations[step_id]
+    return {**observations, step_id: replace(picture, targets={
+        line[line.index(i) + shift]: m for i, m in picture.targets.items()})}
+
+
+def test_a_picture_labelled_one_light_off_is_relabelled(setup: Setup, plan: Plan) -> None:
+    """The labeller's likely mistake (part of the line out of view): a vertical picture's
+    lights A1..A3 named A2..A4. The fit fails the gate there; naming them one light back makes
+    it pass, so the result is ok, says so, and is the clean one."""
+    observations = _session(setup, plan, seed=4)
+    clean = _solve(setup, plan, observations)
+    step = next(s for s in plan.captures() if s.role == "vertical")
+    line = [t.id for t in setup.rig.reference(step.reference).targets]
+    seen = [i for i in line if i in observations[step.id].targets]
+    kept = {**observations, step.id: replace(observations[step.id], targets={
+        i: observations[step.id].targets[i] for i in seen[:-1]})}
+    clean = _solve(setup, plan, kept)
+    result = _solve(setup, plan, _named_along(kept, step.id, line, +1))
+    assert result.ok, result.reason
+    assert any(f"{step.id}'s lights" in w and "mislabelled" in w for w in result.warnings)
+    for axis, kinds in clean.misalignments.items():
+        for kind, value in kinds.items():
+            if value is not None:
+                assert result.misalignments[axis][kind] == pytest.approx(value, abs=1e-9)

@@ -31,7 +31,8 @@ def test_solver_recovers_random_misalignments(camera: str) -> None:
         centroid_sigma_px=camera_preset(camera).planning_sigma_px))
     for seed in range(12):
         rng = np.random.default_rng(1000 + seed)
-        truth = random_truth(nominal, rng)
+        # The thesis's case: with every axis off its equations leak (docs/validation.md).
+        truth = random_truth(nominal, rng, every_axis=False)
         world = SimWorld(truth, perturbed_rig(rig, rng), seed=seed)
         observations = acquire_synthetic(world, plan, nominal, rig,
                                          camera_preset(camera).frame_noise_px)

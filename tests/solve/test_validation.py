@@ -48,8 +48,15 @@ def test_held_out_pictures_are_predicted_to_their_noise(session: tuple) -> None:
     assert np.sqrt(np.mean(miss ** 2)) > 50 * report["held_out_residual_rms_px"]
 
 
-def test_the_wrist_centre_error_falls_tenfold(session: tuple) -> None:
-    setup, truth, true_rig, observations = session
+def test_the_wrist_centre_error_falls_tenfold() -> None:
+    """The thesis's case (its five misalignments, lengths and offsets off): applying the
+    measured misalignments takes the wrist centre's error down tenfold."""
+    setup = load_setup(None, None, "hd")
+    rng = np.random.default_rng(1)
+    truth = random_truth(setup.nominal, rng, every_axis=False)
+    true_rig = perturbed_rig(setup.rig, rng)
+    observations = acquire_synthetic(SimWorld(truth, true_rig, seed=1), plan_for(setup),
+                                     setup.nominal, setup.rig, camera_preset("hd").frame_noise_px)
     result = LsqSolver(setup.nominal, setup.rig, observations).solve()
     joints = workspace_joints(setup.nominal, 1000, np.random.default_rng(2))
     errors = workspace_errors(setup.nominal, truth, result, true_rig, joints)
@@ -57,6 +64,19 @@ def test_the_wrist_centre_error_falls_tenfold(session: tuple) -> None:
     assert centre["rms_before_mm"] > 2.0
     assert centre["ratio_misalignments"] >= 10.0 and centre["ratio"] >= 10.0
     assert errors["tool"]["rms_after_mm"] < errors["tool"]["rms_before_mm"] / 5
+
+
+def test_every_axis_off_the_full_model_still_helps(session: tuple) -> None:
+    """Every axis off: the shoulder skew is seen only as a body joint offset and the elbow's
+    offset only through the camera's position, so the misalignments alone correct the wrist
+    centre about fourfold, the full model about fivefold (docs/validation.md)."""
+    setup, truth, true_rig, observations = session
+    result = LsqSolver(setup.nominal, setup.rig, observations).solve()
+    joints = workspace_joints(setup.nominal, 1000, np.random.default_rng(2))
+    errors = workspace_errors(setup.nominal, truth, result, true_rig, joints)
+    assert errors["wrist_centre"]["ratio"] >= 4.0
+    assert errors["wrist_centre"]["ratio_misalignments"] >= 3.0
+    assert errors["tool"]["rms_after_mm"] < errors["tool"]["rms_before_mm"] / 3
 
 
 @pytest.mark.slow
