@@ -85,6 +85,9 @@ class ThesisResult:
     residual_rms_px: float
     unobservable: dict[str, str] = field(default_factory=dict)
     sweeps: int = 1
+    # The body joint's offset found from the elbow's two PY pictures (solve_with_body_offset),
+    # radians; None when the plan cannot tell it (it is then nominal).
+    body_offset_rad: float | None = None
 
 
 def _parameter_names(model: RobotModel, axis: str) -> tuple[str, str]:
@@ -685,6 +688,38 @@ class ThesisSolver:
             model = self._with(model, axis, twist, skew)
         return model, ratio
 
+    def measures_body_offset(self) -> bool:
+        """Whether the plan has the elbow's twist and skew PY pictures (the body offset's
+        equation, `body_offset_residual`)."""
+        return (self.plan.picture("elbow", "twist", "py") is not None
+                and self.plan.picture("elbow", "skew", "py") is not None)
+
+    def body_offset_residual(self, model: RobotModel) -> float:
+        """The camera's turn about the vertical between the elbow's twist and skew PY
+        pictures (rad), as the two PY solutions give it: zero when `model` puts the arm
+        where it is about the body axis.
+
+        Why: the camera sits on the arm with the same wrist joints in both pictures, so PY
+        should find the same mount. A turn of the whole arm about the body axis (a body joint
+        offset, or a shoulder skew, which is the same) turns the camera and moves it across
+        the view by its distance from the body axis times the turn; PY takes the move for a
+        turn of the camera, by the move over the distance to the light. The camera is about
+        200 mm nearer the body axis at the skew pose (upper arm vertical) than at the twist
+        pose (arm stretched out), so the two PY solutions differ by the turn times that
+        difference over the distance to the lights (about 0.07 of it)."""
+        frames, mounts = [], []
+        for kind in ("twist", "skew"):
+            py_id = self.plan.picture_id("elbow", kind, "py")
+            mount = self.geometry.solve_pitch_yaw(model, self.mount, py_id,
+                                                  self._lights_seen(py_id))
+            rotation = mount.transform()[:3, :3]
+            mounts.append(rotation)
+            frames.append(self.geometry.tool(model, py_id)[:3, :3] @ rotation)
+        turn = mounts[0].T @ mounts[1]  # the skew picture's mount in the twist picture's
+        vector = 0.5 * np.array([turn[2, 1] - turn[1, 2], turn[0, 2] - turn[2, 0],
+                                 turn[1, 0] - turn[0, 1]])
+        return float(vector @ (frames[0].T @ np.array([0.0, 0.0, 1.0])))
+
     def _rms(self, model: RobotModel) -> float:
         """RMS of measured minus predicted pixels of the PY pictures with the final model."""
         errors = []
@@ -738,6 +773,64 @@ def to_result(result: ThesisResult, nominal: RobotModel) -> CalibrationResult:
         solve_time_s=result.solve_time_s, robot_fingerprint=robot_fingerprint(nominal))
 
 
+BODY_OFFSET_STEP_RAD: Final = 1e-5
+# The body offset is solved only when the elbow's equations leave its equation this share of
+# its own sensitivity (the re-solved axes answer an offset too; the thesis camera's plan
+# leaves about 2 %: the skew equation then reads almost the same combination).
+BODY_OFFSET_MIN_CONDITION: Final = 0.5
+
+
+def body_offset_name(nominal: RobotModel) -> str:
+    return f"{nominal.links[0].name}.theta_offset"
+
+
+def solve_with_body_offset(nominal: RobotModel, rig: Rig, plan: Plan,
+                           observations: Mapping[str, Observation]) -> ThesisResult:
+    """The thesis's solution with the body joint's offset found too.
+
+    A shoulder skew cannot be told from an offset of the body joint (SHOULDER_SKEW_REASON),
+    and neither is in the thesis's equations; but either turns the whole arm about the body
+    axis, and the equations see that turn: the elbow skew's (about 2 % of it, hd plan: its
+    two lights are not symmetric about the elbow's height, so the camera's move across the
+    view reads as a skew) and, with the body axis tilted, every horizontal axis's (the plumb
+    lines then look tilted by the turn times the tilt; the shoulder twist reads that one to
+    one). One more equation finds the turn: the elbow's twist and skew PY pictures must give
+    the camera the same mount (`ThesisSolver.body_offset_residual`). The axes are solved
+    again with the body offset put into the model until that holds (a secant on the offset,
+    three solutions); where the re-solved axes cancel most of the equation's answer
+    (BODY_OFFSET_MIN_CONDITION) the offset stays nominal, as in the thesis."""
+    name = body_offset_name(nominal)
+    solver = ThesisSolver(nominal, rig, plan, observations)
+    first = solver.solve()
+    if not first.ok or not solver.measures_body_offset():
+        return first
+    start = time.perf_counter() - first.solve_time_s
+    try:
+        here = solver.body_offset_residual(first.model)
+        direct = (solver.body_offset_residual(first.model.with_parameter_deltas(
+            {name: BODY_OFFSET_STEP_RAD})) - here) / BODY_OFFSET_STEP_RAD
+        offsets, residuals = [0.0], [here]
+        offset = -here / direct
+        result = first
+        for attempt in range(2):
+            trial = nominal.with_parameter_deltas({name: offset})
+            trial_solver = ThesisSolver(trial, rig, plan, observations)
+            result = trial_solver.solve()
+            if not result.ok:
+                return first
+            residual = trial_solver.body_offset_residual(result.model)
+            slope = (residual - residuals[-1]) / (offset - offsets[-1])
+            if attempt == 0 and abs(slope) < BODY_OFFSET_MIN_CONDITION * abs(direct):
+                return first
+            offsets.append(offset)
+            residuals.append(residual)
+            offset -= residual / slope
+    except (ArithmeticError, KeyError, ValueError):
+        return first
+    return replace(result, body_offset_rad=offsets[-1],
+                   solve_time_s=time.perf_counter() - start)
+
+
 class ThesisMethod:
     """The `Solver` by the thesis's equations, axis by axis from the base out."""
 
@@ -745,4 +838,4 @@ class ThesisMethod:
 
     def solve(self, nominal: RobotModel, rig: Rig, plan: Plan,
               observations: Mapping[str, Observation]) -> CalibrationResult:
-        return to_result(ThesisSolver(nominal, rig, plan, observations).solve(), nominal)
+        return to_result(solve_with_body_offset(nominal, rig, plan, observations), nominal)

@@ -132,3 +132,68 @@ def test_the_roll_fit_leaves_the_line_angles_within_its_tolerance() -> None:
         np.testing.assert_allclose(py, observations["body.twist.vertical"].targets["A3"].pixel,
                                    atol=1e-6)
 
+
+
+def _hd_pictures(truth_deltas: dict[str, float]) -> tuple[RobotModel, Rig, object, dict]:
+    nominal = RobotModel.load(ROBOT_FILES["rm101"])
+    rig = Rig.load(camera_preset("hd").rig_file)
+    plan = make_plan(nominal, rig, PlanOptions.thesis(
+        centroid_sigma_px=camera_preset("hd").planning_sigma_px))
+    truth = nominal.with_parameter_deltas(truth_deltas)
+    observations = acquire_synthetic(SimWorld(truth, rig, seed=0), plan, nominal, rig, (0.0, 0.0))
+    return nominal, rig, plan, observations
+
+
+def test_body_offset_residual_is_the_turn_about_the_body_axis() -> None:
+    """An independent check of `body_offset_residual`: with the truth turned about the body
+    axis by a known offset (perfect pictures, the rig as taped), the residual of the nominal
+    model is the difference of the two PY turns: each the camera's move across the view (its
+    distance r from the body axis times the offset) over its distance d to the light (the
+    camera's own turn is the same in both and cancels); a few % off, the light is not
+    straight ahead."""
+    offset = math.radians(0.5)
+    nominal, rig, plan, observations = _hd_pictures({"link1.theta_offset": offset})
+    solver = ThesisSolver(nominal, rig, plan, observations)
+    assert solver.measures_body_offset()
+    at_true = nominal.with_parameter_deltas({"link1.theta_offset": offset})
+    assert abs(solver.body_offset_residual(at_true)) < 1e-9
+    light = np.array(next(t for t in rig.targets if t.id == "A3").position_mm)
+    turns = []
+    for kind in ("twist", "skew"):
+        joints = np.array(observations[plan.picture_id("elbow", kind, "py")].joints)
+        camera = (forward(nominal, joints) @ rig.mount.transform())[:3, 3]
+        turns.append(offset * math.hypot(camera[0], camera[1]) / np.linalg.norm(light - camera))
+    assert solver.body_offset_residual(nominal) == pytest.approx(turns[1] - turns[0], rel=0.05)
+
+
+def test_shoulder_skew_is_found_as_a_body_offset_and_leaks_no_more() -> None:
+    """A shoulder skew turns the arm about the (tilted) body axis: without the body offset's
+    equation the elbow skew reads 1.8 % of it and the shoulder twist the turn times the body
+    skew (perfect pictures); with it (solve_with_body_offset) every misalignment is within
+    0.001 deg and the offset found is the skew."""
+    skew = math.radians(1.0)
+    deltas = {"link1.gamma": skew, "base.twist": math.radians(0.8),
+              "base.skew": math.radians(-0.9), "link2.gamma": math.radians(0.5)}
+    nominal, rig, plan, observations = _hd_pictures(deltas)
+    truth = nominal.with_parameter_deltas(deltas)
+    plain = to_result(ThesisSolver(nominal, rig, plan, observations).solve(), nominal)
+    plain_errors = errors_deg(plain.to_document(), truth, nominal)
+    assert max(abs(e) for e in plain_errors.values()) > 0.01
+    result = thesis_solver.solve_with_body_offset(nominal, rig, plan, observations)
+    assert result.ok and result.body_offset_rad is not None
+    assert result.body_offset_rad == pytest.approx(skew, abs=math.radians(0.01))
+    errors = errors_deg(to_result(result, nominal).to_document(), truth, nominal)
+    assert max(abs(e) for e in errors.values()) < 0.001, errors
+
+
+def test_thesis_camera_plan_keeps_the_body_offset_nominal() -> None:
+    """The thesis camera's plan: its re-solved elbow skew answers a body offset almost as the
+    offset's equation does, so the offset cannot be told and stays nominal (the thesis)."""
+    nominal = RobotModel.load(ROBOT_FILES["rm101"])
+    rig = Rig.load(camera_preset("thesis").rig_file)
+    plan = make_plan(nominal, rig, PlanOptions.thesis(
+        centroid_sigma_px=camera_preset("thesis").planning_sigma_px))
+    truth = nominal.with_parameter_deltas({"link1.gamma": math.radians(0.5)})
+    observations = acquire_synthetic(SimWorld(truth, rig, seed=0), plan, nominal, rig, (0.0, 0.0))
+    result = thesis_solver.solve_with_body_offset(nominal, rig, plan, observations)
+    assert result.ok and result.body_offset_rad is None
