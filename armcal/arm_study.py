@@ -31,6 +31,7 @@ from armcal.solve.methods import DEFAULT_METHOD, solve_observations
 from armcal.solve.result import CalibrationResult
 
 ARM_STUDY_FORMAT: Final = "armcal.study.arms/1"
+RIG_SEED_OFFSET: Final = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -68,7 +69,8 @@ def run_arm_study(setup: Setup, options: ArmStudyOptions,
         for index in range(options.arms):
             truth_seed = options.first_truth_seed + index
             truth = random_truth(setup.nominal, np.random.default_rng(truth_seed))
-            result, reason = _calibrate(setup, plan, options, truth, index,
+            rig_seed = RIG_SEED_OFFSET + truth_seed
+            result, reason = _calibrate(setup, plan, options, truth, rig_seed,
                                         folder / f"arm-{index}")
             ok = result is not None and result.ok
             truth_deg = true_misalignments_deg(truth, setup.nominal)
@@ -78,7 +80,7 @@ def run_arm_study(setup: Setup, options: ArmStudyOptions,
                     for kind, value in kinds.items():
                         if value is not None and axis in goal:
                             errors[f"{axis}.{kind}"] = value - truth_deg[axis][kind]
-            arms.append({"arm": index, "truth_seed": truth_seed, "rig_seed": index, "ok": ok,
+            arms.append({"arm": index, "truth_seed": truth_seed, "rig_seed": rig_seed, "ok": ok,
                          "reason": reason, "errors_deg": errors,
                          "rejected": len(result.rejected) if result is not None else 0})
             worst = max(errors.items(), key=lambda item: abs(item[1]), default=("-", 0.0))
@@ -99,10 +101,10 @@ def run_arm_study(setup: Setup, options: ArmStudyOptions,
 
 
 def _calibrate(setup: Setup, plan: Plan, options: ArmStudyOptions, truth: RobotModel,
-               index: int, folder: Path) -> tuple[CalibrationResult | None, str]:
+               rig_seed: int, folder: Path) -> tuple[CalibrationResult | None, str]:
     """One arm's calibration: (its result, or None when the run stopped; the reason)."""
     if options.pictures == "synthetic":
-        world = make_world(truth, setup.rig, index)
+        world = make_world(truth, setup.rig, rig_seed)
         try:
             observations = acquire_synthetic(world, plan, setup.nominal, setup.rig,
                                              camera_preset(setup.camera).frame_noise_px,
@@ -112,7 +114,7 @@ def _calibrate(setup: Setup, plan: Plan, options: ArmStudyOptions, truth: RobotM
         result = solve_observations(setup.nominal, setup.rig, plan, observations,
                                     options.method)
         return result, result.reason
-    session_options = SessionOptions(camera=setup.camera, seed=index, method=options.method,
+    session_options = SessionOptions(camera=setup.camera, seed=rig_seed, method=options.method,
                                      truth=truth)
     outcome = run(start(setup, plan, session_options, folder))
     return outcome.result, outcome.reason

@@ -39,19 +39,19 @@ def test_calibrate_command_end_to_end(camera: str, tmp_path: Path) -> None:
                  "--json", str(result_file)])
     assert code == 0
     document = json.loads(result_file.read_text())
-    assert document["format"] == "armcal.result/1" and document["method"] == "thesis"
-    assert set(document["misalignments"]) == {"body", "shoulder", "elbow"}
+    assert document["format"] == "armcal.result/1" and document["method"] == "lsq"
+    # Least squares also measures the wrist pitch axis (the thesis's equations do not).
+    assert set(document["misalignments"]) == {"body", "shoulder", "elbow", "wrist"}
     assert document["misalignments"]["shoulder"]["skew"] is None
     assert "body joint" in document["unobservable"]["shoulder.skew"]
     assert document["images"] == len(
         make_plan(nominal, Rig.load(camera_preset(camera).rig_file),
                   PlanOptions.thesis()).captures())
     names = [p["name"] for p in document["parameters"]]
-    assert names == nominal.parameter_names()
-    # The thesis's bounds: with the default plan (neighbours, the likelihood fit of the spots)
-    # 198 of 200 rendered arms keep within them (README); this one reads 0.025 deg at most.
+    assert set(nominal.parameter_names()) <= set(names)
+    # The cameras' accuracy goals (docs/validation.md: 0 of 200 arms beyond them).
     check_errors(errors_deg(document, truth, nominal), camera, "end to end")
-    assert all(entry["converged"] for entry in document["solver"].values())
+    assert document["ok"] and document["solver"]["converged"]
 
 
 def test_plan_command_prints_and_writes(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -78,7 +78,8 @@ def _twist_and_skew_errors(plan_options: PlanOptions, seeds: range) -> np.ndarra
     rows = []
     for seed in seeds:
         rng = np.random.default_rng(2000 + seed)
-        truth = random_truth(nominal, rng)
+        # The thesis's case: with every axis off its equations leak (docs/validation.md).
+        truth = random_truth(nominal, rng, every_axis=False)
         world = SimWorld(truth, perturbed_rig(rig, rng), seed=seed)
         observations = acquire_synthetic(world, plan, nominal, rig,
                                          camera_preset("thesis").frame_noise_px)
@@ -121,13 +122,13 @@ def test_calibrate_with_the_thesis_pictures_end_to_end(tmp_path: Path) -> None:
                if s["kind"] == "capture" and not s["id"].startswith("body."))
     assert {s["frames"] for s in steps.values() if s["kind"] == "capture"} == {10}
     nominal = RobotModel.load(ROBOT_FILES["rm101"])
-    truth = random_truth(nominal, np.random.default_rng(11))
+    truth = random_truth(nominal, np.random.default_rng(11), every_axis=False)
     truth_file = tmp_path / "truth.json"
     truth.save(truth_file)
     result_file = tmp_path / "result.json"
     assert main(["calibrate", "--sim", "--truth", str(truth_file), "--no-neighbours", "--frames",
-                 "10", "--seed", "2", "--session", str(tmp_path / "session"), "--json",
-                 str(result_file)]) == 0
+                 "10", "--seed", "2", "--method", "thesis", "--session",
+                 str(tmp_path / "session"), "--json", str(result_file)]) == 0
     document = json.loads(result_file.read_text())
     assert all(entry["converged"] for entry in document["solver"].values())
     # With the thesis's pictures 3 rendered arms of 100 have a horizontal axis beyond the

@@ -97,7 +97,8 @@ def test_the_same_calibration_run_again_gives_the_old_numbers(tmp_path: Path) ->
     the pictures are taken again (rendered, detected, re-aimed) to the same misalignments."""
     out = tmp_path / "result.json"
     assert main(["calibrate", "--sim", "--truth", str(TRUTH_EXAMPLE), "--frames", "1",
-                 "--session", str(tmp_path / "session"), "--json", str(out)]) == 0
+                 "--method", "thesis", "--session", str(tmp_path / "session"), "--json",
+                 str(out)]) == 0
     new = json.loads(out.read_text(encoding="utf-8"))["misalignments"]
     for axis, kinds in _read("result-thesis.json")["misalignments"].items():
         for kind, value in kinds.items():

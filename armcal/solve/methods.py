@@ -17,7 +17,10 @@ from armcal.solve.result import CalibrationResult, Solver
 from armcal.solve.thesis_solver import ThesisMethod
 
 METHODS: Final = ("thesis", "lsq")
-DEFAULT_METHOD: Final = "thesis"
+# Least squares by default: on arms as they come (every axis off) it meets both cameras'
+# accuracy goals, where the thesis's equations leave the thesis camera's elbow skew up to
+# twice its goal (docs/validation.md).
+DEFAULT_METHOD: Final = "lsq"
 
 
 class MethodError(InputError):

@@ -71,9 +71,12 @@ def test_killed_run_resumes_to_the_same_result(tmp_path: Path, neighbours: bool)
     assert second.ok, second.reason
     started_again = {e["step_id"] for e in resumed_session.events()
                      if e.get("kind") == "step_started"}
-    retaken = [p.name for p in (broken.folder / "images").iterdir()
+    after = list((broken.folder / "images").iterdir())
+    retaken = [p.name for p in after
                if p.name in images_before and p.stat().st_mtime_ns != images_before[p.name]]
-    assert not retaken and not any(name.endswith("_2.png") for name in images_before)
+    new_of_done = [p.name for p in after if p.name not in images_before
+                   and any(p.name.startswith(f"{step}_") for step in done_before)]
+    assert not retaken and not new_of_done
     finished_twice = [step for step in done_before
                       if sum(1 for e in resumed_session.events()
                              if e.get("kind") == "step_finished" and e["step_id"] == step) > 1]

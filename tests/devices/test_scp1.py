@@ -200,4 +200,4 @@ def test_calibration_through_scp1_equals_the_in_process_robot(tmp_path: Path) ->
                 continue
             assert abs(value - other) <= 0.001, (axis, kind, value, other)
             compared += 1
-    assert compared == 5
+    assert compared >= 5
