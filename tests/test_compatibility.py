@@ -13,7 +13,6 @@ import pytest
 
 from armcal.acquisition.session import Session
 from armcal.cli import main
-from armcal.model.presets import TRUTH_EXAMPLE
 from armcal.procedure.plan import Plan
 from armcal.service import SessionOptions, solve_session
 from armcal.solve.result import CalibrationResult
@@ -93,10 +92,13 @@ def test_an_old_prediction_is_predicted_again(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_the_same_calibration_run_again_gives_the_old_numbers(tmp_path: Path) -> None:
-    """The fixtures' session was `calibrate --sim --truth rm101-truth-example.json --frames 1`:
-    the pictures are taken again (rendered, detected, re-aimed) to the same misalignments."""
+    """The fixtures' session was `calibrate --sim --truth rm101-truth-example.json --frames 1`
+    (by the thesis's equations, then the default; the example truth as it was then, five
+    axes misaligned): the pictures are taken again (rendered, detected, re-aimed) to the same
+    misalignments."""
     out = tmp_path / "result.json"
-    assert main(["calibrate", "--sim", "--truth", str(TRUTH_EXAMPLE), "--frames", "1",
+    assert main(["calibrate", "--sim", "--truth", str(OLD / "rm101-truth-example.json"),
+                 "--frames", "1",
                  "--method", "thesis", "--session", str(tmp_path / "session"), "--json",
                  str(out)]) == 0
     new = json.loads(out.read_text(encoding="utf-8"))["misalignments"]

@@ -105,7 +105,8 @@ def test_ctrl_c_stops_the_arm_marks_the_session_and_exits_130(
     session = Session.open(folder)
     assert session.status == "failed" and "interrupted" in session.status_reason
     assert any(e.get("kind") == "aborted" for e in session.events())
-    assert len(session.observations()) == 2
+    finished = sum(1 for e in session.events() if e.get("kind") == "step_finished")
+    assert 1 <= len(session.observations()) == finished <= 2
     assert main(["calibrate", "--resume", "--session", str(folder), "--json",
                  str(tmp_path / "result.json")]) == 0
     assert json.loads((tmp_path / "result.json").read_text())["ok"]

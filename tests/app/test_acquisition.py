@@ -89,7 +89,7 @@ def test_closing_a_run_aborts_it_and_a_resume_finishes_it(setup: Setup, plan: Pl
     lock = threading.Lock()
     run = calibration_run(_new_run(setup, plan, truth, folder), SteppedRunControl(), lock)
     for item in run:
-        if isinstance(item, StepPictures):
+        if isinstance(item, RunEvent) and item.kind == "step_finished":
             break
     run.close()
     assert not lock.locked()
@@ -113,13 +113,16 @@ def test_step_holds_the_arm_after_the_step_in_hand(setup: Setup, plan: Plan, tru
     control.step()
     run = calibration_run(_new_run(setup, plan, truth, tmp_path / "session"), control,
                           threading.Lock())
-    pictures = 0
+    pictures, steps = 0, 0
     for item in run:
         if isinstance(item, StepPictures):
             pictures += 1
+        if isinstance(item, RunEvent) and item.kind == "step_finished":
+            steps += 1
         if isinstance(item, RunEvent) and item.kind == "paused":
             break
-    assert control.paused and pictures == 1
+    # One step, with the pictures it took (a re-aimed step takes more than one).
+    assert control.paused and steps == 1 and pictures >= 1
     run.close()  # aborts the held run
 
 
