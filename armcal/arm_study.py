@@ -27,11 +27,16 @@ from armcal.procedure.plan import Plan
 from armcal.service import SessionOptions, Setup, make_world, plan_for, run, start
 from armcal.sim.simulation import acquire_synthetic
 from armcal.sim.studies import random_truth
+from armcal.solve.checks import GATE_FAILED
 from armcal.solve.methods import DEFAULT_METHOD, solve_observations
 from armcal.solve.result import CalibrationResult
 
 ARM_STUDY_FORMAT: Final = "armcal.study.arms/1"
 RIG_SEED_OFFSET: Final = 1_000_000
+# A confident wrong answer: an ok result off by more than this many of its own sigmas and
+# more than WRONG_FLOOR_DEG.
+WRONG_SIGMAS: Final = 5.0
+WRONG_FLOOR_DEG: Final = 0.01
 
 
 @dataclass(frozen=True)
@@ -75,13 +80,17 @@ def run_arm_study(setup: Setup, options: ArmStudyOptions,
             ok = result is not None and result.ok
             truth_deg = true_misalignments_deg(truth, setup.nominal)
             errors: dict[str, float] = {}
+            sigmas: dict[str, float | None] = {}
             if result is not None and result.ok:
                 for axis, kinds in result.misalignments.items():
                     for kind, value in kinds.items():
                         if value is not None and axis in goal:
                             errors[f"{axis}.{kind}"] = value - truth_deg[axis][kind]
+                            sigmas[f"{axis}.{kind}"] = result.sigma_deg(axis, kind)
             arms.append({"arm": index, "truth_seed": truth_seed, "rig_seed": rig_seed, "ok": ok,
-                         "reason": reason, "errors_deg": errors,
+                         "reason": reason, "stopped": result is None,
+                         "errors_deg": errors, "sigmas_deg": sigmas,
+                         "wrong": wrong_answers(errors, sigmas, goal),
                          "rejected": len(result.rejected) if result is not None else 0})
             worst = max(errors.items(), key=lambda item: abs(item[1]), default=("-", 0.0))
             progress(f"arm {index + 1}/{options.arms}: "
@@ -95,9 +104,27 @@ def run_arm_study(setup: Setup, options: ArmStudyOptions,
         "options": asdict(options), "accuracy_goal_deg": goal,
         "misalignments": _summary(arms, goal), "arms": arms,
         "failed_arms": [a["arm"] for a in arms if not a["ok"]],
+        "stopped_arms": [a["arm"] for a in arms if a["stopped"]],
+        "gate_failed_arms": [a["arm"] for a in arms if not a["ok"] and GATE_FAILED in a["reason"]],
+        "wrong_arms": [a["arm"] for a in arms if a["wrong"]],
         "arms_with_rejected_lights": sum(1 for a in arms if a["rejected"]),
         "wall_time_s": time.perf_counter() - began,
     }
+
+
+def wrong_answers(errors_deg: dict[str, float], sigmas_deg: dict[str, float | None],
+                  goal_deg: dict[str, float]) -> list[str]:
+    """The misalignments of an ok result that are wrong: off by more than WRONG_SIGMAS of the
+    sigma the result gives and more than WRONG_FLOOR_DEG; without a sigma (the thesis's
+    equations give none), off by more than the camera's accuracy goal."""
+    wrong = []
+    for name, error in errors_deg.items():
+        sigma = sigmas_deg.get(name)
+        limit = (goal_deg[name.split(".")[0]] if sigma is None
+                 else max(WRONG_SIGMAS * sigma, WRONG_FLOOR_DEG))
+        if abs(error) > limit:
+            wrong.append(name)
+    return wrong
 
 
 def _calibrate(setup: Setup, plan: Plan, options: ArmStudyOptions, truth: RobotModel,

@@ -157,7 +157,10 @@ def command_arms(args: argparse.Namespace) -> int:
     for name, entry in document["misalignments"].items():
         print(f"{name:<16} {entry['arms']:>4} {entry['rms_deg']:>10.4f} "
               f"{entry['largest_deg']:>9.4f} {entry['goal_deg']:>6.2f} {entry['beyond_goal']}")
-    print(f"{len(document['arms'])} arms ({len(document['failed_arms'])} failed, "
+    print(f"{len(document['arms'])} arms ({len(document['failed_arms'])} failed: "
+          f"{len(document['stopped_arms'])} stopped taking pictures, "
+          f"{len(document['gate_failed_arms'])} failed the chi-square gate; "
+          f"{len(document['wrong_arms'])} wrong: ok and off by more than 5 sigma and 0.01 deg; "
           f"{document['arms_with_rejected_lights']} with lights set aside) in "
           f"{document['wall_time_s']:.0f} s; result written to {args.json}")
     return 1 if document["failed_arms"] else 0

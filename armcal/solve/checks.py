@@ -122,8 +122,11 @@ def rejection(step_id: str, light: str, standardised: float, residual_px: float,
         f"{critical:.2f}: a reflection, a mislabelled light or a bump; data snooping)")
 
 
+GATE_FAILED: Final = "the pictures do not fit the model"
+
+
 def gate_reason(check: FitCheck, worst_pictures: list[str]) -> str:
-    return (f"the pictures do not fit the model: chi-square per degree of freedom "
+    return (f"{GATE_FAILED}: chi-square per degree of freedom "
             f"{check.chi2_per_dof:.3g} is above the gate {check.gate / check.dof:.3g} (a correct "
             f"fit exceeds it {GATE_FALSE_ALARM:.1%} of the time); the worst fitting pictures are "
             f"{', '.join(worst_pictures)}: retake them, and check that the rig and the nominal "
