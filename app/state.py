@@ -21,7 +21,7 @@ from armcal.base.transforms import FloatArray
 from armcal.model.presets import THESIS_FRAMES
 from armcal.model.robot import RobotModel
 from armcal.procedure.plan import Plan
-from armcal.service import Setup
+from armcal.service import DEFAULT_METHOD, Setup
 from armcal.solve.result import CalibrationResult
 from armcal.views.overlay import PictureOverlay
 from armcal.views.teaching import WhatIf
@@ -99,7 +99,7 @@ class AppState:
         self.setup = setup
         self.plan = plan
         self.truth = truth  # the simulated arm's true geometry
-        self.method = "thesis"
+        self.method = DEFAULT_METHOD
         self.steps: dict[str, StepRecord] = {s.id: StepRecord() for s in plan.steps}
         self.selected_step = ""
         self.frame: LiveFrame | None = None

@@ -95,10 +95,10 @@ def test_a_chosen_driver_goes_to_the_controller_or_is_refused(
 
 def test_the_solver_and_the_camera_preset(
         qtbot: QtBot, editing: Controller, panel: SetupPanel, state: AppState) -> None:
-    assert panel.method.currentText() == state.method == "thesis"
-    panel.method.setCurrentText("lsq")
-    panel.method.activated.emit(1)
-    assert state.method == "lsq"
+    assert panel.method.currentText() == state.method == "lsq"  # the default
+    panel.method.setCurrentText("thesis")
+    panel.method.activated.emit(panel.method.currentIndex())
+    assert state.method == "thesis"
     robot_file = state.setup.robot_file
     panel.preset.setCurrentText("hd")
     panel.preset.activated.emit(1)
