@@ -21,6 +21,10 @@ METHODS: Final = ("thesis", "lsq")
 # accuracy goals, where the thesis's equations leave the thesis camera's elbow skew up to
 # twice its goal (docs/validation.md).
 DEFAULT_METHOD: Final = "lsq"
+# The thesis's answer disagrees with its least-squares check beyond this many of the check's
+# sigmas and this many degrees: it is not ok.
+DISAGREE_SIGMAS: Final = 5.0
+DISAGREE_FLOOR_DEG: Final = 0.01
 
 
 class MethodError(InputError):
@@ -30,7 +34,8 @@ class MethodError(InputError):
 class CheckedThesisMethod:
     """The thesis's equations, checked by least squares on the same pictures: the lights the
     least-squares fit sets aside (data snooping) are left out of the equations too, and the
-    result carries the check (`check`) and warns when it fails."""
+    result carries the check (`check`). It is not ok when the check converged and fails the
+    chi-square gate, or when the two disagree beyond the check's sigmas (`disagreement`)."""
 
     method = ThesisMethod.method
 
@@ -57,6 +62,15 @@ class CheckedThesisMethod:
         elif not check.ok:
             warnings.append(f"the least-squares check of the same pictures fails: "
                             f"{check.reason}")
+        disagreements = disagreement(result, check) if ok and check.ok else []
+        if disagreements:
+            # Both fits hold the same pictures; the least-squares one has honest sigmas, so a
+            # thesis answer far outside them is the equations' leak, not the pictures' noise.
+            ok, reason = False, (
+                "the thesis's equations and the least-squares fit of the same pictures "
+                f"disagree: {'; '.join(disagreements)}; the equations do not hold what these "
+                "pictures show (a misalignment they leave out, such as the shoulder skew's "
+                "turn of the arm), use --method lsq")
         if not ok and check.rejected and "retake" not in reason:
             pictures = sorted({r.step_id for r in check.rejected})
             reason += f"; retake {', '.join(pictures)}"
@@ -65,6 +79,22 @@ class CheckedThesisMethod:
                    "residual_rms_px": check.residual_rms_px, "rejected": len(check.rejected)}
         return replace(result, ok=ok, reason=reason, rejected=check.rejected,
                        warnings=tuple(warnings), check=summary)
+
+
+def disagreement(thesis: CalibrationResult, check: CalibrationResult) -> list[str]:
+    """The misalignments where the thesis's answer is further from the least-squares fit of
+    the same pictures than DISAGREE_SIGMAS of that fit's sigma and DISAGREE_FLOOR_DEG."""
+    found = []
+    for axis, kinds in thesis.misalignments.items():
+        for kind, value in kinds.items():
+            other = check.misalignments.get(axis, {}).get(kind)
+            sigma = check.sigma_deg(axis, kind)
+            if value is None or other is None or sigma is None:
+                continue
+            if abs(value - other) > max(DISAGREE_SIGMAS * sigma, DISAGREE_FLOOR_DEG):
+                found.append(f"{axis} {kind} {value:+.4f} deg against {other:+.4f} +- "
+                             f"{sigma:.4f} deg")
+    return found
 
 
 def solver_for(method: str) -> Solver:

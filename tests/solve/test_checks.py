@@ -186,3 +186,21 @@ def test_a_picture_labelled_one_light_off_is_relabelled(setup: Setup, plan: Plan
         for kind, value in kinds.items():
             if value is not None:
                 assert result.misalignments[axis][kind] == pytest.approx(value, abs=1e-9)
+
+
+def test_the_thesis_method_is_not_ok_where_it_leaks() -> None:
+    """The thesis camera, the arm turned by a 1 deg shoulder skew about a tilted body axis: the
+    thesis's equations read part of the turn as elbow skew (about 0.08 deg, beyond the thesis's
+    0.06), least squares does not; the two disagree beyond the check's sigmas, so the result
+    is not ok and says to use least squares."""
+    setup = load_setup(None, None, "thesis")
+    plan = plan_for(setup)
+    truth = setup.nominal.with_parameter_deltas({"link1.gamma": np.radians(1.0),
+                                                 "base.skew": np.radians(-1.0)})
+    observations = _session(setup, plan, seed=6, truth=truth)
+    result = solve_observations(setup.nominal, setup.rig, plan, observations, "thesis")
+    assert result.check is not None and result.check["ok"]
+    assert not result.ok
+    assert "disagree" in result.reason and "--method lsq" in result.reason
+    lsq = solve_observations(setup.nominal, setup.rig, plan, observations, "lsq")
+    assert lsq.ok and abs(lsq.misalignments["elbow"]["skew"]) < 0.03
