@@ -51,6 +51,8 @@ class ArmStudyOptions:
     # from the spots by the runner's labeller), which is what the least-squares gate's false
     # alarms are measured on (its sigmas are exact there).
     pictures: str = "rendered"
+    # Every joint axis misaligned (random_truth's default), or the thesis's five only.
+    every_axis: bool = True
 
 
 def true_misalignments_deg(truth: RobotModel, nominal: RobotModel
@@ -73,7 +75,8 @@ def run_arm_study(setup: Setup, options: ArmStudyOptions,
     try:
         for index in range(options.arms):
             truth_seed = options.first_truth_seed + index
-            truth = random_truth(setup.nominal, np.random.default_rng(truth_seed))
+            truth = random_truth(setup.nominal, np.random.default_rng(truth_seed),
+                                 every_axis=options.every_axis)
             rig_seed = RIG_SEED_OFFSET + truth_seed
             result, reason = _calibrate(setup, plan, options, truth, rig_seed,
                                         folder / f"arm-{index}")

@@ -148,7 +148,8 @@ def command_arms(args: argparse.Namespace) -> int:
     setup = load_setup(args.robot, None, args.camera)
     options = ArmStudyOptions(arms=args.arms, first_truth_seed=args.first_seed,
                               method=args.method, frames=args.frames,
-                              neighbours=args.neighbours, pictures=args.pictures)
+                              neighbours=args.neighbours, pictures=args.pictures,
+                              every_axis=args.axes == "every")
     print(f"arm study: {args.arms} random true arms, {setup.camera} camera, {args.method}, "
           f"{args.frames} frames a picture", file=sys.stderr)
     document = run_arm_study(setup, options, _progress)
@@ -187,5 +188,9 @@ def register_arms(kinds: Any) -> None:
                       help="rendered: as calibrate --sim runs (the default); synthetic: each "
                            "light at its true place plus the camera's frame noise, fast (the "
                            "least-squares gate's false alarms are measured on these)")
+    arms.add_argument("--axes", choices=("every", "thesis"), default="every",
+                      help="which joint axes the random arms have misaligned: every axis "
+                           "(default, as arms come) or the thesis's five (body twist and skew, "
+                           "shoulder twist, elbow twist and skew)")
     arms.add_argument("--json", required=True, metavar="OUT", help="result file")
     arms.set_defaults(handler=command_arms)
