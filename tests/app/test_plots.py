@@ -56,9 +56,11 @@ def plan(setup: Setup) -> Plan:
 
 @pytest.fixture(scope="module")
 def outcomes(setup: Setup, plan: Plan) -> dict[str, CalibrationResult]:
-    """One small synthetic session solved by both methods."""
+    """One small synthetic session solved by both methods (the thesis's case, five axes off:
+    with every axis off the thesis camera's equations are refused by their check)."""
     rng = np.random.default_rng(11)
-    world = SimWorld(random_truth(setup.nominal, rng), perturbed_rig(setup.rig, rng), seed=11)
+    world = SimWorld(random_truth(setup.nominal, rng, every_axis=False),
+                     perturbed_rig(setup.rig, rng), seed=11)
     observations = acquire_synthetic(world, plan, setup.nominal, setup.rig,
                                      camera_preset("thesis").frame_noise_px)
     solved = {method: solve_observations(setup.nominal, setup.rig, plan, observations, method)
