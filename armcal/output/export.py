@@ -6,7 +6,9 @@ B Rot(z, q_1) [Rot(z, theta_offset_1) S_1] Rot(z, q_2) ... Rot(z, q_n) [Rot(z, t
 S_n] E: each bracket is a fixed transform from one joint frame to the next, so URDF (a fixed
 origin, then the joint's rotation about its z axis) and UR's calibration segments reproduce the
 chain exactly, with the joint offsets folded into the following origin (no <calibration> tag:
-URDF's `rising` is a reference switch position, not an angle offset)."""
+URDF's `rising` is a reference switch position, not an angle offset). UR's calibration segments
+place each joint frame after the joint's Rot(z, theta_offset) Trans(z, r) instead, as UR's
+calibration tool does (`armcal.model.robot_import.ur_segments`)."""
 
 from __future__ import annotations
 
@@ -17,15 +19,17 @@ from dataclasses import dataclass
 from typing import Any, Final
 from xml.sax.saxutils import quoteattr
 
+import numpy as np
+
 from armcal.base.transforms import FloatArray, transform_to_rpy
 from armcal.model.robot import RobotModel, is_angular
+from armcal.model.robot_import import UR_SEGMENTS, ur_rpy, ur_segments
 from armcal.output.result_tables import Table, parameter_table
 from armcal.solve.result import CalibrationResult, robot_fingerprint
 
 RESULT_FORMAT: Final = "armcal.result/1"
 # Result parameters that are not the robot's (the lsq solver identifies these as well).
 NON_ROBOT_PREFIXES: Final = ("camera", "target")
-UR_SEGMENTS: Final = ("shoulder", "upper_arm", "forearm", "wrist_1", "wrist_2", "wrist_3")
 URDF_EFFORT_NM: Final = 100.0  # URDF requires effort and velocity limits; ArmCal has neither
 URDF_VELOCITY_RAD_S: Final = 1.0
 
@@ -178,26 +182,28 @@ def is_ur_topology(model: RobotModel) -> bool:
 
 
 def ur_yaml_text(model: RobotModel) -> str:
-    """UR-style kinematics (the calibration file of UR's ROS description): per segment the
-    transform from the previous joint frame to this joint's (x, y, z in m; roll, pitch, yaw in
-    rad, fixed axes). The last link's origin and the tool are not UR segments: the flange
-    and tool are written as comments for completeness."""
+    """UR calibration kinematics (ur_description's `kinematics:` file): per segment the joint
+    frame in the previous one, as UR's calibration tool places them (the frame after each
+    joint's Rot(z, theta_offset) Trans(z, r)), x y z in m and fixed-axis roll pitch yaw in rad on
+    the branch UR's files use; a file imported with `armcal robot import` comes back as it was.
+    What lies beyond wrist_3's frame (the flange and tool) is not a UR segment: it is written
+    as a comment when it is not the identity."""
     if not is_ur_topology(model):
         raise ExportError(f"{model.name} does not have a UR arm's six-axis layout; export "
                           "URDF or the modified-DH table instead")
-    origins = [origin(t) for t in joint_origins(model)]
-    lines = ["# UR-style kinematics exported by ArmCal from the calibrated model",
+    segments, flange = ur_segments(model)
+    lines = ["# UR calibration kinematics exported by ArmCal (ur_description's convention)",
              "kinematics:"]
-    for segment, placed in zip(UR_SEGMENTS, origins[:6], strict=True):
-        x, y, z = placed.xyz_m
-        roll, pitch, yaw = placed.rpy_rad
-        lines += [f"  {segment}:", f"    x: {x!r}", f"    y: {y!r}", f"    z: {z!r}",
+    for name, segment in zip(UR_SEGMENTS, segments, strict=True):
+        x, y, z = (float(v) / 1000.0 for v in segment[:3, 3])
+        roll, pitch, yaw = ur_rpy(segment)
+        lines += [f"  {name}:", f"    x: {x!r}", f"    y: {y!r}", f"    z: {z!r}",
                   f"    roll: {roll!r}", f"    pitch: {pitch!r}", f"    yaw: {yaw!r}"]
-    flange = origins[6]
-    lines.append(f"# flange after wrist_3: xyz {_numbers(flange.xyz_m)} m, "
-                 f"rpy {_numbers(flange.rpy_rad)} rad")
+    if not np.allclose(flange, np.eye(4), rtol=0.0, atol=1e-12):
+        placed = origin(flange)
+        lines.append(f"# tool after wrist_3 (not a UR segment): xyz {_numbers(placed.xyz_m)} m, "
+                     f"rpy {_numbers(placed.rpy_rad)} rad")
     return "\n".join(lines) + "\n"
-
 
 
 FORMATS: Final = ("robot", "urdf", "mdh-csv", "ur-yaml", "deltas-csv")

@@ -17,6 +17,7 @@ from armcal.base.transforms import rot_z, rpy_to_transform
 from armcal.cli import main
 from armcal.model.kinematics import forward
 from armcal.model.robot import RobotModel, is_angular
+from armcal.model.robot_import import ur_segments
 from armcal.output.export import (
     ExportError,
     ResultDocumentError,
@@ -111,12 +112,12 @@ def test_ur_yaml_segments_rebuild_the_arm() -> None:
     transforms = [rpy_to_transform([s["roll"], s["pitch"], s["yaw"]],
                                    [1000 * s["x"], 1000 * s["y"], 1000 * s["z"]])
                   for s in segments.values()]
-    origins = joint_origins(model)
+    _, flange = ur_segments(model)
     for joints in workspace_joints(model, 20, np.random.default_rng(3)):
-        pose = transforms[0]
-        for transform, angle in zip([*transforms[1:], origins[6]], joints, strict=True):
-            pose = pose @ rot_z(float(angle)) @ transform
-        assert np.allclose(pose @ origins[-1], forward(model, joints), atol=1e-9)
+        pose = np.eye(4)
+        for transform, angle in zip(transforms, joints, strict=True):
+            pose = pose @ transform @ rot_z(float(angle))
+        assert np.allclose(pose @ flange, forward(model, joints), atol=1e-9)
 
 
 def test_ur_yaml_refuses_other_arms() -> None:
