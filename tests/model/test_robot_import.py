@@ -34,7 +34,9 @@ FIXTURES = Path(__file__).resolve().parents[1] / "fixtures" / "urdf"
 # (file, --tip or None, joints): one arm of each maker, the Panda and the iiwa with 7 axes.
 URDFS = [("ur5e.urdf", "tool0", 6), ("abb_irb2400.urdf", None, 6),
          ("kuka_iiwa14.urdf", "iiwa_link_ee", 7), ("franka_panda.urdf", "panda_hand", 7),
-         ("mycobot_280_m5.urdf", None, 6)]
+         ("mycobot_280_m5.urdf", None, 6), ("annin_ar4_mk1.urdf", None, 6)]
+# The shipped robot files made by importing a maker's URDF: (robot file, URDF).
+SHIPPED = [("ar4.json", "annin_ar4_mk1.urdf"), ("mycobot280.json", "mycobot_280_m5.urdf")]
 POSITION_TOLERANCE_MM = 1e-6
 ROTATION_TOLERANCE_RAD = 1e-9
 VECTORS = 1000
@@ -365,3 +367,17 @@ def test_a_non_number_names_the_entry(tmp_path: Path) -> None:
         "x: -0.425", "x: long")
     with pytest.raises(RobotImportError, match=r"kinematics.forearm.x is 'long'"):
         import_robot(_written(tmp_path / "calibration.yml", text))
+
+
+@pytest.mark.parametrize(("robot", "file"), SHIPPED)
+def test_the_shipped_arms_are_their_makers_urdfs(robot: str, file: str) -> None:
+    """resources/robots/ar4.json and mycobot280.json are what importing the maker's URDF
+    gives (kept in step: re-import when the importer changes)."""
+    shipped = RobotModel.load(ROBOT_FILES["rm101"].parent / robot)
+    imported = import_urdf(FIXTURES / file)
+    joints = np.random.default_rng(3).uniform(-math.pi, math.pi, (VECTORS, shipped.dof))
+    position, rotation = largest_errors_against_urdf(FIXTURES / file, shipped,
+                                                     imported.base_frame, imported.tool_frame,
+                                                     joints)
+    assert position < POSITION_TOLERANCE_MM and rotation < ROTATION_TOLERANCE_RAD
+    assert [link.joint for link in shipped.links] == [link.joint for link in imported.model.links]
