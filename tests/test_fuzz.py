@@ -141,10 +141,44 @@ def test_a_broken_session_file(tmp_path: Path, capsys: pytest.CaptureFixture[str
          [folder / "session"], capsys)
 
 
+URDF = ROOT / "tests" / "fixtures" / "urdf" / "ur5e.urdf"
+UR_YAML = ROOT / "tests" / "fixtures" / "urdf" / "ur5e_factory_calibration.yaml"
+
+
+@st.composite
+def garbled_text(draw: st.DrawFn, text: str) -> str:
+    """`text` cut short, or one stretch of it replaced by odd characters or numbers."""
+    start = draw(st.integers(0, len(text) - 1))
+    if draw(st.booleans()):
+        return text[:start]
+    end = draw(st.integers(start, min(len(text), start + 40)))
+    filler = draw(st.one_of(st.sampled_from(["<", ">", "\"", "nan", "1e400", "-1e308", "\x00",
+                                             "type=\"prismatic\"", "<joint", ":"]),
+                            st.text(max_size=8)))
+    return text[:start] + filler + text[end:]
+
+
+def _import_case(name: str, source: Path, *options: str) -> Any:
+    @EXAMPLES
+    @given(text=garbled_text(source.read_text(encoding="utf-8")))
+    def case(tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str) -> None:
+        folder = Path(tempfile.mkdtemp(dir=tmp_path))
+        path = folder / name
+        path.write_text(text, encoding="utf-8")
+        _run(["robot", "import", str(path), *options, "--out", str(folder / "robot.json")],
+             [path], capsys)
+
+    return case
+
+
+test_a_broken_urdf = _import_case("arm.urdf", URDF, "--tip", "tool0")
+test_a_broken_ur_calibration = _import_case("calibration.yaml", UR_YAML)
+
+
 # The commands a random argument list may really run (quickly); those that run calibrations,
 # studies or designs get an unknown option first, so their parsing is what is tried.
 COMMANDS = ["fk", "sensitivity", "plan", "predict", "render", "export", "filter-program",
-            "detect", "joint-offsets", "solve", "report", "devices"]
+            "detect", "joint-offsets", "solve", "report", "devices", "robot"]
 PARSED_ONLY = ["calibrate", "design", "cross-plan", "study", "demo", "camera-calibrate"]
 ARGUMENT = st.one_of(st.sampled_from(["--robot", "--rig", "--camera", "--joints", "--json",
                                       "--frames", "--seed", "--method", "--plan", "--out",
