@@ -130,9 +130,14 @@ def _search(step: Step, joints: FloatArray, centring: Centring, taker: PictureTa
     pattern (Centring.search_aims) until a picture shows some. (its joints, its picture).
     Raises AcquisitionError naming how far it looked."""
     aims = centring.search_aims(step, joints)
+    refused = 0
     for number, aim in enumerate(aims, start=1):
         on_retake(f"no light in view; searching around the pose ({number} of {len(aims)})")
-        taker.move(step, aim)
+        try:
+            taker.move(step, aim)
+        except AcquisitionError:
+            refused += 1  # beyond the driver's own limits: look elsewhere
+            continue
         picture = taker.take(step, aim)
         if picture.guesses:
             return _resolve(step, aim, picture, centring, taker, labeller, on_retake)
@@ -142,6 +147,6 @@ def _search(step: Step, joints: FloatArray, centring: Centring, taker: PictureTa
     missing = ", ".join(step.targets)
     raise AcquisitionError(
         f"{step.id}: light {missing} out of view at joints {_degrees(joints)} deg (no expected "
-        f"light in the picture) and not found by searching {len(aims)} aims up to "
-        f"{widest:.1f} deg around it; check that the lights are on, the rig and the nominal "
-        "model")
+        f"light in the picture) and not found by searching {len(aims) - refused} aims up to "
+        f"{widest:.1f} deg around it{f' ({refused} more refused by the robot)' if refused else ''}"
+        "; check that the lights are on, the rig and the nominal model")

@@ -160,3 +160,22 @@ def test_a_tilted_line_is_labelled_by_turning_the_pattern() -> None:
 
 def _spot(x: float, y: float) -> AveragedSpot:
     return AveragedSpot(x, y, 1.0, 1.0, 0.01, 0.01, 0.01, 0.01, 10)
+
+
+class FencedTaker(FlakyTaker):
+    """A robot whose own limits refuse every aim that turns the body joint past 5 deg."""
+
+    def move(self, step: Step, joints_rad: FloatArray) -> None:
+        if abs(joints_rad[0] - self.moves[0][0]) > math.radians(5.0) if self.moves else False:
+            raise AcquisitionError(f"{step.id}: refusing to move: joint 1 outside its limits")
+        super().move(step, joints_rad)
+
+
+def test_the_search_goes_on_past_aims_the_robot_refuses(setup: Setup, plan: Plan) -> None:
+    world = SimWorld(setup.nominal, setup.rig, seed=1)
+    world.faults.lights_off.update(t.id for t in setup.rig.targets)
+    step = plan.captures()[0]
+    taker = FencedTaker(world)
+    with pytest.raises(AcquisitionError, match=r"more refused by the robot"):
+        acquire_step(step, Centring(setup.nominal, setup.rig, plan), taker)
+    assert len(taker.moves) > 3  # it kept looking after the first refusal
