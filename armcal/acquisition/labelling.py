@@ -1,5 +1,6 @@
 """Which spot is which light: tracking a line's lights from the previous picture of the same
-turn (or line), and, where there is none, every shift of the nominal pattern onto the spots."""
+turn (or line), and, where there is none, every shift and turn of the nominal pattern onto the
+spots; and whether a picture contradicts the labelling it was tracked from."""
 
 from __future__ import annotations
 
