@@ -25,7 +25,7 @@ from armcal.acquisition.device_interfaces import (
     MoveStatus,
     Robot,
 )
-from armcal.acquisition.labelling import label_by_shift
+from armcal.acquisition.labelling import label_by_pattern
 from armcal.acquisition.runner import RunControl, RunEvent, RunResult
 from armcal.base.errors import InputError
 from armcal.base.transforms import FloatArray
@@ -373,6 +373,6 @@ def _live_frame(image: np.ndarray, recent: list[DetectionResult], world: SimWorl
     averaged = average_detections(recent)
     size = (image.shape[1], image.shape[0])
     expected = expected_pixels(nominal, rig, world.readings())
-    labels, _ = label_by_shift(list(averaged.targets), expected, size)
+    labels, _ = label_by_pattern(list(averaged.targets), expected, size)
     return LiveFrame(image, picture_overlay(recent[-1], labels, expected, size), "", time_s)
 

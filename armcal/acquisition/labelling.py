@@ -60,7 +60,7 @@ class LightLabeller:
             if len(tracked) == len(spots):
                 return tracked, []
         # No reference, or the arm moved too far for tracking (e.g. into Fig. 4-4's pose).
-        return label_by_shift(spots, self.centring.expected_pixels(step, self.line(step), joints),
+        return label_by_pattern(spots, self.centring.expected_pixels(step, self.line(step), joints),
                               self.size)
 
     def tracked_pixels(self, step: Step, joints: FloatArray) -> dict[str, FloatArray] | None:
@@ -110,7 +110,7 @@ class LightLabeller:
         self.by_line[step.reference] = entry
 
 
-def label_by_shift(spots: list[AveragedSpot], expected: Mapping[str, FloatArray],
+def label_by_pattern(spots: list[AveragedSpot], expected: Mapping[str, FloatArray],
                    size: tuple[int, int]
                    ) -> tuple[dict[str, AveragedSpot], list[dict[str, AveragedSpot]]]:
     """Which spot is which light when the model may be off by more than a light spacing:

@@ -229,6 +229,14 @@ def _model_link_names(names: Sequence[str]) -> list[str]:
     return result
 
 
+def _existing_file(path: str | Path) -> Path:
+    file = Path(path)
+    if not file.is_file():
+        raise RobotImportError(f"{file}: file not found" if not file.exists()
+                               else f"{file}: not a file")
+    return file
+
+
 def _check_xml(path: Path) -> None:
     """Refuse a file that is not well-formed XML, naming the line (yourdfpy would recover)."""
     from lxml import etree
@@ -316,10 +324,7 @@ def import_urdf(path: str | Path, *, base: str | None = None, tip: str | None = 
                 name: str | None = None) -> ImportedRobot:
     """The model of the URDF chain from `base` (default the root link) to `tip` (default the
     only leaf): base frame `base`'s, tool frame `tip`'s, joint names and zeros the file's."""
-    file = Path(path)
-    if not file.is_file():
-        raise RobotImportError(f"{file}: file not found" if not file.exists()
-                               else f"{file}: not a file")
+    file = _existing_file(path)
     robot = _load_urdf(file).robot
     start, end, chain = _chain(robot, file, base, tip)
     notes: list[str] = []
@@ -368,10 +373,7 @@ def read_ur_segments(path: str | Path) -> tuple[list[FloatArray], str]:
     """The six segments of a UR `kinematics:` file as transforms (mm), and its `hash` (or '')."""
     import yaml
 
-    file = Path(path)
-    if not file.is_file():
-        raise RobotImportError(f"{file}: file not found" if not file.exists()
-                               else f"{file}: not a file")
+    file = _existing_file(path)
     try:
         document = yaml.safe_load(file.read_text(encoding="utf-8"))
     except (yaml.YAMLError, UnicodeDecodeError) as error:
@@ -401,14 +403,19 @@ def read_ur_segments(path: str | Path) -> tuple[list[FloatArray], str]:
     return segments, str(hash_value) if hash_value is not None else ""
 
 
+def _xyz_angles(rotation: FloatArray) -> tuple[float, float, float]:
+    """(a, g, t) with Rot(x, a) Rot(y, g) Rot(z, t) = `rotation` (3 x 3): its x-y-z Euler
+    angles."""
+    g = math.asin(max(-1.0, min(1.0, float(rotation[0, 2]))))
+    a = math.atan2(-float(rotation[1, 2]), float(rotation[2, 2]))
+    t = math.atan2(-float(rotation[0, 1]), float(rotation[0, 0]))
+    return a, g, t
+
+
 def _segment_as_link_end(segment: FloatArray) -> tuple[float, float, float, float, float, float]:
     """(l, alpha, gamma, theta_offset, r, misfit mm) with Trans(x, l) Rot(x, alpha) Rot(y, gamma)
     Rot(z, theta_offset) Trans(z, r) closest to `segment` (misfit: the translation left over)."""
-    rotation = segment[:3, :3]
-    # Rot(x, a) Rot(y, g) Rot(z, t): x-y-z Euler angles of the rotation.
-    gamma = math.asin(max(-1.0, min(1.0, float(rotation[0, 2]))))
-    alpha = math.atan2(-float(rotation[1, 2]), float(rotation[2, 2]))
-    theta = math.atan2(-float(rotation[0, 1]), float(rotation[0, 0]))
+    alpha, gamma, theta = _xyz_angles(segment[:3, :3])
     axis = (rot_x(alpha) @ rot_y(gamma))[:3, 2]
     translation = segment[:3, 3]
     # translation = l e_x + r axis: r from the y-z part, l from x.
@@ -423,11 +430,9 @@ def model_from_ur_segments(name: str, segments: Sequence[FloatArray], *, descrip
     """The model whose frame after each joint's Trans(z, r) is the file's joint frame, and the
     largest misfit (mm) of a segment against the link form."""
     shoulder = segments[0]
-    rotation = shoulder[:3, :3]
-    skew = math.asin(max(-1.0, min(1.0, float(rotation[0, 2]))))
-    twist = math.atan2(-float(rotation[1, 2]), float(rotation[2, 2]))
-    first_theta = math.atan2(-float(rotation[0, 1]), float(rotation[0, 0]))
-    axis = rotation[:, 2]
+    # B Rot(z, theta_offset_1) with B = Trans(u) Rot(x, twist) Rot(y, skew).
+    twist, skew, first_theta = _xyz_angles(shoulder[:3, :3])
+    axis = shoulder[:3, 2]
     r_first = float(np.dot(shoulder[:3, 3], axis))
     foot = shoulder[:3, 3] - r_first * axis
     base = Base(u=(float(foot[0]), float(foot[1]), float(foot[2])), twist=twist, skew=skew)

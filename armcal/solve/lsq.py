@@ -719,6 +719,7 @@ class LeastSquaresMethod:
 
         best: tuple[CalibrationResult, str] | None = None
         for step_id in suspects:
+            # A picture of no step of the plan (a session solved with another plan) has no line.
             step = next((s for s in plan.steps if s.id == step_id), None)
             reference = step.reference if step is not None else None
             if not reference:

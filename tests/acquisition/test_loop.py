@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from armcal.acquisition.centring import Centring
-from armcal.acquisition.labelling import label_by_shift
+from armcal.acquisition.labelling import label_by_pattern
 from armcal.acquisition.loop import AcquisitionError, Picture, acquire_step
 from armcal.base.transforms import FloatArray
 from armcal.imaging.detection import AveragedSpot
@@ -152,7 +152,7 @@ def test_a_tilted_line_is_labelled_by_turning_the_pattern() -> None:
         x, y = 0.0, -180.0 * k
         spots.append(_spot(620.0 + x * math.cos(turn) - y * math.sin(turn),
                            690.0 + x * math.sin(turn) + y * math.cos(turn)))
-    labels, guesses = label_by_shift(spots, expected, (1280, 960))
+    labels, guesses = label_by_pattern(spots, expected, (1280, 960))
     assert not guesses
     assert {key: (spot.x, spot.y) for key, spot in labels.items()} == {
         f"A{k}": (spots[k - 1].x, spots[k - 1].y) for k in range(1, 5)}
