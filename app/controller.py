@@ -35,7 +35,7 @@ from armcal.acquisition.runner import RunEvent
 from armcal.base.errors import InputError
 from armcal.model.presets import TRUTH_EXAMPLE
 from armcal.model.rig import Rig
-from armcal.model.robot import RobotModel
+from armcal.model.robot import RobotModel, is_thesis_arm
 from armcal.service import (
     CalibrationRun,
     DriverSpec,
@@ -47,6 +47,7 @@ from armcal.service import (
     plan_for,
 )
 from armcal.sim.simulation import SimWorld
+from armcal.sim.studies import random_truth
 from armcal.solve.result import CalibrationResult
 from armcal.views.teaching import what_if
 
@@ -441,5 +442,9 @@ class Controller(QObject):
 
 
 def _example_truth(setup: Setup) -> RobotModel:
+    """The simulated arm: the RM-101 example, or any other arm as arms come (every axis off,
+    `random_truth` of seed 0)."""
     example = RobotModel.load(TRUTH_EXAMPLE)
-    return example if example.dof == setup.nominal.dof else setup.nominal
+    if is_thesis_arm(setup.nominal) and example.dof == setup.nominal.dof:
+        return example
+    return random_truth(setup.nominal, np.random.default_rng(0))

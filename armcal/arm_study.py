@@ -21,8 +21,8 @@ from typing import Any, Final
 import numpy as np
 
 from armcal.acquisition.loop import AcquisitionError
-from armcal.model.presets import CALIBRATION_FRAMES, camera_preset
-from armcal.model.robot import RobotModel, axis_parameters
+from armcal.model.presets import CALIBRATION_FRAMES, CAMERA_NAMES, DEFAULT_CAMERA, camera_preset
+from armcal.model.robot import RobotModel, axis_names, axis_parameters, is_thesis_arm
 from armcal.procedure.plan import Plan
 from armcal.service import SessionOptions, Setup, make_world, plan_for, run, start
 from armcal.sim.simulation import acquire_synthetic
@@ -63,12 +63,25 @@ def true_misalignments_deg(truth: RobotModel, nominal: RobotModel
             for axis, names in axis_parameters(nominal).items()}
 
 
+def accuracy_goals_deg(setup: Setup) -> dict[str, float]:
+    """Axis -> the accuracy goal (deg) of the set-up's camera preset: the preset's own on the
+    thesis's arm (body, shoulder, elbow), its first axis's goal on every axis of any other."""
+    preset = camera_preset(setup.camera if setup.camera in CAMERA_NAMES else DEFAULT_CAMERA)
+    goals = preset.accuracy_goal_deg
+    if is_thesis_arm(setup.nominal):
+        return dict(goals)
+    return {axis: goals["body"] for axis in axis_names(setup.nominal)}
+
+
 def run_arm_study(setup: Setup, options: ArmStudyOptions,
-                  progress: Callable[[str], None] = lambda line: None) -> dict[str, Any]:
+                  progress: Callable[[str], None] = lambda line: None,
+                  plan: Plan | None = None) -> dict[str, Any]:
     """The `armcal.study.arms/1` document: every arm's errors (measured minus true, deg) and
-    per misalignment the RMS, the largest and how many exceed the camera's accuracy goal."""
-    goal = camera_preset(setup.camera).accuracy_goal_deg
-    plan = plan_for(setup, neighbours=options.neighbours, frames=options.frames)
+    per misalignment the RMS, the largest, how many exceed the camera's accuracy goal and the
+    largest error in the result's own sigmas. `plan`: the default plan of the set-up."""
+    goal = accuracy_goals_deg(setup)
+    if plan is None:
+        plan = plan_for(setup, neighbours=options.neighbours, frames=options.frames)
     began = time.perf_counter()
     arms: list[dict[str, Any]] = []
     folder = Path(tempfile.mkdtemp(prefix="armcal-arm-study-"))
@@ -123,7 +136,7 @@ def wrong_answers(errors_deg: dict[str, float], sigmas_deg: dict[str, float | No
     wrong = []
     for name, error in errors_deg.items():
         sigma = sigmas_deg.get(name)
-        limit = (goal_deg[name.split(".")[0]] if sigma is None
+        limit = (goal_deg[name.rpartition(".")[0]] if sigma is None
                  else max(WRONG_SIGMAS * sigma, WRONG_FLOOR_DEG))
         if abs(error) > limit:
             wrong.append(name)
@@ -155,12 +168,17 @@ def _summary(arms: list[dict[str, Any]], goal: dict[str, float]) -> dict[str, An
     table = {}
     for name in names:
         errors = [arm["errors_deg"][name] for arm in arms if name in arm["errors_deg"]]
-        limit = goal[name.split(".")[0]]
+        ratios = [abs(arm["errors_deg"][name]) / sigma for arm in arms
+                  if name in arm["errors_deg"] and (sigma := arm["sigmas_deg"].get(name))]
+        limit = goal[name.rpartition(".")[0]]
         table[name] = {
             "arms": len(errors),
             "rms_deg": math.sqrt(statistics.fmean(e * e for e in errors)),
             "largest_deg": max(abs(e) for e in errors),
             "goal_deg": limit,
             "beyond_goal": sum(1 for e in errors if abs(e) > limit),
+            # The largest |error| / the result's sigma, and how many beyond 4 of them.
+            "largest_sigmas": max(ratios) if ratios else None,
+            "beyond_4_sigma": sum(1 for r in ratios if r > 4.0),
         }
     return table

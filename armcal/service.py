@@ -22,6 +22,8 @@ from armcal.acquisition.registry import create
 from armcal.acquisition.runner import RunControl, RunEvent, Runner, RunResult
 from armcal.acquisition.session import Session
 from armcal.base.errors import InputError
+from armcal.design.poses import DesignOptions, design_poses
+from armcal.design.rig_suggestion import suggest_rig
 from armcal.imaging.observation import Observation
 from armcal.model.presets import (
     CALIBRATION_FRAMES,
@@ -33,14 +35,15 @@ from armcal.model.presets import (
     camera_preset,
 )
 from armcal.model.rig import Rig
-from armcal.model.robot import RobotModel
-from armcal.procedure.plan import Plan, PlanOptions
+from armcal.model.robot import RobotModel, is_thesis_arm
+from armcal.procedure.plan import Plan, PlanError, PlanOptions
 from armcal.procedure.thesis_plan import make_plan
 from armcal.sim.simulation import Mechanics, SimWorld, perturbed_rig
 from armcal.solve.methods import DEFAULT_METHOD, METHODS, MethodError, solve_observations
 from armcal.solve.result import CalibrationResult
 
 SIMULATED_DRIVER: Final = "sim"
+DESIGNED_PICTURES: Final = 30  # the default plan's pictures on arms other than the thesis's
 
 
 class SetupError(InputError):
@@ -59,9 +62,19 @@ class Setup:
 
 
 def load_setup(robot: str | Path | None, rig: str | Path | None, camera: str | None) -> Setup:
-    """The nominal model and the rig; `camera` picks the preset (and its default rig)."""
+    """The nominal model and the rig; `camera` picks the preset (and its default rig: the
+    preset's on the RM-101, `suggest_rig`'s for any other arm, hd unless named)."""
     robot_file = Path(robot or DEFAULT_ROBOT)
     nominal = RobotModel.load(robot_file)
+    if rig is None and not is_thesis_arm(nominal):
+        # The presets' rigs are the RM-101's: any other arm gets the rig suggested for it.
+        name = camera or "hd"
+        try:
+            camera_preset(name)
+        except InputError as error:
+            raise SetupError(str(error)) from None
+        suggested = suggest_rig(nominal, name).rig
+        return Setup(nominal, suggested, name, str(robot_file), "")
     if rig is None:
         try:
             preset = camera_preset(camera or DEFAULT_CAMERA)
@@ -82,10 +95,29 @@ def plan_for(setup: Setup, *, neighbours: bool = True, frames: int = CALIBRATION
     `neighbours=False`: one light each, as the thesis), each picture averaging `frames`."""
     if frames < 1:
         raise SetupError(f"a picture averages at least one frame, not {frames}")
+    if not is_thesis_arm(setup.nominal):
+        return designed_plan_for(setup, frames=frames)
     sigma = planning_sigma_px(setup)
     return make_plan(setup.nominal, setup.rig,
                      PlanOptions(centroid_sigma_px=sigma, neighbours=neighbours,
                                  frames_per_picture=frames))
+
+
+def designed_plan_for(setup: Setup, *, frames: int = CALIBRATION_FRAMES,
+                      pictures: int = DESIGNED_PICTURES,
+                      progress: Callable[[str], None] = lambda line: None) -> Plan:
+    """The plan of any arm other than the thesis's: `pictures` poses chosen by `design_poses`
+    (the camera aimed at the references by inverse kinematics, every joint axis of interest),
+    seed 0 so that the same set-up gives the same plan."""
+    noise = setup.camera if setup.camera in CAMERA_NAMES else DEFAULT_CAMERA
+    try:
+        design = design_poses(setup.nominal, setup.rig, noise, None,
+                              DesignOptions(pictures=pictures, frames=frames), progress)
+    except PlanError as error:
+        raise PlanError(f"{error}; for robot '{setup.nominal.name}' a rig that suits it comes "
+                        f"from: armcal rig suggest --robot ROBOT.json --camera "
+                        f"{noise} --out RIG.json") from None
+    return design.plan
 
 
 def planning_sigma_px(setup: Setup) -> float:

@@ -40,8 +40,12 @@ def test_calibrate_command_end_to_end(camera: str, tmp_path: Path) -> None:
     assert code == 0
     document = json.loads(result_file.read_text())
     assert document["format"] == "armcal.result/1" and document["method"] == "lsq"
-    # Least squares also measures the wrist pitch axis (the thesis's equations do not).
-    assert set(document["misalignments"]) == {"body", "shoulder", "elbow", "wrist"}
+    # Least squares also measures the wrist pitch axis (the thesis's equations do not), and
+    # every other joint axis, each a number or null with the reason.
+    assert set(document["misalignments"]) == {"body", "shoulder", "elbow", "wrist", "wrist_roll"}
+    for axis, kinds in document["misalignments"].items():
+        for kind, value in kinds.items():
+            assert value is not None or f"{axis}.{kind}" in document["unobservable"]
     assert document["misalignments"]["shoulder"]["skew"] is None
     assert "body joint" in document["unobservable"]["shoulder.skew"]
     assert document["images"] == len(

@@ -50,7 +50,8 @@ def test_an_old_result_loads_and_an_old_session_solves_to_it(session_folder: Pat
     assert old.ok and old.method == method and set(old.to_document()) == RESULT_KEYS
     again = solve_session(session_folder, method)
     assert again.ok
-    assert set(again.misalignments) == set(old.misalignments)
+    # 0.1.0 reported the thesis's four axes; every joint axis is reported now (the wrist roll).
+    assert set(old.misalignments) <= set(again.misalignments)
     for axis, kinds in old.misalignments.items():
         for kind, value in kinds.items():
             if value is None:

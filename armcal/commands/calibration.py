@@ -162,6 +162,9 @@ def command_predict(args: argparse.Namespace) -> int:
         print(f"predicted sigma {axis:<9} {text}")
     for line in document["unobservable"]:
         print(f"not observable: {line}")
+    print(f"{document['pictures']} pictures of {document['frames_per_picture']} frames; robot "
+          f"time at least {document['robot_time_s'] / 60:.1f} min (moves at 57 deg/s, 0.2 s "
+          "settling each, the frames; re-aimed pictures add to it)")
     write_json(args.json, document)
     return 0
 
@@ -251,8 +254,9 @@ def register(commands: Any) -> None:
                                           "--no-neighbours; a designed or cross plan also)")
     _add_plan_arguments(calibrate)
     calibrate.add_argument("--method", choices=list(METHODS),
-                           help="solver: thesis (the thesis's equations, the default) or lsq "
-                                "(least squares over every picture, with sigmas)")
+                           help=f"solver: lsq (least squares over every picture, with sigmas; "
+                                f"the default: {DEFAULT_METHOD}) or thesis (the thesis's "
+                                "equations, the RM-101 only)")
     calibrate.add_argument("--seed", type=int, help="simulation seed (default 0)")
     calibrate.add_argument("--backlash-deg", type=float,
                            help="simulated gear backlash per joint, deg (default 0)")

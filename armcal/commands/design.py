@@ -18,6 +18,7 @@ from armcal.design.poses import (
 )
 from armcal.design.prediction import predicted_document
 from armcal.model.presets import CAMERA_NAMES, camera_preset
+from armcal.model.robot import is_thesis_arm
 from armcal.procedure.plan import Plan, PlanError, PlanOptions
 from armcal.service import load_setup, plan_for, thesis_plan_for
 
@@ -39,18 +40,23 @@ def command_design(args: argparse.Namespace) -> int:
         raise CommandError(f"--pointing-deg must be between 0 and 30, not {args.pointing_deg}")
     setup = load_setup(args.robot, args.rig, args.camera)
     thesis: Plan | None
-    try:
-        # The thesis's pose set, each picture of as many frames as the design's.
-        thesis = plan_for(setup, neighbours=False, frames=args.frames)
-    except PlanError as error:
-        _progress(f"no thesis plan for this rig ({error}); aiming at the goals alone")
+    if not is_thesis_arm(setup.nominal):
+        _progress(f"the thesis's pose set is the RM-101's; robot '{setup.nominal.name}' is "
+                  f"designed for the goals alone")
         thesis = None
+    else:
+        try:
+            # The thesis's pose set, each picture of as many frames as the design's.
+            thesis = plan_for(setup, neighbours=False, frames=args.frames)
+        except PlanError as error:
+            _progress(f"no thesis plan for this rig ({error}); aiming at the goals alone")
+            thesis = None
     options = DesignOptions(pictures=args.pictures, frames=args.frames,
                             candidates=args.candidates, seed=args.seed,
                             balance_rounds=args.rounds, factor=args.factor, bound=args.bound,
                             pointing_deg=args.pointing_deg)
     design = design_poses(setup.nominal, setup.rig, setup.camera, thesis, options, _progress)
-    table = comparison(design.prediction, design.baseline)
+    table = comparison(setup.nominal, design.prediction, design.baseline)
     print(f"{args.pictures} pictures of {args.frames} frames, {setup.camera} camera, "
           f"{len(design.candidates)} candidate poses, {design.seconds:.0f} s; the thesis pose set "
           f"({len(thesis.captures()) if thesis else 0} poses) taken in turn to the same count")

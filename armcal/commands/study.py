@@ -10,6 +10,7 @@ from typing import Any
 
 from armcal.arm_study import ArmStudyOptions, run_arm_study
 from armcal.cli import CommandError, write_json
+from armcal.commands.calibration import load_plan
 from armcal.model.presets import CALIBRATION_FRAMES, CAMERA_NAMES, camera_preset
 from armcal.service import load_setup, thesis_plan_for
 from armcal.sim.studies import (
@@ -145,19 +146,23 @@ def command_arms(args: argparse.Namespace) -> int:
         raise CommandError(f"--frames must be at least 1, got {args.frames}")
     if args.first_seed < 0:
         raise CommandError(f"--first-seed must be 0 or more, got {args.first_seed}")
-    setup = load_setup(args.robot, None, args.camera)
+    setup = load_setup(args.robot, args.rig, args.camera)
+    plan = load_plan(args.plan) if args.plan else None
     options = ArmStudyOptions(arms=args.arms, first_truth_seed=args.first_seed,
                               method=args.method, frames=args.frames,
                               neighbours=args.neighbours, pictures=args.pictures,
                               every_axis=args.axes == "every")
     print(f"arm study: {args.arms} random true arms, {setup.camera} camera, {args.method}, "
           f"{args.frames} frames a picture", file=sys.stderr)
-    document = run_arm_study(setup, options, _progress)
+    document = run_arm_study(setup, options, _progress, plan)
     write_json(args.json, document)
-    print(f"{'misalignment':<16} {'arms':>4} {'RMS (deg)':>10} {'largest':>9} {'goal':>6} beyond")
+    print(f"{'misalignment':<24} {'arms':>4} {'RMS (deg)':>10} {'largest':>9} {'goal':>6} "
+          f"beyond  largest/sigma  beyond 4 sigma")
     for name, entry in document["misalignments"].items():
-        print(f"{name:<16} {entry['arms']:>4} {entry['rms_deg']:>10.4f} "
-              f"{entry['largest_deg']:>9.4f} {entry['goal_deg']:>6.2f} {entry['beyond_goal']}")
+        ratio = "-" if entry["largest_sigmas"] is None else f"{entry['largest_sigmas']:.2f}"
+        print(f"{name:<24} {entry['arms']:>4} {entry['rms_deg']:>10.4f} "
+              f"{entry['largest_deg']:>9.4f} {entry['goal_deg']:>6.2f} {entry['beyond_goal']:>6}"
+              f"  {ratio:>13}  {entry['beyond_4_sigma']:>14}")
     print(f"{len(document['arms'])} arms ({len(document['failed_arms'])} failed: "
           f"{len(document['stopped_arms'])} stopped taking pictures, "
           f"{len(document['gate_failed_arms'])} failed the chi-square gate; "
@@ -174,12 +179,16 @@ def register_arms(kinds: Any) -> None:
     arms.add_argument("--camera", default="thesis", choices=CAMERA_NAMES,
                       help="camera preset and its rig (default: thesis)")
     arms.add_argument("--robot", help="nominal robot model file (default: the RM-101)")
+    arms.add_argument("--rig", help="rig file (default: the camera preset's; for another arm, "
+                                    "one from armcal rig suggest)")
+    arms.add_argument("--plan", help="plan file to run on every arm (default: the thesis plan "
+                                     "on the RM-101, a designed one on any other arm)")
     arms.add_argument("--arms", type=int, default=20, help="random arms (default 20)")
     arms.add_argument("--first-seed", type=int, default=100,
                       help="arm i's truth is drawn from seed FIRST_SEED + i, its rig from i "
                            "(default 100)")
     arms.add_argument("--method", default=DEFAULT_METHOD, choices=METHODS,
-                      help="solver (default: thesis)")
+                      help=f"solver (default: {DEFAULT_METHOD})")
     arms.add_argument("--frames", type=int, default=CALIBRATION_FRAMES,
                       help=f"frames averaged per picture (default {CALIBRATION_FRAMES})")
     arms.add_argument("--neighbours", action=argparse.BooleanOptionalAction, default=True,

@@ -57,11 +57,23 @@ import numpy as np
 from armcal.base.transforms import FloatArray
 from armcal.design.prediction import predicted_document
 from armcal.imaging.observation import Observation, TargetMeasurement
+from armcal.model.kinematics import forward_batch, lowest_height_batch
 from armcal.model.presets import camera_preset
 from armcal.model.rig import Rig
-from armcal.model.robot import RobotModel, axis_parameters, is_angular
+from armcal.model.robot import (
+    RobotModel,
+    axis_names,
+    axis_parameters,
+    is_angular,
+    is_thesis_arm,
+)
 from armcal.procedure.plan import Plan, PlanError, Step
-from armcal.procedure.view_geometry import WRIST_PITCH, camera_points, lights_in_view, visible
+from armcal.procedure.view_geometry import (
+    camera_points,
+    lights_in_view,
+    pitch_joint,
+    visible,
+)
 from armcal.solve.lsq import (
     SIGMA_LIMIT_MM,
     SIGMA_LIMIT_RAD,
@@ -76,6 +88,7 @@ DESIGN_FORMAT: Final = "armcal.design/1"
 # is not observable with plumb lines (it equals a body joint offset).
 INTEREST: Final = (("body", "twist", 0.01), ("body", "skew", 0.01), ("shoulder", "twist", 0.005),
                    ("elbow", "twist", 0.005), ("elbow", "skew", 0.01))
+GENERAL_GOAL_DEG: Final = 0.01  # on arms other than the thesis's, for every axis
 MARGIN_FRACTION: Final = 0.08  # lights at least this share of the smaller image side inside
 _BODY: Final = 0
 _AIM_TOLERANCE_PX: Final = 1e-3
@@ -136,13 +149,13 @@ def _pixels(model: RobotModel, rig: Rig, joints: FloatArray, points: FloatArray)
 
 def aim(model: RobotModel, rig: Rig, joints: FloatArray, points: FloatArray,
         goal_px: FloatArray, iterations: int = 15) -> FloatArray:
-    """Turn the body and the wrist pitch of N joint vectors so that `points` (mm; one (3,) for
-    all, or (N, 3)) land at `goal_px` (N, 2) in the nominal camera (Newton's method; NaN rows
-    where it fails)."""
+    """Turn the first joint and the pitch joint (`pitch_joint`) of N joint vectors so that
+    `points` (mm; one (3,) for all, or (N, 3)) land at `goal_px` (N, 2) in the nominal camera
+    (Newton's method; NaN rows where it fails)."""
     joints = np.array(joints, dtype=float)
     count = len(joints)
     points = np.broadcast_to(np.asarray(points, dtype=float), (count, 3))
-    columns = (_BODY, WRIST_PITCH)
+    columns = (_BODY, pitch_joint(model))
     for _ in range(iterations):
         here = _pixels(model, rig, joints, points)
         jacobian = np.zeros((count, 2, 2))
@@ -161,6 +174,40 @@ def aim(model: RobotModel, rig: Rig, joints: FloatArray, points: FloatArray,
     final = _pixels(model, rig, np.nan_to_num(joints), points)
     joints[~(np.linalg.norm(final - goal_px, axis=1) < _AIM_TOLERANCE_PX)] = np.nan
     return joints
+
+
+def _turn_range(limits: FloatArray, count: int) -> FloatArray:
+    """`count` angles (rad) over a joint's range, one turn at most."""
+    low, high = float(limits[0]), float(limits[1])
+    if high - low > 2 * math.pi:
+        return np.linspace(-math.pi, math.pi, count, endpoint=False)
+    return np.linspace(low, high, count)
+
+
+def rough_aim(model: RobotModel, rig: Rig, joints: FloatArray, points: FloatArray,
+              goal_px: FloatArray, turns: int = 12) -> FloatArray:
+    """Starting points for `aim`: for each of N joint vectors the first joint and the pitch
+    joint, from a grid over their ranges, that point the ray of `goal_px` (N, 2) closest to
+    `points` (N, 3): Newton's method converges from there, whatever pose the rest of the arm
+    is in."""
+    pitch = pitch_joint(model)
+    limits = model.limits_rad
+    grid = np.stack(np.meshgrid(_turn_range(limits[_BODY], turns),
+                                _turn_range(limits[pitch], turns), indexing="ij"),
+                    axis=-1).reshape(-1, 2)
+    count = len(joints)
+    trials = np.repeat(joints[:, None, :], len(grid), axis=1)
+    trials[:, :, _BODY], trials[:, :, pitch] = grid[None, :, 0], grid[None, :, 1]
+    poses = forward_batch(model, trials.reshape(-1, model.dof)) @ rig.mount.transform()
+    poses = poses.reshape(count, len(grid), 4, 4)
+    rays = rig.camera.rays(goal_px)  # (N, 3) in the camera frame
+    wanted = np.einsum("ngij,nj->ngi", poses[:, :, :3, :3], rays)
+    towards = points[:, None, :] - poses[:, :, :3, 3]
+    towards /= np.linalg.norm(towards, axis=2, keepdims=True)
+    best = np.argmax(np.einsum("ngi,ngi->ng", wanted, towards), axis=1)
+    result = joints.copy()
+    result[:, _BODY], result[:, pitch] = grid[best, 0], grid[best, 1]
+    return result
 
 
 def anchor_margin(rig: Rig, pointing_deg: float) -> tuple[float, float]:
@@ -185,40 +232,36 @@ def candidate_poses(model: RobotModel, rig: Rig, draws: int, rng: np.random.Gene
                     ) -> list[Candidate]:
     """Aimed random poses within the limits seeing lights of a reference `margin_px` inside
     the image, one of them `anchor_px` inside, from `draws` joint vectors shared among the
-    references and the two ways of facing them."""
+    references: every joint drawn over its range (one turn at most), then the first joint and
+    the pitch joint turned to aim a random light at a random pixel (`rough_aim`, then `aim`);
+    poses that reach under the base's plane (`lowest_height_batch`) are dropped."""
     limits = model.limits_rad
+    # A joint that turns more than a turn reaches every angle within one.
+    draw_limits = np.where((limits[:, 1] - limits[:, 0] > 2 * math.pi)[:, None],
+                           [-math.pi, math.pi], limits)
     k = rig.camera.intrinsics
     size = np.array([k.width_px, k.height_px], dtype=float)
-    ways = []
+    candidates: list[Candidate] = []
+    count = max(draws // max(len(rig.references), 1), 1)
     for reference in rig.references:
         points = reference.positions()
         azimuth = math.atan2(float(np.mean(points[:, 1])), float(np.mean(points[:, 0])))
-        for back in (False, True):
-            body = float(_wrap(np.array(azimuth + (math.pi if back else 0.0))))
-            # The body must be able to turn the view onto the reference, a few degrees spare.
-            if limits[_BODY, 0] + 0.1 < body < limits[_BODY, 1] - 0.1:
-                ways.append((reference, body, back))
-    candidates: list[Candidate] = []
-    for reference, body, back in ways:
-        count = max(draws // max(len(ways), 1), 1)
-        points = reference.positions()
-        joints = rng.uniform(limits[:, 0], limits[:, 1], (count, model.dof))
-        joints[:, _BODY] = body
-        # Start with the camera level (ahead, or back over the shoulder); aim() refines.
-        joints[:, WRIST_PITCH] = (math.pi if back else 0.0) - joints[:, 1:WRIST_PITCH].sum(axis=1)
+        joints = rng.uniform(draw_limits[:, 0], draw_limits[:, 1], (count, model.dof))
         # A random light, the anchor, to a random pixel where it stays in view when the arm
         # points off; the other lights fall where they may.
         target = points[rng.integers(0, len(points), count)]
         low = np.maximum(margin_px, np.asarray(anchor_px, dtype=float))
         goal = low + rng.uniform(0.0, 1.0, (count, 2)) * (size - 1 - 2 * low)
-        joints = aim(model, rig, joints, target, goal)
+        joints = aim(model, rig, rough_aim(model, rig, joints, target, goal), target, goal)
         joints = joints[np.all(np.isfinite(joints), axis=1)]
         joints = joints[np.all((joints >= limits[:, 0]) & (joints <= limits[:, 1]), axis=1)]
+        joints = joints[lowest_height_batch(model, joints) >= 0.0]
         seen = visible(model, rig, joints, reference.name, margin_px)
         anchored = np.any(visible(model, rig, joints, reference.name, anchor_px), axis=1)
         ids = [t.id for t in reference.targets]
         for row, mask, anchor in zip(joints, seen, anchored, strict=True):
             if anchor and mask.any():
+                back = abs(float(_wrap(np.array(row[_BODY] - azimuth)))) > math.pi / 2
                 candidates.append(Candidate(row, reference.name,
                                             tuple(i for i, ok in zip(ids, mask, strict=True) if ok),
                                             "reaching back" if back else "facing"))
@@ -473,15 +516,24 @@ def _describe_pose(model: RobotModel, candidate: Candidate) -> str:
             f"{candidate.reference} ({how})")
 
 
+def design_interest(model: RobotModel) -> tuple[tuple[str, str, float], ...]:
+    """(axis, twist or skew, goal sigma in deg) of the misalignments a design is for: INTEREST
+    on the thesis's arm, every joint axis's twist and skew (GENERAL_GOAL_DEG) on any other."""
+    if is_thesis_arm(model):
+        return INTEREST
+    return tuple((axis, kind, GENERAL_GOAL_DEG) for axis in axis_names(model)
+                 for kind in ("twist", "skew"))
+
+
 def interest_parameters(model: RobotModel) -> list[tuple[str, str]]:
-    """(label, parameter name) of the misalignments of INTEREST the model has."""
+    """(label, parameter name) of the misalignments of `design_interest` the model has."""
     axes = axis_parameters(model)
-    return [(f"{axis}.{kind}", axes[axis][kind == "skew"]) for axis, kind, _ in INTEREST
-            if axis in axes]
+    return [(f"{axis}.{kind}", axes[axis][kind == "skew"])
+            for axis, kind, _ in design_interest(model) if axis in axes]
 
 
 def _sigma_deg(document: dict[str, Any], label: str) -> float | None:
-    axis, kind = label.split(".")
+    axis, _, kind = label.rpartition(".")
     value = document["misalignment_sigma_deg"].get(axis, {}).get(kind)
     return None if value is None else float(value)
 
@@ -495,9 +547,7 @@ def design_poses(model: RobotModel, rig: Rig, camera: str, thesis: Plan | None,
     if options.pictures < 1 or options.frames < 1:
         raise PlanError(f"a design needs at least one picture of one frame, not "
                         f"{options.pictures} of {options.frames}")
-    if model.dof <= WRIST_PITCH:
-        raise PlanError(f"pose design aims the camera with the body and the wrist pitch; robot "
-                        f"'{model.name}' has {model.dof} joints")
+    pitch_joint(model)  # two joints at least, to aim the camera with
     rng = np.random.default_rng(options.seed)
     margin = default_margin(rig) if options.margin_px is None else options.margin_px
     anchor = anchor_margin(rig, options.pointing_deg)
@@ -525,7 +575,7 @@ def design_poses(model: RobotModel, rig: Rig, camera: str, thesis: Plan | None,
     if not labels:
         raise PlanError("no candidate pose makes a misalignment of interest observable")
     interest = np.array([info.kept.index(name) for _, name in labels])
-    goals = {f"{axis}.{kind}": goal for axis, kind, goal in INTEREST}
+    goals = {f"{axis}.{kind}": goal for axis, kind, goal in design_interest(model)}
     aims = {}
     for label, _ in labels:
         theirs = _sigma_deg(baseline, label) if baseline else None
@@ -615,10 +665,11 @@ def designed_plan(model: RobotModel, rig: Rig, poses: Sequence[Candidate],
                 {"frames_per_picture": frames, "designed": True, "camera_preset": camera})
 
 
-def comparison(designed: dict[str, Any], thesis: dict[str, Any] | None) -> dict[str, Any]:
+def comparison(model: RobotModel, designed: dict[str, Any], thesis: dict[str, Any] | None
+               ) -> dict[str, Any]:
     """Per misalignment: designed and thesis predicted sigma (deg) and thesis / designed."""
     table: dict[str, Any] = {}
-    for axis, kind, goal in INTEREST:
+    for axis, kind, goal in design_interest(model):
         label = f"{axis}.{kind}"
         mine = _sigma_deg(designed, label)
         theirs = _sigma_deg(thesis, label) if thesis else None

@@ -3,16 +3,19 @@
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, Final
 
 import numpy as np
 
+from armcal.acquisition.centring import APPROACH_RAD
 from armcal.model.presets import camera_preset
 from armcal.model.rig import Rig
 from armcal.model.robot import RobotModel, axis_parameters
 from armcal.procedure.plan import Plan
-from armcal.sim.simulation import SimWorld, synthetic_observation
+from armcal.sim.simulation import Mechanics, SimWorld, synthetic_observation
 from armcal.solve.lsq import LsqOptions, LsqSolver
+
+FRAME_PERIOD_S: Final = 1 / 30  # a frame's read-out beyond its exposure (30 frames a second)
 
 
 def predicted_document(nominal: RobotModel, rig: Rig, plan: Plan, camera: str) -> dict[str, Any]:
@@ -45,4 +48,27 @@ def predicted_document(nominal: RobotModel, rig: Rig, plan: Plan, camera: str) -
         "parameters": [{"name": n, "sigma": (float(s) if seen[n] else None),
                         "identifiable": bool(seen[n])} for n, s in zip(names, sigma, strict=True)],
         "unobservable": [u.description for u in unobservable],
+        "robot_time_s": robot_time_s(plan, rig),
     }
+
+
+def robot_time_s(plan: Plan, rig: Rig, mechanics: Mechanics | None = None) -> float:
+    """The plan's time on the robot (s), at least: from zero joints each move's largest joint
+    turn at the mechanics' speed (the simulated arm's default: 1 rad/s, 57 deg/s) plus its
+    settling, approached from below as the runner does (APPROACH_RAD), and each picture's
+    frames at the camera's exposure plus FRAME_PERIOD_S. Re-aimed pictures add to it."""
+    mechanics = mechanics or Mechanics()
+    exposure_s = rig.camera.sensor.exposure_ms / 1000.0
+    current = np.zeros(len(next((s.joints_deg for s in plan.steps if s.kind == "move"), ())))
+    total = 0.0
+    for step in plan.steps:
+        if step.kind == "move" and step.joints_deg:
+            target = np.radians(step.joints_deg)
+            approach = target - APPROACH_RAD
+            for goal in (approach, target):
+                total += float(np.max(np.abs(goal - current))) / mechanics.speed_rad_s
+                total += mechanics.settle_s
+                current = goal
+        elif step.kind == "capture":
+            total += step.frames * (exposure_s + FRAME_PERIOD_S)
+    return total

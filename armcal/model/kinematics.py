@@ -64,6 +64,26 @@ def forward_batch(
     matrix M: the rotation mixes only columns 0 and 1, and M is one (4 x 4) @ (4 x 3N) product
     (the implicit bottom row 0 0 0 1 of the running product carries the position column).
     """
+    *_, columns = _running_columns(model, joints_rad, include_tool)
+    count = columns.shape[2]
+    poses = np.zeros((count, 4, 4))
+    poses[:, :3, :] = columns.transpose(2, 1, 0)
+    poses[:, 3, 3] = 1.0
+    return poses
+
+
+def lowest_height_batch(model: RobotModel, joints_rad: ArrayLike) -> FloatArray:
+    """(N,) mm: the lowest of the link frames' origins and the tool above the base plane for
+    N joint vectors (the base frame's own origin, on the floor, excluded): below 0 the arm
+    reaches under the surface it stands on."""
+    origin = model.base.transform()[:3, 3]
+    heights = [columns[3, 2] - origin[2] for columns in _running_columns(model, joints_rad, True)]
+    return np.min(np.array(heights), axis=0)
+
+
+def _running_columns(model: RobotModel, joints_rad: ArrayLike, include_tool: bool
+                     ) -> list[FloatArray]:
+    """The running product after each link, as forward_batch keeps it: (4, 3, N) each."""
     joints = model.check_joints(np.atleast_2d(np.asarray(joints_rad, dtype=float)))
     count = joints.shape[0]
     start = model.base.transform()[:3, :]
@@ -71,6 +91,7 @@ def forward_batch(
     fixed = [link.fixed_transform() for link in model.links]
     if include_tool:
         fixed[-1] = fixed[-1] @ model.tool.transform()
+    steps = []
     for index, link in enumerate(model.links):
         angle = joints[:, index] + link.theta_offset
         c, s = np.cos(angle), np.sin(angle)
@@ -78,10 +99,8 @@ def forward_batch(
         columns[1] = columns[1] * c - columns[0] * s
         columns[0] = first
         columns = (fixed[index].T @ columns.reshape(4, -1)).reshape(4, 3, count)
-    poses = np.zeros((count, 4, 4))
-    poses[:, :3, :] = columns.transpose(2, 1, 0)
-    poses[:, 3, 3] = 1.0
-    return poses
+        steps.append(columns)
+    return steps
 
 
 def frame_positions(frames: list[Frame]) -> FloatArray:

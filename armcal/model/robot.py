@@ -303,14 +303,34 @@ def is_angular(parameter_name: str) -> bool:
     return parameter_name.rpartition(".")[2] in ANGULAR_NAMES
 
 
+def axis_names(model: RobotModel) -> tuple[str, ...]:
+    """The name of each joint axis in results, joint 1 first: the thesis's names (body,
+    shoulder, elbow, wrist) for the first four axes of an arm whose joints are named as the
+    thesis's (the RM-101) or not named at all, the model's joint names otherwise (and beyond
+    the fourth); `jointK` where a joint has no name of its own."""
+    names = list(model.joint_names)  # jointK where a joint has no name
+    if tuple(names[:3]) == AXIS_NAMES[:3] or not any(link.joint for link in model.links):
+        names[:len(AXIS_NAMES)] = AXIS_NAMES[:len(names)]
+    if len(set(names)) < len(names):  # two joints of one name: by number
+        names = [f"joint{k}" for k in range(1, len(names) + 1)]
+    return tuple(names)
+
+
+def is_thesis_arm(model: RobotModel) -> bool:
+    """Whether the model is the thesis's arm (joints named body, shoulder, elbow, ...): the
+    thesis's plan and equations are built for its structure; any other arm is calibrated from
+    designed pictures by least squares."""
+    return axis_names(model)[:len(AXIS_NAMES)] == AXIS_NAMES
+
+
 def axis_parameters(model: RobotModel) -> dict[str, tuple[str, str]]:
-    """Joint axis -> its (twist, skew) parameters: the body's are in the base transform B, the
-    axis of joint k >= 2 is in link k-1 (ARCHITECTURE.md)."""
-    axes = {"body": ("base.twist", "base.skew")}
-    for index, name in enumerate(AXIS_NAMES[1:]):
-        if index < model.dof - 1:
-            link = model.links[index].name
-            axes[name] = (f"{link}.alpha", f"{link}.gamma")
+    """Joint axis (named by `axis_names`) -> its (twist, skew) parameters: the first axis's are
+    in the base transform B, the axis of joint k >= 2 is in link k-1 (ARCHITECTURE.md)."""
+    names = axis_names(model)
+    axes = {names[0]: ("base.twist", "base.skew")}
+    for index, name in enumerate(names[1:]):
+        link = model.links[index].name
+        axes[name] = (f"{link}.alpha", f"{link}.gamma")
     return axes
 
 

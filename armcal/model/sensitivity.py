@@ -23,7 +23,7 @@ import numpy as np
 from armcal.base.transforms import FloatArray
 from armcal.model.error_model import parameter_jacobian_batch
 from armcal.model.kinematics import forward_batch
-from armcal.model.robot import RobotModel, axis_parameters, is_angular
+from armcal.model.robot import AXIS_NAMES, RobotModel, axis_parameters, is_angular
 
 LENGTH_ERROR_MM: Final = 0.1
 ANGLE_ERROR_DEG: Final = 0.1
@@ -262,9 +262,10 @@ def sensitivity_curves(model: RobotModel, samples: int = CURVE_SAMPLES,
     +-90 deg). Axes the model lacks, or without two joints after their link, are left out."""
     links = [link.name for link in model.links]
     curves = []
-    for axis, (twist_name, _) in axis_parameters(model).items():
+    for index, (axis, (twist_name, _)) in enumerate(axis_parameters(model).items()):
         link_name = twist_name.split(".")[0]
-        if axis not in axes or link_name not in links:
+        role = AXIS_NAMES[index] if index < len(AXIS_NAMES) else axis
+        if (axis not in axes and role not in axes) or link_name not in links:
             continue
         axis_link = links.index(link_name)
         turned, outboard = axis_link + 1, axis_link + 2

@@ -8,11 +8,12 @@ import math
 from typing import Final
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.optimize import brentq
 
 from armcal.base.transforms import FloatArray
 from armcal.model.camera import world_to_camera
-from armcal.model.kinematics import forward, forward_batch
+from armcal.model.kinematics import forward, forward_batch, forward_frames
 from armcal.model.rig import Rig
 from armcal.model.robot import RobotModel
 from armcal.procedure.plan import PlanError
@@ -70,7 +71,29 @@ def solve_joint(
         f"(reference positions, light heights, camera mount)")
 
 
-WRIST_PITCH: Final = 3
+WRIST_PITCH: Final = 3  # the RM-101's wrist pitch; pitch_joint() for any arm
+_PARALLEL_COS: Final = math.cos(math.radians(1.0))
+
+
+def joint_axes(model: RobotModel, joints_rad: ArrayLike) -> FloatArray:
+    """(dof, 3) unit vectors: each joint's axis in the world at `joints_rad`."""
+    frames = forward_frames(model, joints_rad)
+    return np.array([frame.matrix[:3, 2] for frame in frames[:model.dof]])
+
+
+def pitch_joint(model: RobotModel) -> int:
+    """The joint (index) that tilts the camera's view up and down with the first joint turning
+    it across: the last of the joints from the second on whose axes stay parallel to the
+    second's (the RM-101's and the UR's wrist pitch, the PUMA's and the AR4's elbow). With the
+    first axis vertical, these axes are horizontal in every pose."""
+    if model.dof < 2:
+        raise PlanError(f"robot '{model.name}' has {model.dof} joint; aiming the camera needs "
+                        "two")
+    axes = joint_axes(model, np.zeros(model.dof))
+    last = 1
+    while last + 1 < model.dof and abs(float(axes[last + 1] @ axes[1])) > _PARALLEL_COS:
+        last += 1
+    return last
 
 
 def image_axes(model: RobotModel, rig: Rig, joints: np.ndarray) -> tuple[int, int]:
@@ -100,8 +123,9 @@ def facing(model: RobotModel, rig: Rig, reference: str, start: np.ndarray, *,
         joints = solve_joint(model, rig, joints, 0, middle, across, centre[across], azimuth)
         if not aim_wrist:
             return joints
-        joints = solve_joint(model, rig, joints, WRIST_PITCH, middle, vertical,
-                              centre[vertical], joints[WRIST_PITCH])
+        pitch = pitch_joint(model)
+        joints = solve_joint(model, rig, joints, pitch, middle, vertical, centre[vertical],
+                             joints[pitch])
         azimuth = joints[0]
     return joints
 

@@ -13,9 +13,9 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Annotated, Any, Final, Protocol
+from typing import Annotated, Any, Final, Protocol, Self
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from armcal.base.errors import InputError
 from armcal.base.schema import (
@@ -27,7 +27,9 @@ from armcal.base.schema import (
     OpenObject,
     Schema,
     Text,
+    closest,
     list_of,
+    problem,
     read_file,
 )
 from armcal.base.version import __version__
@@ -187,16 +189,13 @@ class KindsDocument(Schema):
     skew: OptionalNumber = None
 
 
-class AxisTableDocument(Schema):
-    """`misalignments` or `misalignment_sigma`: the joint axes the method solved."""
+# `misalignments` or `misalignment_sigma`: the joint axes the method solved, by axis name
+# (`axis_names`: body, shoulder, elbow, wrist on the thesis's arm, the joint names otherwise).
+AxisTableDocument = dict[Annotated[Text, Field(min_length=1)], KindsDocument]
 
-    body: KindsDocument = KindsDocument()
-    shoulder: KindsDocument = KindsDocument()
-    elbow: KindsDocument = KindsDocument()
-    wrist: KindsDocument = KindsDocument()
 
-    def to_table(self) -> AxisTable:
-        return self.model_dump(exclude_unset=True)
+def _table(document: AxisTableDocument) -> AxisTable:
+    return {axis: kinds.model_dump(exclude_unset=True) for axis, kinds in document.items()}
 
 
 class CombinationDocument(Schema):
@@ -263,12 +262,24 @@ class ResultDocument(Document):
     solve_time_s: Number = 0.0
     session: Text | None = None
 
+    @model_validator(mode="after")
+    def _sigmas_of_the_axes_solved(self) -> Self:
+        """A sigma table names only axes the misalignments have (a misspelt one is refused)."""
+        known = list(self.misalignments)
+        for axis in self.misalignment_sigma or {}:
+            if axis not in self.misalignments:
+                suggestion = closest(axis, known)
+                hint = (f"did you mean '{suggestion}'?" if suggestion else
+                        f"the misalignments have {', '.join(known) or 'no axis'}")
+                raise problem(f"unknown axis '{axis}'; {hint}", "misalignment_sigma")
+        return self
+
     def to_result(self) -> CalibrationResult:
         return CalibrationResult(
             method=self.method, ok=self.ok, reason=self.reason,
-            misalignments=self.misalignments.to_table(),
+            misalignments=_table(self.misalignments),
             misalignment_sigma=(None if self.misalignment_sigma is None
-                                else self.misalignment_sigma.to_table()),
+                                else _table(self.misalignment_sigma)),
             unobservable=dict(self.unobservable),
             unobservable_combinations=(
                 None if self.unobservable_combinations is None else

@@ -45,17 +45,21 @@ def test_calibration_through_the_window(qtbot: QtBot, state: AppState, controlle
     nominal, truth = state.setup.nominal, state.truth
     checked = 0
     assert "wrist" in rows  # least squares also measures the wrist pitch axis
+    assert state.result is not None
     for axis, names in axis_parameters(nominal).items():
-        if axis not in rows or axis == "wrist":  # the wrist's sigma is tenths of a degree
-            continue
-        for column, name in ((1, names[0]), (3, names[1])):
+        assert axis in rows
+        for column, name, kind in ((1, names[0], "twist"), (3, names[1], "skew")):
             shown = results.cell("misalignments", rows[axis], column)
             if shown == "not observable":
                 continue
             true = math.degrees(truth.parameter(name) - nominal.parameter(name))
-            assert abs(float(shown) - true) < 0.1, (axis, name, shown, true)
-            checked += 1
-    assert checked == 5  # body twist and skew, shoulder twist, elbow twist and skew
+            sigma = state.result.sigma_deg(axis, kind)
+            assert sigma is not None
+            # Within the thesis camera's goal, or the result's own 4 sigma where the pictures
+            # barely see an axis (the wrist's: tenths of a degree).
+            assert abs(float(shown) - true) < max(0.1, 4 * sigma), (axis, name, shown, true)
+            checked += sigma < 0.05
+    assert checked >= 5  # body twist and skew, shoulder twist, elbow twist and skew
     session = Session.open(tmp_path / "session")
     assert session.status == "finished"
     assert len(session.observations()) == len(state.plan.captures())

@@ -83,8 +83,8 @@ def _result_error(change: Change) -> str:
 
 @pytest.mark.parametrize(("change", "message"), [
     (lambda d: d.update(warning=[]), "unknown field 'warning'; did you mean 'warnings'?"),
-    (lambda d: d["misalignments"].update(elbw={}),
-     "field 'misalignments': unknown field 'elbw'; did you mean 'elbow'?"),
+    (lambda d: d["misalignment_sigma"].update(elbw={}),
+     "field 'misalignment_sigma': unknown axis 'elbw'; did you mean 'elbow'?"),
     (lambda d: d["misalignment_sigma"]["body"].update(twsit=0.1),
      "field 'misalignment_sigma.body': unknown field 'twsit'; did you mean 'twist'?"),
     (lambda d: d["parameters"][2].update(sigmaa=0.1),
