@@ -28,26 +28,32 @@ from app.acquisition import (
     camera_feed,
 )
 from app.state import AppState, LiveFrame, RunState, StepState
-from app.tasks import NewSetup, Progress, SetupChange, SetupFiles, SetupRefusedError, make_setup
+from app.tasks import (
+    NewSetup,
+    Progress,
+    SetupChange,
+    SetupFiles,
+    SetupRefusedError,
+    make_setup,
+    simulated_truth,
+)
 from app.worker import Worker, WorkerGroup
 from armcal.acquisition.registry import DriverKind, available
 from armcal.acquisition.runner import RunEvent
 from armcal.base.errors import InputError
-from armcal.model.presets import TRUTH_EXAMPLE
 from armcal.model.rig import Rig
-from armcal.model.robot import RobotModel, is_thesis_arm
+from armcal.model.robot import RobotModel
 from armcal.service import (
     CalibrationRun,
     DriverSpec,
     SessionOptions,
-    Setup,
     load_setup,
     make_world,
     new_session_folder,
     plan_for,
 )
 from armcal.sim.simulation import SimWorld
-from armcal.sim.studies import random_truth
+from armcal.sim.studies import true_misalignments_deg
 from armcal.solve.result import CalibrationResult
 from armcal.views.teaching import what_if
 
@@ -88,7 +94,7 @@ class Controller(QObject):
                       camera: str | None = None, truth: str | None = None) -> AppState:
         """The state the window opens with (made before the window is shown)."""
         setup = load_setup(robot, rig, camera)
-        truth_model = RobotModel.load(truth) if truth else _example_truth(setup)
+        truth_model = RobotModel.load(truth) if truth else simulated_truth(setup.nominal)
         return AppState(setup, plan_for(setup), truth_model)
 
     def _new_world(self) -> SimWorld:
@@ -109,6 +115,12 @@ class Controller(QObject):
         return self._request_setup(SetupChange(
             files=SetupFiles(robot, rig, camera, truth), rig=edited_rig,
             refusal="the edited rig cannot be used" if edited_rig is not None else ""))
+
+    def suggest_rig(self) -> bool:
+        """Use the rig `armcal rig suggest` makes for the robot and camera in use (on a
+        worker; see change_setup)."""
+        return self._request_setup(SetupChange(suggest_rig=True,
+                                               refusal="no rig suggested for this arm"))
 
     def change_rig(self, rig: Rig) -> bool:
         """Use a rig given as an object (the set-up panel's editor) with the robot and truth
@@ -376,7 +388,10 @@ class Controller(QObject):
             if step.kind != "capture" and step.kind != "move":
                 state.set_step_state(step.id, StepState.DONE if outcome.ok else StepState.FAILED,
                                      "" if outcome.ok else outcome.reason)
-        state.set_result(outcome)
+        # A driver without an address runs over the simulated rig: its truth is known.
+        simulated = DriverSpec.parse(self.robot_driver).address is None
+        state.set_result(outcome, true_misalignments_deg(state.truth, state.setup.nominal)
+                         if simulated else None)
         state.log_message("solved" if outcome.ok else f"the solver failed: {outcome.reason}")
 
     def _run_returned(self, outcome: CalibrationRun) -> None:
@@ -439,12 +454,3 @@ class Controller(QObject):
             self.error_raised.emit(str(error))
             return
         state.set_what_if(result)
-
-
-def _example_truth(setup: Setup) -> RobotModel:
-    """The simulated arm: the RM-101 example, or any other arm as arms come (every axis off,
-    `random_truth` of seed 0)."""
-    example = RobotModel.load(TRUTH_EXAMPLE)
-    if is_thesis_arm(setup.nominal) and example.dof == setup.nominal.dof:
-        return example
-    return random_truth(setup.nominal, np.random.default_rng(0))

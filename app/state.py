@@ -105,6 +105,8 @@ class AppState:
         self.frame: LiveFrame | None = None
         self.joints_rad: FloatArray = np.zeros(setup.nominal.dof)
         self.result: CalibrationResult | None = None
+        # A simulated run's true misalignments (deg), shown beside the measured ones.
+        self.result_truth_deg: dict[str, dict[str, float]] | None = None
         self.run_state = RunState.IDLE
         self.session_folder = ""
         self.what_if: WhatIf | None = None
@@ -184,9 +186,12 @@ class AppState:
         self.joints_rad = np.array(joints_rad, dtype=float)
         self.joints_changed.emit()
 
-    def set_result(self, result: CalibrationResult | None) -> None:
+    def set_result(self, result: CalibrationResult | None,
+                   truth_deg: dict[str, dict[str, float]] | None = None) -> None:
+        """The result shown; `truth_deg`: a simulated run's true misalignments (deg)."""
         self._changing()
         self.result = result
+        self.result_truth_deg = truth_deg if result is not None else None
         self.result_changed.emit()
 
     def set_run_state(self, state: RunState) -> None:

@@ -20,14 +20,17 @@ import numpy as np
 from armcal.acquisition.session import Session
 from armcal.base.errors import InputError
 from armcal.base.files import write_atomic
+from armcal.design.rig_suggestion import suggest_rig
+from armcal.model.presets import CAMERA_NAMES, TRUTH_EXAMPLE
 from armcal.model.rig import Rig
-from armcal.model.robot import RobotModel
+from armcal.model.robot import RobotModel, is_thesis_arm
+from armcal.model.robot_import import import_robot
 from armcal.output.export import calibrated_model, export_text
 from armcal.output.program_filter import filter_program_text
 from armcal.procedure.plan import Plan
 from armcal.service import Setup, load_setup, make_world, plan_for
 from armcal.sim.simulation import SimWorld
-from armcal.sim.studies import StudyOptions, run_shim_study
+from armcal.sim.studies import StudyOptions, random_truth, run_shim_study
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -132,6 +135,7 @@ class SetupChange:
 
     files: SetupFiles | None = None
     rig: Rig | None = None  # an edited rig, put in after the files are loaded
+    suggest_rig: bool = False  # a rig suggested for the robot (`suggest_rig`) replaces it
     neighbours: bool | None = None
     frames: int | None = None
     refusal: str = ""  # introduces why the plan cannot be made ("no plan of 0 frames ...")
@@ -156,16 +160,26 @@ def make_setup(change: SetupChange, setup: Setup, truth: RobotModel, *, neighbou
     """Load what `change` names and make the plan (the slow part: a second or so of root
     finding). Raises SetupRefusedError with the reason when a file or the plan cannot be
     used."""
-    steps = 1 if change.files is None else 2
+    steps = 1 + (change.files is not None) + change.suggest_rig
     if change.files is not None:
         files = change.files
-        yield Progress(0, steps, "loading the set-up")
+        yield Progress(0, steps, "loading the set-up (a rig suggested for an arm other than "
+                                 "the RM-101 without one)")
         try:
             setup = load_setup(files.robot, files.rig, files.camera)
             truth = RobotModel.load(files.truth) if files.truth else (
-                truth if truth.dof == setup.nominal.dof else setup.nominal)
+                truth if truth.joint_names == setup.nominal.joint_names
+                else simulated_truth(setup.nominal))
         except (InputError, OSError, ValueError) as error:
             raise SetupRefusedError(str(error)) from error
+    if change.suggest_rig:
+        yield Progress(steps - 2, steps, f"suggesting a rig for {setup.nominal.name}")
+        preset = setup.camera if setup.camera in CAMERA_NAMES else "hd"
+        try:
+            suggested = suggest_rig(setup.nominal, preset).rig
+        except InputError as error:
+            raise SetupRefusedError(str(error)) from error
+        setup = Setup(setup.nominal, suggested, preset, setup.robot_file)
     if change.rig is not None:
         rig = change.rig
         setup = Setup(setup.nominal, rig, rig.camera_preset or rig.camera.name, setup.robot_file)
@@ -178,6 +192,25 @@ def make_setup(change: SetupChange, setup: Setup, truth: RobotModel, *, neighbou
         raise SetupRefusedError(f"{change.refusal}: {error}" if change.refusal
                                 else str(error)) from error
     return NewSetup(setup, plan, truth, make_world(truth, setup.rig, seed))
+
+
+def simulated_truth(nominal: RobotModel) -> RobotModel:
+    """The simulated arm of a robot: the RM-101's example truth, or any other arm as arms
+    come (every axis off: `random_truth` of seed 0)."""
+    example = RobotModel.load(TRUTH_EXAMPLE)
+    if is_thesis_arm(nominal) and example.joint_names == nominal.joint_names:
+        return example
+    return random_truth(nominal, np.random.default_rng(0))
+
+
+def import_robot_file(path: str | Path, out: str | Path) -> RobotModel:
+    """`armcal robot import` of a URDF or a UR calibration file, written to `out`."""
+    try:
+        model = import_robot(path).model
+        model.save(out)
+    except OSError as error:
+        raise SetupRefusedError(f"cannot write {out}: {error.strerror or error}") from error
+    return model
 
 
 # --- studies --------------------------------------------------------------------------

@@ -22,11 +22,11 @@ import numpy as np
 
 from armcal.acquisition.loop import AcquisitionError
 from armcal.model.presets import CALIBRATION_FRAMES, CAMERA_NAMES, DEFAULT_CAMERA, camera_preset
-from armcal.model.robot import RobotModel, axis_names, axis_parameters, is_thesis_arm
+from armcal.model.robot import RobotModel, axis_names, is_thesis_arm
 from armcal.procedure.plan import Plan
 from armcal.service import SessionOptions, Setup, make_world, plan_for, run, start
 from armcal.sim.simulation import acquire_synthetic
-from armcal.sim.studies import random_truth
+from armcal.sim.studies import random_truth, true_misalignments_deg
 from armcal.solve.checks import GATE_FAILED
 from armcal.solve.methods import DEFAULT_METHOD, solve_observations
 from armcal.solve.result import CalibrationResult
@@ -53,14 +53,6 @@ class ArmStudyOptions:
     pictures: str = "rendered"
     # Every joint axis misaligned (random_truth's default), or the thesis's five only.
     every_axis: bool = True
-
-
-def true_misalignments_deg(truth: RobotModel, nominal: RobotModel
-                           ) -> dict[str, dict[str, float]]:
-    """Each joint axis's true twist and skew, true minus nominal (deg)."""
-    return {axis: {kind: math.degrees(truth.parameter(name) - nominal.parameter(name))
-                   for kind, name in zip(("twist", "skew"), names, strict=True)}
-            for axis, names in axis_parameters(nominal).items()}
 
 
 def accuracy_goals_deg(setup: Setup) -> dict[str, float]:

@@ -17,6 +17,7 @@ from typing import Any, Final, Literal
 
 import numpy as np
 
+from armcal.acquisition.controller_joints import ModelJointsRobot
 from armcal.acquisition.device_interfaces import Camera, Robot
 from armcal.acquisition.registry import create
 from armcal.acquisition.runner import RunControl, RunEvent, Runner, RunResult
@@ -223,10 +224,11 @@ def world_for(options: SessionOptions, rig: Rig) -> SimWorld | None:
 
 
 def open_device(kind: Literal["robot", "camera"], spec: DriverSpec, world: SimWorld | None, *,
-                realtime_factor: float = 0.0) -> Any:
+                realtime_factor: float = 0.0, options: Mapping[str, Any] | None = None) -> Any:
     """A robot or camera driver from the registry: at its address, or over the simulated rig
-    (`world`) without one. `realtime_factor` paces the simulated robot (0: as fast as it can)."""
-    settings: dict[str, Any] = {}
+    (`world`) without one. `realtime_factor` paces the simulated robot (0: as fast as it can);
+    `options`: further keyword options of the driver."""
+    settings: dict[str, Any] = dict(options or {})
     if spec.address is not None:
         settings["address"] = spec.address
     elif world is not None:
@@ -240,15 +242,27 @@ def open_device(kind: Literal["robot", "camera"], spec: DriverSpec, world: SimWo
 
 
 def open_devices(options: SessionOptions, world: SimWorld | None, *,
-                 realtime_factor: float = 0.0) -> tuple[Robot, Camera]:
-    """The session's robot and camera drivers (see `open_device`)."""
-    robot = open_device("robot", options.robot_driver, world, realtime_factor=realtime_factor)
+                 realtime_factor: float = 0.0, robot_options: Mapping[str, Any] | None = None
+                 ) -> tuple[Robot, Camera]:
+    """The session's robot and camera drivers (see `open_device`); `robot_options`: the
+    robot file's driver options for a real controller (`ControllerJoints.driver_options`)."""
+    robot = open_device("robot", options.robot_driver, world, realtime_factor=realtime_factor,
+                        options=robot_options)
     try:
         camera = open_device("camera", options.camera_driver, world)
     except Exception:
         robot.close()
         raise
     return robot, camera
+
+
+def in_model_joints(robot: Robot, nominal: RobotModel, spec: DriverSpec) -> Robot:
+    """The robot driver in the model's joint convention: a real controller (a driver with an
+    address) that counts its joints otherwise (`RobotModel.controller`) is translated; the
+    simulated rig already moves in the model's angles."""
+    if nominal.controller is None or spec.address is None:
+        return robot
+    return ModelJointsRobot(robot, nominal.controller)
 
 
 @dataclass(frozen=True)
@@ -275,6 +289,10 @@ def start(setup: Setup, plan: Plan, options: SessionOptions,
     if options.truth is not None and options.truth.dof != setup.nominal.dof:
         raise SetupError(f"the truth file has {options.truth.dof} joints, the nominal model "
                          f"{setup.nominal.dof}")
+    if options.method == "thesis" and not is_thesis_arm(setup.nominal):
+        raise SetupError(f"the thesis's equations are the RM-101's (its body, shoulder and "
+                         f"elbow pictures); robot '{setup.nominal.name}' is calibrated by least "
+                         "squares: --method lsq")
     session = Session.create(folder or new_session_folder(), robot=setup.nominal,
                              rig=setup.rig, plan=plan, options=options.to_dict())
     return Calibration(setup, plan, options, session)
@@ -368,7 +386,12 @@ def run(calibration: Calibration, *, world: SimWorld | None = None,
     `wrap_devices` lets a caller watch the devices (the window shows every frame)."""
     world = world if world is not None else world_for(calibration.options,
                                                       calibration.setup.rig)
-    robot, camera = open_devices(calibration.options, world, realtime_factor=realtime_factor)
+    controller = calibration.setup.nominal.controller
+    robot, camera = open_devices(
+        calibration.options, world, realtime_factor=realtime_factor,
+        robot_options=dict(controller.driver_options)
+        if controller is not None and calibration.options.robot_driver.address else None)
+    robot = in_model_joints(robot, calibration.setup.nominal, calibration.options.robot_driver)
     if wrap_devices is not None:
         robot, camera = wrap_devices(robot, camera)
     runner = Runner(calibration.plan, robot, camera, calibration.session,

@@ -13,13 +13,13 @@ from PySide6.QtGui import QColor, QFont, QPainter, QVector3D
 from PySide6.QtOpenGL import QOpenGLPaintDevice
 from PySide6.QtWidgets import QWidget
 
+from armcal.base.transforms import FloatArray
 from armcal.views.scene import (
     ArmScene,
     FloorGrid,
     RigScene,
-    SceneBounds,
     ViewAngles,
-    fit_distance_mm,
+    frame_points,
 )
 
 BACKGROUND: Final = QColor(24, 26, 31)
@@ -165,9 +165,15 @@ class ArmView(gl.GLViewWidget):
     def look_from(self, angles: ViewAngles) -> None:
         self.setCameraPosition(elevation=angles.elevation_deg, azimuth=angles.azimuth_deg)
 
-    def fit(self, bounds: SceneBounds) -> None:
-        """Centre on `bounds` and back off until all of it is in view."""
-        distance = fit_distance_mm(bounds.radius_mm, float(self.opts["fov"]), self.width(),
-                                   self.height())
-        self.setCameraPosition(pos=QVector3D(*(float(x) for x in bounds.centre_mm)),
-                               distance=distance)
+    def frame(self, points: FloatArray, centre_mm: FloatArray,
+              angles: ViewAngles | None = None) -> None:
+        """Look from `angles` (default: the current ones) at `centre_mm`, as close as keeps
+        every point in view (`frame_points`)."""
+        if angles is None:
+            angles = ViewAngles(float(self.opts["elevation"]), float(self.opts["azimuth"]))
+        framing = frame_points(points, angles, centre_mm, float(self.opts["fov"]),
+                               self.width(), self.height())
+        self.setCameraPosition(pos=QVector3D(*(float(x) for x in framing.centre_mm)),
+                               distance=framing.distance_mm,
+                               elevation=angles.elevation_deg, azimuth=angles.azimuth_deg)
+

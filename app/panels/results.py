@@ -68,7 +68,7 @@ class ResultsPanel(QWidget):
             self.summary.setText("No result yet: run the calibration.")
             return
         document = outcome.to_document()
-        self.tables = all_tables(document)
+        self.tables = all_tables(document, self.state.result_truth_deg)
         for name, table in self.tables.items():
             view = self.views[name]
             view.clear()

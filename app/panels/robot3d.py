@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Final
 
+import numpy as np
 from PySide6.QtGui import QShowEvent
 from PySide6.QtWidgets import (
     QCheckBox,
@@ -26,7 +27,9 @@ from armcal.output.export import ResultDocumentError, calibrated_model
 from armcal.views.scene import (
     VIEW_PRESETS,
     ArmScene,
+    ViewAngles,
     arm_scene,
+    behind_the_arm,
     exaggerated,
     floor_grid,
     rig_scene,
@@ -154,11 +157,17 @@ class RobotPanel(QWidget):
     def show_preset(self, name: str) -> None:
         assert self.view is not None
         self.view.look_from(VIEW_PRESETS[name])
-        self.fit()
+        self._frame(VIEW_PRESETS[name])
 
     def fit(self) -> None:
+        """Look from behind the arm over it towards the references, as close as keeps both
+        in view: the arm large in front, the lines behind it (`behind_the_arm`)."""
+        self._frame(behind_the_arm(self.arm.points, self.rig.points))
+
+    def _frame(self, angles: ViewAngles) -> None:
         assert self.view is not None
-        self.view.fit(scene_bounds(self.rig.points, self.arm.points))
+        points = np.vstack([self.rig.points, self.arm.points])
+        self.view.frame(points, scene_bounds(self.arm.points).centre_mm, angles)
 
     def showEvent(self, event: QShowEvent) -> None:
         super().showEvent(event)

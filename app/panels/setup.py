@@ -30,7 +30,9 @@ from PySide6.QtWidgets import (
 
 from app.controller import Controller
 from app.state import AppState, RunState
+from app.tasks import import_robot_file
 from armcal.acquisition.registry import DriverInfo, DriverKind, available
+from armcal.base.errors import InputError
 from armcal.model.presets import (
     CALIBRATION_FRAMES,
     CAMERA_NAMES,
@@ -112,8 +114,18 @@ class SetupPanel(QWidget):
             label.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
         self.open_robot_button = QPushButton("Open robot...")
         self.open_robot_button.clicked.connect(self.ask_open_robot)
+        self.import_robot_button = QPushButton("Import URDF / UR file...")
+        self.import_robot_button.setToolTip(
+            "a maker's URDF or a UR calibration file made into a robot file (armcal robot "
+            "import), with a rig suggested for it")
+        self.import_robot_button.clicked.connect(self.ask_import_robot)
         self.open_rig_button = QPushButton("Open rig...")
         self.open_rig_button.clicked.connect(self.ask_open_rig)
+        self.suggest_rig_button = QPushButton("Suggest rig")
+        self.suggest_rig_button.setToolTip(
+            "plumb lines, light heights and a mount guess that suit this arm and camera "
+            "(armcal rig suggest); the plan is made again for them")
+        self.suggest_rig_button.clicked.connect(self.suggest_rig)
         self.open_truth_button = QPushButton("Open truth...")
         self.open_truth_button.setToolTip("the geometry the simulated arm really has")
         self.open_truth_button.clicked.connect(self.ask_open_truth)
@@ -152,8 +164,9 @@ class SetupPanel(QWidget):
         file_form.addRow("Plan", self.neighbours)
         file_form.addRow("Frames", self.frames)
         for title, label, row_buttons in (
-                ("Robot", self.robot_file, (self.open_robot_button,)),
-                ("Rig", self.rig_file, (self.open_rig_button, self.save_rig_button)),
+                ("Robot", self.robot_file, (self.open_robot_button, self.import_robot_button)),
+                ("Rig", self.rig_file, (self.open_rig_button, self.suggest_rig_button,
+                                        self.save_rig_button)),
                 ("Truth", self.truth_file, (self.open_truth_button,))):
             row = QHBoxLayout()
             row.addWidget(label, 1)
@@ -253,6 +266,33 @@ class SetupPanel(QWidget):
     def open_rig(self, path: str | Path) -> bool:
         return self._request(lambda: self.controller.change_setup(
             robot=self.state.setup.robot_file or None, rig=str(path)))
+
+    def suggest_rig(self) -> bool:
+        return self._request(self.controller.suggest_rig, "suggesting a rig for the arm")
+
+    def import_robot(self, path: str | Path, out: str | Path) -> bool:
+        """Import a URDF or UR calibration file as the robot file `out` and use it, with a
+        rig suggested for it (or the preset's, on the RM-101)."""
+        try:
+            model = import_robot_file(path, out)
+        except InputError as error:
+            self._say(str(error), error=True)
+            return False
+        camera = self.state.setup.camera if self.state.setup.camera in CAMERA_NAMES else None
+        return self._request(lambda: self.controller.change_setup(robot=str(out), camera=camera),
+                             f"imported {model.name} ({model.dof} joints) as {out}")
+
+    def ask_import_robot(self) -> None:
+        path, _ = QFileDialog.getOpenFileName(
+            self, "Import a URDF or a UR calibration file", str(Path.home()),
+            "Robot descriptions (*.urdf *.yaml *.yml)")
+        if not path:
+            return
+        out, _ = QFileDialog.getSaveFileName(self, "Save the robot file",
+                                             str(Path(path).with_suffix(".json")),
+                                             "JSON files (*.json)")
+        if out:
+            self.import_robot(path, out)
 
     def _change_keeping_rig(self, *, robot: str | None = None, truth: str | None = None) -> bool:
         """Another robot or truth file with the rig in use: its file, or the edited rig put
@@ -405,6 +445,6 @@ class SetupPanel(QWidget):
         idle = not run_state.active
         for widget in (self.robot_driver, self.camera_driver, self.preset, self.method,
                        self.neighbours, self.frames, self.open_robot_button, self.open_rig_button,
-                       self.open_truth_button,
+                       self.open_truth_button, self.import_robot_button, self.suggest_rig_button,
                        self.apply_button, self.revert_button, self.references, self.lights):
             widget.setEnabled(idle)

@@ -8,8 +8,8 @@ of a group, e.g. `shoulder.twist.py`) and applied to the whole group, and the la
 the group may only adjust the turned joint itself.
 
 Horizontal offsets are removed with the body joint; vertical ones with the turned joint of a
-horizontal axis, or with the pitch joint (`pitch_joint`: the RM-101's wrist pitch) for the
-body's pictures.
+horizontal axis, or for the body's pictures with the joint that tilts the view best at the
+planned pose (`aiming_joints`: the RM-101's wrist pitch).
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from armcal.model.kinematics import forward
 from armcal.model.rig import Rig
 from armcal.model.robot import RobotModel
 from armcal.procedure.plan import Plan, Step
-from armcal.procedure.view_geometry import image_axes, pitch_joint
+from armcal.procedure.view_geometry import aiming_joints, image_axes
 
 AXIS_JOINT: Final = {"body": 0, "shoulder": 1, "elbow": 2, "wrist": 3}
 MAX_ATTEMPTS: Final = 4
@@ -103,7 +103,8 @@ class Centring:
         """(joint for horizontal offsets, joint for vertical offsets), None = leave as is."""
         turned = AXIS_JOINT[step.axis]
         if step.axis == "body":
-            return (0, pitch_joint(self.model) if first_of_group else None)
+            tilt = int(aiming_joints(self.model, self.rig, self.planned_joints(step))[0])
+            return (0, tilt if first_of_group else None)
         return (0 if first_of_group else None, turned)
 
     def _image_jacobian(self, joints: FloatArray, target_ids: list[str],

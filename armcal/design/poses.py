@@ -69,6 +69,7 @@ from armcal.model.robot import (
 )
 from armcal.procedure.plan import Plan, PlanError, Step
 from armcal.procedure.view_geometry import (
+    aiming_joints,
     camera_points,
     lights_in_view,
     pitch_joint,
@@ -91,6 +92,9 @@ INTEREST: Final = (("body", "twist", 0.01), ("body", "skew", 0.01), ("shoulder",
 GENERAL_GOAL_DEG: Final = 0.01  # on arms other than the thesis's, for every axis
 MARGIN_FRACTION: Final = 0.08  # lights at least this share of the smaller image side inside
 _BODY: Final = 0
+# Designed poses keep this far inside every joint limit: the runner approaches each pose from
+# 1 deg below and re-aims by a degree or so.
+AIM_ROOM_RAD: Final = math.radians(2.0)
 _AIM_TOLERANCE_PX: Final = 1e-3
 
 
@@ -149,27 +153,29 @@ def _pixels(model: RobotModel, rig: Rig, joints: FloatArray, points: FloatArray)
 
 def aim(model: RobotModel, rig: Rig, joints: FloatArray, points: FloatArray,
         goal_px: FloatArray, iterations: int = 15) -> FloatArray:
-    """Turn the first joint and the pitch joint (`pitch_joint`) of N joint vectors so that
-    `points` (mm; one (3,) for all, or (N, 3)) land at `goal_px` (N, 2) in the nominal camera
-    (Newton's method; NaN rows where it fails)."""
+    """Turn the first joint and each pose's aiming joint (`aiming_joints`: the one that tilts
+    the view best there, as the runner re-aims) of N joint vectors so that `points` (mm; one
+    (3,) for all, or (N, 3)) land at `goal_px` (N, 2) in the nominal camera (Newton's method;
+    NaN rows where it fails)."""
     joints = np.array(joints, dtype=float)
     count = len(joints)
     points = np.broadcast_to(np.asarray(points, dtype=float), (count, 3))
-    columns = (_BODY, pitch_joint(model))
+    rows = np.arange(count)
+    tilt = aiming_joints(model, rig, joints)
     for _ in range(iterations):
         here = _pixels(model, rig, joints, points)
         jacobian = np.zeros((count, 2, 2))
-        for position, joint in enumerate(columns):
+        for position, columns in enumerate((np.full(count, _BODY), tilt)):
             moved = joints.copy()
-            moved[:, joint] += 1e-6
+            moved[rows, columns] += 1e-6
             jacobian[:, :, position] = (_pixels(model, rig, moved, points) - here) / 1e-6
         bad = ~np.all(np.isfinite(jacobian.reshape(count, -1)), axis=1) \
             | (np.abs(np.linalg.det(np.nan_to_num(jacobian))) < 1e-9)
         jacobian[bad] = np.eye(2)
         step = np.linalg.solve(jacobian, np.nan_to_num(goal_px - here)[:, :, None])[:, :, 0]
         step = np.clip(step, -0.3, 0.3)
-        joints[:, columns[0]] += step[:, 0]
-        joints[:, columns[1]] += step[:, 1]
+        joints[:, _BODY] += step[:, 0]
+        joints[rows, tilt] += step[:, 1]
         joints[bad] = np.nan
     final = _pixels(model, rig, np.nan_to_num(joints), points)
     joints[~(np.linalg.norm(final - goal_px, axis=1) < _AIM_TOLERANCE_PX)] = np.nan
@@ -254,7 +260,9 @@ def candidate_poses(model: RobotModel, rig: Rig, draws: int, rng: np.random.Gene
         goal = low + rng.uniform(0.0, 1.0, (count, 2)) * (size - 1 - 2 * low)
         joints = aim(model, rig, rough_aim(model, rig, joints, target, goal), target, goal)
         joints = joints[np.all(np.isfinite(joints), axis=1)]
-        joints = joints[np.all((joints >= limits[:, 0]) & (joints <= limits[:, 1]), axis=1)]
+        # Room to re-aim and to approach from below: AIM_ROOM_RAD inside every limit.
+        joints = joints[np.all((joints >= limits[:, 0] + AIM_ROOM_RAD)
+                               & (joints <= limits[:, 1] - AIM_ROOM_RAD), axis=1)]
         joints = joints[lowest_height_batch(model, joints) >= 0.0]
         seen = visible(model, rig, joints, reference.name, margin_px)
         anchored = np.any(visible(model, rig, joints, reference.name, anchor_px), axis=1)
@@ -658,9 +666,11 @@ def designed_plan(model: RobotModel, rig: Rig, poses: Sequence[Candidate],
                           f"Designed pose {number}: {_describe_pose(model, pose)}.",
                           axis="body",
                           joints_deg=tuple(float(v) for v in np.degrees(pose.joints))))
+        # Any of its lights makes the picture count (least squares takes each light alone):
+        # the true arm, pointing a little off, may leave one near the edge out of view.
         steps.append(Step(capture_id, "capture", why, axis="body", targets=pose.targets,
                           reference=pose.reference, frames=frames,
-                          depends_on=(f"{capture_id}.move",), role="design"))
+                          depends_on=(f"{capture_id}.move",), role="design", min_targets=1))
     return Plan(model.name, rig.camera.name, tuple(steps),
                 {"frames_per_picture": frames, "designed": True, "camera_preset": camera})
 

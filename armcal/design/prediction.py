@@ -7,7 +7,7 @@ from typing import Any, Final
 
 import numpy as np
 
-from armcal.acquisition.centring import APPROACH_RAD
+from armcal.acquisition.centring import approach_pose
 from armcal.model.presets import camera_preset
 from armcal.model.rig import Rig
 from armcal.model.robot import RobotModel, axis_parameters
@@ -48,24 +48,25 @@ def predicted_document(nominal: RobotModel, rig: Rig, plan: Plan, camera: str) -
         "parameters": [{"name": n, "sigma": (float(s) if seen[n] else None),
                         "identifiable": bool(seen[n])} for n, s in zip(names, sigma, strict=True)],
         "unobservable": [u.description for u in unobservable],
-        "robot_time_s": robot_time_s(plan, rig),
+        "robot_time_s": robot_time_s(plan, rig, nominal),
     }
 
 
-def robot_time_s(plan: Plan, rig: Rig, mechanics: Mechanics | None = None) -> float:
+def robot_time_s(plan: Plan, rig: Rig, model: RobotModel,
+                 mechanics: Mechanics | None = None) -> float:
     """The plan's time on the robot (s), at least: from zero joints each move's largest joint
     turn at the mechanics' speed (the simulated arm's default: 1 rad/s, 57 deg/s) plus its
-    settling, approached from below as the runner does (APPROACH_RAD), and each picture's
-    frames at the camera's exposure plus FRAME_PERIOD_S. Re-aimed pictures add to it."""
+    settling, through the pose below it the runner approaches from (`approach_pose`), and
+    each picture's frames at the camera's exposure plus FRAME_PERIOD_S. Re-aimed pictures add
+    to it."""
     mechanics = mechanics or Mechanics()
     exposure_s = rig.camera.sensor.exposure_ms / 1000.0
-    current = np.zeros(len(next((s.joints_deg for s in plan.steps if s.kind == "move"), ())))
+    current = np.zeros(model.dof)
     total = 0.0
     for step in plan.steps:
         if step.kind == "move" and step.joints_deg:
             target = np.radians(step.joints_deg)
-            approach = target - APPROACH_RAD
-            for goal in (approach, target):
+            for goal in (approach_pose(target, current, model.limits_rad), target):
                 total += float(np.max(np.abs(goal - current))) / mechanics.speed_rad_s
                 total += mechanics.settle_s
                 current = goal

@@ -9,7 +9,8 @@ The choices, in order:
    axis's height at zero joints).
 2. Light heights: LIGHTS_PER_LINE lights from the shoulder height minus half the reach (not
    below MIN_LIGHT_HEIGHT_MM) to the shoulder height plus half the reach: the heights at which
-   the camera looks at the lines level, so that pictures near level see them.
+   the camera looks at the lines level, so that pictures near level see them; each gap
+   GAP_RATIO times the one below, so that any two neighbouring lights are told apart.
 3. Distance: far enough that the lines stand clear of the arm (REACH_FACTOR times the reach,
    at least CLEARANCE_MM beyond it) and that neighbouring lights fit in one picture together
    (their spacing at most NEIGHBOURS_IN_VIEW of the picture's height); then the candidates
@@ -40,6 +41,7 @@ from armcal.model.robot import RobotModel
 from armcal.procedure.plan import PlanError
 
 LIGHTS_PER_LINE: Final = 4
+GAP_RATIO: Final = 1.4  # each gap between lights this many times the one below
 MIN_LIGHT_HEIGHT_MM: Final = 100.0
 REACH_FACTOR: Final = 3.0
 CLEARANCE_MM: Final = 500.0
@@ -89,16 +91,21 @@ def arm_extent(model: RobotModel, rig: Rig, seed: int = 0) -> ArmExtent:
 
 
 def light_heights(extent: ArmExtent, count: int = LIGHTS_PER_LINE) -> tuple[float, ...]:
+    """From the shoulder height minus half the reach to plus half of it, each gap GAP_RATIO
+    times the one below: two neighbouring lights alone in a picture tell which two they are
+    by their spacing (equal gaps would fit the line in count - 1 ways)."""
     low = max(MIN_LIGHT_HEIGHT_MM, extent.shoulder_height_mm - extent.reach_mm / 2)
     high = max(low + 50.0 * (count - 1), extent.shoulder_height_mm + extent.reach_mm / 2)
-    return tuple(round(float(h), 0) for h in np.linspace(low, high, count))
+    gaps = GAP_RATIO ** np.arange(count - 1)
+    steps = np.concatenate([[0.0], np.cumsum(gaps)]) / np.sum(gaps)
+    return tuple(round(float(low + (high - low) * f), 0) for f in steps)
 
 
 def least_distance_mm(extent: ArmExtent, heights: Sequence[float], camera: CameraModel
                       ) -> float:
     """Clear of the arm, and close enough that two neighbouring lights share a picture."""
     k = camera.intrinsics
-    spacing = (max(heights) - min(heights)) / max(len(heights) - 1, 1)
+    spacing = float(np.max(np.diff(heights))) if len(heights) > 1 else 0.0
     field_of_view = min(k.height_px / k.fy, k.width_px / k.fx)  # tan of the narrower angle
     neighbours = spacing / (NEIGHBOURS_IN_VIEW * field_of_view)
     clear = max(REACH_FACTOR * extent.reach_mm, extent.reach_mm + CLEARANCE_MM)
@@ -145,16 +152,19 @@ def suggest_rig(model: RobotModel, camera: str | dict[str, Any], *, room_mm: flo
     extent = arm_extent(model, probe, seed)
     heights = light_heights(extent)
     least = least_distance_mm(extent, heights, probe.camera)
+    gaps = np.diff(heights)
     azimuths = line_directions(model)
     explanations = [
         f"the camera reaches {extent.reach_mm:.0f} mm from the first axis; the second axis is "
         f"{extent.shoulder_height_mm:.0f} mm above the base",
         f"lights at {', '.join(f'{h:.0f}' for h in heights)} mm: from the shoulder height minus "
-        "half the reach to plus half of it, where the camera looks at the lines level",
+        "half the reach to plus half of it, where the camera looks at the lines level; each "
+        f"gap {GAP_RATIO:g} times the one below, so two lights alone in a picture say which "
+        "they are",
         f"lines at least {least:.0f} mm from the base: {REACH_FACTOR:g} times the reach and "
-        f"{CLEARANCE_MM:.0f} mm beyond it, and neighbouring lights "
-        f"{(max(heights) - min(heights)) / (len(heights) - 1):.0f} mm apart within "
-        f"{100 * NEIGHBOURS_IN_VIEW:.0f} % of the picture",
+        f"{CLEARANCE_MM:.0f} mm beyond it, and neighbouring lights up to "
+        f"{float(np.max(gaps)):.0f} mm apart within {100 * NEIGHBOURS_IN_VIEW:.0f} % of the "
+        "picture",
         f"two lines at azimuths {math.degrees(azimuths[0]):.0f} and "
         f"{math.degrees(azimuths[1]):.0f} deg (the first joint turns "
         f"{math.degrees(model.limits_rad[0, 0]):.0f}..{math.degrees(model.limits_rad[0, 1]):.0f}"

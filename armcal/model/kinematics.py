@@ -81,6 +81,16 @@ def lowest_height_batch(model: RobotModel, joints_rad: ArrayLike) -> FloatArray:
     return np.min(np.array(heights), axis=0)
 
 
+def joint_axes_batch(model: RobotModel, joints_rad: ArrayLike) -> FloatArray:
+    """(N, dof, 3): each joint's axis in the world for N joint vectors (the first joint's is
+    the base frame's z, joint k+1's the z of the frame after link k)."""
+    steps = _running_columns(model, joints_rad, False)
+    count = steps[0].shape[2]
+    first = np.repeat(model.base.transform()[:3, 2][None, :], count, axis=0)
+    later = [columns[2].T for columns in steps[:-1]]  # column 2, its three rows, per pose
+    return np.stack([first, *later], axis=1)
+
+
 def _running_columns(model: RobotModel, joints_rad: ArrayLike, include_tool: bool
                      ) -> list[FloatArray]:
     """The running product after each link, as forward_batch keeps it: (4, 3, N) each."""

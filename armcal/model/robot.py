@@ -12,11 +12,11 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 from pathlib import Path
-from typing import Annotated, Any, Final
+from typing import Annotated, Any, Final, Literal, Self
 
 import numpy as np
 from numpy.typing import ArrayLike
-from pydantic import field_validator
+from pydantic import Field, field_validator, model_validator
 
 from armcal.base.errors import InputError
 from armcal.base.files import write_json_atomic
@@ -143,6 +143,41 @@ class Tool:
 
 
 @dataclass(frozen=True)
+class ControllerJoints:
+    """How the arm's controller counts its joints, when not as the model does: controller
+    joint i is model joint `order[i]` (0-based) times `direction[i]` (+1 or -1) plus
+    `zero_rad[i]`. `source` says where the convention comes from (the firmware, the maker's
+    ROS driver)."""
+
+    order: tuple[int, ...]
+    direction: tuple[float, ...]
+    zero_rad: tuple[float, ...]
+    source: str = ""
+    # Keyword options of the arm's driver that belong to the arm (the AR4's model=mk1).
+    driver_options: tuple[tuple[str, str], ...] = ()
+
+    def to_controller(self, joints_rad: ArrayLike) -> FloatArray:
+        """Model joint angles (rad) -> the controller's (rad), in the controller's order."""
+        joints = np.asarray(joints_rad, dtype=float)
+        return np.asarray(joints[list(self.order)] * np.array(self.direction)
+                          + np.array(self.zero_rad), dtype=float)
+
+    def to_model(self, controller_rad: ArrayLike) -> FloatArray:
+        """The controller's joint angles (rad) -> the model's (rad), in the model's order."""
+        values = (np.asarray(controller_rad, dtype=float) - np.array(self.zero_rad)) \
+            / np.array(self.direction)
+        joints = np.empty(len(self.order))
+        joints[list(self.order)] = values
+        return joints
+
+    def limits_to_model(self, controller_limits_rad: ArrayLike) -> FloatArray:
+        """(n, 2) controller limits -> the model joints' (low, high), rad."""
+        limits = np.asarray(controller_limits_rad, dtype=float)
+        ends = np.stack([self.to_model(limits[:, 0]), self.to_model(limits[:, 1])], axis=1)
+        return np.sort(ends, axis=1)
+
+
+@dataclass(frozen=True)
 class RobotModel:
     """A serial arm of revolute joints. Parameter names follow ARCHITECTURE.md:
     `base.twist`, `base.skew`, `<link name>.<theta_offset|r|l|alpha|gamma>`."""
@@ -153,6 +188,7 @@ class RobotModel:
     tool: Tool = field(default_factory=Tool)
     description: str = ""
     source: str = ""
+    controller: ControllerJoints | None = None  # None: the controller counts as the model
 
     @property
     def dof(self) -> int:
@@ -274,7 +310,13 @@ class RobotModel:
                 "xyz": [float(x) for x in self.tool.xyz],
                 "rpy": [_deg(a) for a in self.tool.rpy],
             },
-        }
+        } | ({} if self.controller is None else {"controller": {
+            "joint_order": [index + 1 for index in self.controller.order],
+            "direction": [int(d) for d in self.controller.direction],
+            "zero_deg": [_deg(z) for z in self.controller.zero_rad],
+            "source": self.controller.source}
+            | ({"driver_options": dict(self.controller.driver_options)}
+               if self.controller.driver_options else {})})
 
     def save(self, path: str | Path) -> None:
         """Write the model file atomically (a crash never leaves half a file)."""
@@ -405,6 +447,35 @@ class ToolDocument(Schema):
         return Tool(xyz=self.xyz, rpy=(roll, pitch, yaw))
 
 
+class ControllerDocument(Schema):
+    """`controller`: how the arm's controller counts its joints, when not as the model does
+    (controller joint i = direction[i] * model joint joint_order[i] + zero_deg[i])."""
+
+    joint_order: tuple[Annotated[int, Field(ge=1)], ...]
+    direction: tuple[Literal[1, -1], ...]
+    zero_deg: tuple[Number, ...]
+    source: Text = ""
+    driver_options: dict[Text, Text] = Field(default_factory=dict)
+
+    @model_validator(mode="after")
+    def _one_entry_per_joint(self) -> Self:
+        count = len(self.joint_order)
+        if sorted(self.joint_order) != list(range(1, count + 1)):
+            raise problem(f"expected each joint 1..{count} once, got {list(self.joint_order)}",
+                          "joint_order")
+        for key in ("direction", "zero_deg"):
+            if len(getattr(self, key)) != count:
+                raise problem(f"expected {count} values (one per joint of joint_order), got "
+                              f"{len(getattr(self, key))}", key)
+        return self
+
+    def to_controller(self) -> ControllerJoints:
+        return ControllerJoints(tuple(i - 1 for i in self.joint_order),
+                                tuple(float(d) for d in self.direction),
+                                tuple(math.radians(z) for z in self.zero_deg), self.source,
+                                tuple(sorted(self.driver_options.items())))
+
+
 class RobotDocument(Document):
     """An `armcal.robot/1` file: a nominal model, or a truth file of the simulated rig."""
 
@@ -419,6 +490,7 @@ class RobotDocument(Document):
     base: BaseDocument = BaseDocument()
     links: list[LinkDocument]
     tool: ToolDocument = ToolDocument()
+    controller: ControllerDocument | None = None
 
     @field_validator("links")
     @classmethod
@@ -438,9 +510,15 @@ class RobotDocument(Document):
         return links
 
     def to_model(self) -> RobotModel:
+        if self.controller is not None and len(self.controller.joint_order) != len(self.links):
+            raise DocumentError("controller.joint_order",
+                                f"expected {len(self.links)} joints (one per link), got "
+                                f"{len(self.controller.joint_order)}")
         return RobotModel(name=self.name, links=tuple(link.to_link() for link in self.links),
                           base=self.base.to_base(), tool=self.tool.to_tool(),
-                          description=self.description, source=self.source)
+                          description=self.description, source=self.source,
+                          controller=None if self.controller is None
+                          else self.controller.to_controller())
 
 
 def parse_joint_list_deg(text: str, model: RobotModel) -> FloatArray:

@@ -14,6 +14,8 @@ MISALIGNMENT_HEADER: Final = ("joint axis", "twist (deg)", "twist sigma (deg)", 
                               "skew sigma (deg)")
 PARAMETER_HEADER: Final = ("parameter", "unit", "nominal", "identified", "difference", "sigma",
                            "identifiable")
+TRUTH_HEADER: Final = ("true twist (deg)", "true skew (deg)")
+KINDS: Final = ("twist", "skew")
 UNOBSERVABLE_HEADER: Final = ("what", "why")
 CHECKS_HEADER: Final = ("check", "what")
 
@@ -39,8 +41,17 @@ def _number(value: Any, digits: int) -> str:
     return "" if value is None else f"{float(value):.{digits}f}"
 
 
-def misalignment_table(document: dict[str, Any]) -> Table:
-    """One row per joint axis; "not observable" where the solver gave no value."""
+def _sigma(value: Any) -> str:
+    """A sigma to `digits` decimals, or to two significant digits when that would show 0."""
+    if value is None:
+        return ""
+    return f"{float(value):.4f}" if abs(float(value)) >= 0.001 else f"{float(value):.2g}"
+
+
+def misalignment_table(document: dict[str, Any],
+                       truth_deg: dict[str, dict[str, float]] | None = None) -> Table:
+    """One row per joint axis; "not observable" where the solver gave no value. With
+    `truth_deg` (a simulated run's true misalignments), the true twist and skew at the end."""
     sigmas = document.get("misalignment_sigma") or {}
     rows = []
     for axis, kinds in document.get("misalignments", {}).items():
@@ -48,9 +59,12 @@ def misalignment_table(document: dict[str, Any]) -> Table:
         for kind in ("twist", "skew"):
             value = kinds.get(kind)
             row.append("not observable" if value is None else _number(value, 4))
-            row.append(_number((sigmas.get(axis) or {}).get(kind), 4))
+            row.append(_sigma((sigmas.get(axis) or {}).get(kind)))
+        if truth_deg is not None:
+            row += [_number((truth_deg.get(axis) or {}).get(kind), 4) for kind in KINDS]
         rows.append(tuple(row))
-    return Table(MISALIGNMENT_HEADER, tuple(rows))
+    header = MISALIGNMENT_HEADER + (TRUTH_HEADER if truth_deg is not None else ())
+    return Table(header, tuple(rows))
 
 
 def parameter_table(document: dict[str, Any]) -> Table:
@@ -89,8 +103,9 @@ def checks_table(document: dict[str, Any]) -> Table:
     return Table(CHECKS_HEADER, tuple(rows))
 
 
-def all_tables(document: dict[str, Any]) -> dict[str, Table]:
-    return {"misalignments": misalignment_table(document),
+def all_tables(document: dict[str, Any],
+               truth_deg: dict[str, dict[str, float]] | None = None) -> dict[str, Table]:
+    return {"misalignments": misalignment_table(document, truth_deg),
             "parameters": parameter_table(document),
             "unobservable": unobservable_table(document),
             "checks": checks_table(document)}

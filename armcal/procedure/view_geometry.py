@@ -13,7 +13,7 @@ from scipy.optimize import brentq
 
 from armcal.base.transforms import FloatArray
 from armcal.model.camera import world_to_camera
-from armcal.model.kinematics import forward, forward_batch, forward_frames
+from armcal.model.kinematics import forward, forward_batch, forward_frames, joint_axes_batch
 from armcal.model.rig import Rig
 from armcal.model.robot import RobotModel
 from armcal.procedure.plan import PlanError
@@ -73,6 +73,7 @@ def solve_joint(
 
 WRIST_PITCH: Final = 3  # the RM-101's wrist pitch; pitch_joint() for any arm
 _PARALLEL_COS: Final = math.cos(math.radians(1.0))
+AIMING_SHARE: Final = 0.7  # a joint that tilts the view this well counts as the best
 
 
 def joint_axes(model: RobotModel, joints_rad: ArrayLike) -> FloatArray:
@@ -94,6 +95,24 @@ def pitch_joint(model: RobotModel) -> int:
     while last + 1 < model.dof and abs(float(axes[last + 1] @ axes[1])) > _PARALLEL_COS:
         last += 1
     return last
+
+
+def aiming_joints(model: RobotModel, rig: Rig, joints_rad: ArrayLike) -> np.ndarray:
+    """(N,) for N joint vectors: the joint that best tilts the view where the first joint
+    turns it across: of the joints after the first, the one whose turn moves the view
+    direction most at right angles to the first joint's move (a camera looking along a
+    joint's axis only rolls about it), the last of those within AIMING_SHARE of the best (a
+    wrist joint moves the camera least)."""
+    joints = np.atleast_2d(np.asarray(joints_rad, dtype=float))
+    axes = joint_axes_batch(model, joints)
+    view = (forward_batch(model, joints) @ rig.mount.transform())[:, :3, 2]
+    moves = np.cross(axes, view[:, None, :])  # how each joint turns the view direction
+    first = moves[:, 0, :]
+    across = np.linalg.norm(np.cross(moves, first[:, None, :]), axis=2)  # |m_k x m_0|
+    across[:, 0] = -1.0
+    best = across.max(axis=1, keepdims=True)
+    good = across >= AIMING_SHARE * best
+    return np.asarray(model.dof - 1 - np.argmax(good[:, ::-1], axis=1), dtype=int)
 
 
 def image_axes(model: RobotModel, rig: Rig, joints: np.ndarray) -> tuple[int, int]:

@@ -381,8 +381,10 @@ def random_truth(nominal: RobotModel, rng: np.random.Generator, *, lengths_mm: f
     skew) are drawn, the thesis's case; without `wrist_offsets` the joints after the elbow keep
     their nominal offsets. The draws come in that order, so a seed's thesis misalignments,
     lengths and offsets are the same with and without `every_axis`."""
-    deltas = {name: math.radians(rng.uniform(-1, 1)) for name in
-              ("base.twist", "base.skew", "link1.alpha", "link2.alpha", "link2.gamma")}
+    axes = list(axis_parameters(nominal).values())
+    thesis_five = [axes[0][0], axes[0][1]] + ([axes[1][0]] if len(axes) > 1 else []) \
+        + (list(axes[2]) if len(axes) > 2 else [])
+    deltas = {name: math.radians(rng.uniform(-1, 1)) for name in thesis_five}
     for index, link in enumerate(nominal.links):
         deltas[f"{link.name}.r"] = rng.uniform(-lengths_mm, lengths_mm)
         deltas[f"{link.name}.l"] = rng.uniform(-lengths_mm, lengths_mm)
@@ -394,6 +396,15 @@ def random_truth(nominal: RobotModel, rng: np.random.Generator, *, lengths_mm: f
                 if name not in deltas:
                     deltas[name] = math.radians(rng.uniform(-1, 1))
     return nominal.with_parameter_deltas(deltas)
+
+
+def true_misalignments_deg(truth: RobotModel, nominal: RobotModel
+                           ) -> dict[str, dict[str, float]]:
+    """Each joint axis's true twist and skew, true minus nominal (deg): what a simulated
+    calibration should find."""
+    return {axis: {kind: math.degrees(truth.parameter(name) - nominal.parameter(name))
+                   for kind, name in zip(("twist", "skew"), names, strict=True)}
+            for axis, names in axis_parameters(nominal).items()}
 
 
 @dataclass(frozen=True)

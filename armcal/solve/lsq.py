@@ -70,6 +70,15 @@ RELATIVE_SINGULAR_LIMIT: Final = 1e-6
 SIGMA_LIMIT_RAD: Final = math.radians(2.0)
 SIGMA_LIMIT_MM: Final = 20.0  # and px for the intrinsics
 PIXEL_SIGMA_FLOOR_PX: Final = 0.01
+# The sizes arms come with, for the robot parameters the pictures cannot see (held at nominal):
+# how far each may be from nominal when its effect on the others is weighed.
+HELD_ANGLE_RAD: Final = math.radians(1.0)
+HELD_LENGTH_MM: Final = 0.5
+HELD_EVALUATIONS: Final = 12
+# A misalignment whose sigma exceeds this is reported as not determined by the pictures (null
+# with the reason), its estimate kept among the parameters: a number with a sigma of tenths
+# of a degree is the prior and the noise, not a measurement of the axis.
+REPORT_SIGMA_LIMIT_RAD: Final = math.radians(0.25)
 METHOD: Final = "lsq"
 # The robust pre-fit's soft-l1 scale in sigmas: residuals within it count as in the plain fit.
 ROBUST_SCALE: Final = 3.0
@@ -100,6 +109,9 @@ class LsqOptions:
     # for identifiability and covariance and scipy's 2-point differences in the solve (the
     # first implementation, kept as the check and the benchmarks' baseline; much slower).
     jacobian: Literal["analytic", "numeric"] = "analytic"
+    # Add to the covariance what the robot parameters the pictures cannot see do to the
+    # others at the sizes arms come with (`LsqSolver.held_covariance`).
+    consider_held: bool = True
 
 
 @dataclass(frozen=True)
@@ -577,6 +589,8 @@ class LsqSolver:
         values[free] = solution.x
         final = problem.derivative(values)[:, free]
         covariance = covariance_of(final)
+        if options.consider_held and options.loss == "linear":
+            covariance = covariance + self.held_covariance(values, identifiable)
         sigma = np.full(len(names), np.nan)
         sigma[free] = np.sqrt(np.clip(np.diag(covariance), 0.0, None))
         pixels = problem.predict(values) - problem.measured
@@ -599,6 +613,44 @@ class LsqSolver:
             solve_time_s=time.perf_counter() - start)
         return replace(result, misalignments=misalignments(result, problem.nominal))
 
+    def held_covariance(self, values: FloatArray, identifiable: np.ndarray) -> FloatArray:
+        """Covariance over the free unknowns from the robot parameters held at nominal (not
+        seen by the pictures): each moved by HELD_ANGLE_RAD or HELD_LENGTH_MM and the fit
+        redone from `values` (Levenberg-Marquardt, at most HELD_EVALUATIONS evaluations); the
+        change, as a uniform draw of that size (variance change^2 / 3). First order calls
+        these parameters unobservable, yet their effect on the others is second order, not
+        zero: a held shoulder skew is a body offset only while the twists are nominal (a
+        consider covariance, as orbit determination has it)."""
+        problem = self.problem
+        free = np.flatnonzero(identifiable)
+        added = np.zeros((len(free), len(free)))
+        for index, name in enumerate(problem.names):
+            size = _held_size(name, problem.nominal)
+            if identifiable[index] or size is None:
+                continue
+            moved = values.copy()
+            moved[index] += size
+
+            def residuals(x: FloatArray, moved: FloatArray = moved) -> FloatArray:
+                trial = moved.copy()
+                trial[free] = x
+                return problem.residuals(trial)
+
+            def jacobian_of(x: FloatArray, moved: FloatArray = moved) -> FloatArray:
+                trial = moved.copy()
+                trial[free] = x
+                return problem.jacobian(trial)[:, free]
+
+            try:
+                refit = least_squares(residuals, values[free], method="lm", jac=jacobian_of,
+                                      x_scale="jac", xtol=1e-10, ftol=1e-12, gtol=1e-10,
+                                      max_nfev=HELD_EVALUATIONS)
+            except (ValueError, np.linalg.LinAlgError):
+                continue
+            change = refit.x - values[free]
+            added += np.outer(change, change) / 3.0
+        return added
+
     def _failed(self, reason: str, start: float) -> LsqResult:
         problem = self.problem
         count = len(problem.names)
@@ -607,6 +659,17 @@ class LsqSolver:
                          np.full(count, np.nan), (False,) * count, (), np.zeros((0, 0)),
                          problem.nominal, problem.rig.mount, float("nan"), float("nan"),
                          len(problem.observations), 0, 0, time.perf_counter() - start)
+
+
+def _held_size(name: str, model: RobotModel) -> float | None:
+    """How far a robot parameter may be from nominal on an arm as it comes (rad, mm); None for
+    the camera's and the lights' unknowns."""
+    owner, _, what = name.partition(".")
+    if owner != "base" and owner not in {link.name for link in model.links}:
+        return None
+    if what in ("r", "l"):
+        return HELD_LENGTH_MM
+    return HELD_ANGLE_RAD if is_angular(name) else None
 
 
 def misalignments(result: LsqResult, nominal: RobotModel
@@ -618,7 +681,8 @@ def misalignments(result: LsqResult, nominal: RobotModel
         table[axis] = {}
         for kind, name in zip(("twist", "skew"), pair, strict=True):
             i = index.get(name)
-            if i is None or not result.identifiable[i]:
+            if i is None or not result.identifiable[i] or \
+                    not result.sigma[i] <= REPORT_SIGMA_LIMIT_RAD:
                 table[axis][kind] = (None, None)
                 continue
             table[axis][kind] = (float(result.values[i] - result.nominal[i]),
@@ -655,9 +719,17 @@ def to_result(result: LsqResult, nominal: RobotModel,
             if value is None:
                 name = axis_parameters(nominal)[axis][kind == "skew"]
                 combination = by_parameter.get(name)
-                reasons[f"{axis}.{kind}"] = (
-                    f"not observable: {combination.description}" if combination else
-                    "not observable with these pictures")
+                at = result.names.index(name) if name in result.names else None
+                if at is not None and result.identifiable[at]:
+                    reasons[f"{axis}.{kind}"] = (
+                        f"not determined by these pictures: sigma "
+                        f"{math.degrees(result.sigma[at]):.2f} deg (over "
+                        f"{math.degrees(REPORT_SIGMA_LIMIT_RAD):.2f}); pictures that turn the "
+                        "joints after this axis see it")
+                else:
+                    reasons[f"{axis}.{kind}"] = (
+                        f"not observable: {combination.description}" if combination else
+                        "not observable with these pictures")
     return CalibrationResult(
         method=METHOD, ok=result.ok, reason=result.reason,
         misalignments=table, misalignment_sigma=sigmas, unobservable=reasons,

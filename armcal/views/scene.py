@@ -24,6 +24,7 @@ AXIS_LENGTH_MM: Final = 120.0  # drawn length of a joint axis, either side of th
 FRUSTUM_DEPTH_MM: Final = 400.0  # how far the drawn field of view reaches
 TRIAD_LENGTH_MM: Final = 60.0  # drawn length of each axis of the flange frame
 FIT_MARGIN: Final = 1.1  # "fit" leaves this much room around the scene's bounding sphere
+FRAMING_ELEVATION_DEG: Final = 25.0  # "fit" looks from this far above the floor
 FLOOR_SPACING_MM: Final = 250.0
 
 
@@ -197,15 +198,57 @@ def scene_bounds(*point_sets: ArrayLike, minimum_radius_mm: float = 1.0) -> Scen
     return SceneBounds(centre, max(radius, minimum_radius_mm))
 
 
-def fit_distance_mm(radius_mm: float, horizontal_fov_deg: float, width_px: int,
-                    height_px: int, margin: float = FIT_MARGIN) -> float:
-    """How far from the centre a perspective camera with the horizontal field of view
-    `horizontal_fov_deg` on a `width_px` x `height_px` view must be for a sphere of
-    `radius_mm` to fit in the narrower direction, with `margin` to spare."""
+@dataclass(frozen=True)
+class Framing:
+    """Where the viewer's camera goes: the point it turns about (mm), its distance (mm) and
+    its angles."""
+
+    centre_mm: FloatArray
+    distance_mm: float
+    angles: ViewAngles
+
+
+def behind_the_arm(arm_points: ArrayLike, rig_points: ArrayLike,
+                   elevation_deg: float = FRAMING_ELEVATION_DEG) -> ViewAngles:
+    """From behind the arm, looking over it towards the references (their mean direction
+    from the arm), a little above: the near arm is drawn large, the far lines small."""
+    arm = np.asarray(arm_points, dtype=float).reshape(-1, 3)
+    rig = np.asarray(rig_points, dtype=float).reshape(-1, 3)
+    if rig.size == 0:
+        return ViewAngles(elevation_deg, VIEW_PRESETS["iso"].azimuth_deg)
+    towards = rig.mean(axis=0)[:2] - arm.mean(axis=0)[:2]
+    azimuth = math.degrees(math.atan2(towards[1], towards[0])) + 180.0
+    return ViewAngles(elevation_deg, (azimuth + 180.0) % 360.0 - 180.0)
+
+
+def frame_points(points: ArrayLike, angles: ViewAngles, centre_mm: ArrayLike,
+                 horizontal_fov_deg: float, width_px: int, height_px: int,
+                 margin: float = FIT_MARGIN) -> Framing:
+    """The least distance from `centre_mm` at which a perspective camera looking from
+    `angles` (pyqtgraph's convention) sees every point inside its view, `margin` to spare
+    in the angles' tangents: a point at depth z in front of the camera and x across is in
+    view when |x| <= z tan(half field), so with the camera d behind the centre,
+    d >= |x| / tan - z for each point and each direction of the image."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 3)
+    centre = np.asarray(centre_mm, dtype=float)
+    elevation, azimuth = math.radians(angles.elevation_deg), math.radians(angles.azimuth_deg)
+    backwards = np.array([math.cos(elevation) * math.cos(azimuth),
+                          math.cos(elevation) * math.sin(azimuth), math.sin(elevation)])
+    forward = -backwards
+    right = np.cross(forward, [0.0, 0.0, 1.0])
+    right = right / np.linalg.norm(right) if np.linalg.norm(right) > 1e-9 else \
+        np.array([math.sin(azimuth), -math.cos(azimuth), 0.0])
+    up = np.cross(right, forward)
     half_horizontal = 0.5 * math.radians(horizontal_fov_deg)
     aspect = height_px / width_px if width_px > 0 and height_px > 0 else 1.0
-    half_vertical = math.atan(math.tan(half_horizontal) * aspect)
-    return margin * radius_mm / math.sin(min(half_horizontal, half_vertical))
+    tan_h = math.tan(half_horizontal) / margin
+    tan_v = math.tan(half_horizontal) * aspect / margin
+    offsets = pts - centre
+    depth = offsets @ forward
+    needed = np.maximum(np.abs(offsets @ right) / tan_h, np.abs(offsets @ up) / tan_v) - depth
+    # In front of the camera's near plane as well: at least 1 mm ahead of it.
+    needed = np.maximum(needed, 1.0 - depth)
+    return Framing(centre, float(max(np.max(needed), 1.0)), angles)
 
 
 @dataclass(frozen=True)

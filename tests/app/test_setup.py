@@ -266,3 +266,27 @@ def test_the_set_up_is_locked_during_a_run(panel: SetupPanel, state: AppState) -
     state.set_run_state(RunState.FINISHED)
     assert panel.apply_button.isEnabled() and panel.open_robot_button.isEnabled()
 
+
+
+def test_importing_a_urdf_suggests_a_rig_and_plans_for_the_arm(
+        qtbot: QtBot, editing: Controller, panel: SetupPanel, state: AppState,
+        tmp_path: Path) -> None:
+    """A maker's URDF becomes the robot: a rig is suggested for it, its plan designed, and
+    the simulated arm is that arm with every axis off."""
+    urdf = Path(__file__).resolve().parents[1] / "fixtures" / "urdf" / "mycobot_280_m5.urdf"
+    out = tmp_path / "mycobot.json"
+    assert applied(qtbot, editing, lambda: panel.import_robot(urdf, out))
+    assert out.exists() and state.setup.robot_file == str(out)
+    assert state.setup.nominal.dof == 6 and state.plan.options.get("designed")
+    assert state.truth.joint_names == state.setup.nominal.joint_names
+    assert state.truth.to_dict() != state.setup.nominal.to_dict()
+    assert {r.name for r in state.setup.rig.references} == {"A", "B"}
+    # Suggesting again keeps the arm and gives the same rig (the suggestion is seeded).
+    rig = state.setup.rig
+    assert applied(qtbot, editing, panel.suggest_rig)
+    assert state.setup.rig.to_dict() == rig.to_dict()
+    # A file that is no robot description is refused with the reason, the set-up kept.
+    broken = tmp_path / "broken.urdf"
+    broken.write_text("<robot", encoding="utf-8")
+    assert not panel.import_robot(broken, tmp_path / "broken.json")
+    assert str(broken) in panel.message.text()

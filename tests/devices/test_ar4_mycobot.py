@@ -4,12 +4,16 @@ Each test fails if the driver sends anything else or leaves an expected exchange
 
 from __future__ import annotations
 
+import json
 import struct
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from armcal.model.robot import RobotModel
+from armcal.service import DriverSpec, in_model_joints
 from devices.ar4.driver import Ar4Robot
 from devices.mycobot.driver import (
     GET_ANGLES,
@@ -26,6 +30,7 @@ from devices.protocols import MoveState, Robot
 from tests.devices.fake_clock import FakeClock
 from tests.devices.scripted_port import ScriptedPort
 
+ROBOTS = Path(__file__).resolve().parents[2] / "resources" / "robots"
 HANDSHAKE = (b"STA2.1.0Bmk3\n", b"STA1B2.1.0C1Dmk3\r\n")
 AT_ZERO = b"JPA0.000000B0.000000C0.000000D0.000000E0.000000F0.000000\r\n"
 
@@ -204,3 +209,43 @@ def test_mycobot_refuses_beyond_the_sdk_limits_without_sending() -> None:
     status = robot.move_to(np.radians([0, 0, 0, 0, 0, 180]))
     assert status.state is MoveState.FAILED and "joint 6 at 180.000 deg" in status.reason
     port.check()
+
+
+def test_the_ar4_model_joints_reach_the_firmware_in_its_convention() -> None:
+    """A controller that counts joint 1 from a switch 170 deg away and joint 3 the other way
+    (ar4_ros_driver's joint offsets): the plan's model angles leave as the firmware's, its
+    readings come back as the model's, and its limits are the model joints'."""
+    document = json.loads((ROBOTS / "ar4.json").read_text(encoding="utf-8"))
+    document["controller"].update(direction=[1, 1, -1, 1, 1, 1],
+                                  zero_deg=[-170.0, 0, 0, 0, 0, 0])
+    model = RobotModel.from_dict(document)
+    port = ScriptedPort([
+        HANDSHAKE,
+        (b"MTA-160.0000B-20.0000C-5.5000D0.0000E90.0000F-1.2500\n", b"ES0\r\n"),
+        (b"JP\n", b"JPA-160.000000B-20.000000C-5.500000D0.000000E90.000000F-1.250000\r\n"),
+        (b"JP\n", b"JPA-160.000000B-20.000000C-5.500000D0.000000E90.000000F-1.250000\r\n"),
+    ])
+    robot = in_model_joints(Ar4Robot(port=port, model="mk3"), model,
+                            DriverSpec("ar4", "/dev/ttyACM0"))
+    assert robot.connect().ok
+    status = robot.move_to(np.radians([10.0, -20.0, 5.5, 0.0, 90.0, -1.25]))
+    assert status.wait(5.0) is MoveState.DONE
+    assert np.allclose(np.degrees(status.target_rad), [10.0, -20.0, 5.5, 0.0, 90.0, -1.25])
+    reading = robot.read_joints()
+    assert reading.ok and np.allclose(np.degrees(reading.joints_rad),
+                                      [10.0, -20.0, 5.5, 0.0, 90.0, -1.25])
+    limits = np.degrees(robot.joint_limits_rad())
+    assert np.allclose(limits[0], [0.0, 340.0]) and np.allclose(limits[2], [-52.0, 89.0])
+    port.check()
+
+
+@pytest.mark.parametrize("name", ["ar4", "mycobot280"])
+def test_the_shipped_arms_say_how_their_controllers_count(name: str) -> None:
+    """Their firmware counts the joints as the maker's description does (the source says
+    which); the simulated rig, without an address, is never translated."""
+    model = RobotModel.load(ROBOTS / f"{name}.json")
+    assert model.controller is not None and model.controller.source
+    joints = np.radians([10.0, -20.0, 5.5, 3.0, 40.0, -1.25])
+    assert np.allclose(model.controller.to_controller(joints), joints)
+    sim = object()
+    assert in_model_joints(sim, model, DriverSpec("sim")) is sim  # type: ignore[arg-type]

@@ -48,7 +48,7 @@ def test_noise_free_pictures_give_the_truth(setup: tuple[RobotModel, Rig]) -> No
     true_rig = perturbed_rig(rig, np.random.default_rng(4), tape=False)
     world = SimWorld(truth, true_rig, seed=1)
     observations = acquire_synthetic(world, thesis_plan(nominal, rig), nominal, rig, (0.0, 0.0))
-    result = LsqSolver(nominal, rig, observations).solve()
+    result = LsqSolver(nominal, rig, observations, LsqOptions(consider_held=False)).solve()
     assert result.ok, result.reason
     # Parameters held at nominal absorb the true rig's mount error only to first order.
     assert result.residual_rms_px < 1e-3

@@ -19,10 +19,13 @@ from armcal.views.scene import (
     FRUSTUM_DEPTH_MM,
     TRIAD_LENGTH_MM,
     VIEW_PRESETS,
+    Framing,
+    ViewAngles,
     arm_scene,
+    behind_the_arm,
     exaggerated,
-    fit_distance_mm,
     floor_grid,
+    frame_points,
     frustum,
     frustum_segments,
     rig_scene,
@@ -183,17 +186,53 @@ def test_scene_bounds_is_the_sphere_about_the_box_centre() -> None:
     assert scene_bounds([[5, 5, 5]]).radius_mm == 1.0
 
 
-def test_fit_distance_puts_the_sphere_inside_the_narrower_field() -> None:
-    # Square view, 90 deg: the sphere touches the edges at distance r / sin(45 deg).
-    assert fit_distance_mm(100.0, 90.0, 400, 400, margin=1.0) == pytest.approx(
-        100.0 * math.sqrt(2))
-    # A wide view is limited by its vertical field, tan(half) = tan(45 deg) * 1/2.
-    wide = fit_distance_mm(100.0, 90.0, 800, 400, margin=1.0)
-    assert wide == pytest.approx(100.0 / math.sin(math.atan(0.5)))
-    # A tall view by its horizontal one.
-    assert fit_distance_mm(100.0, 90.0, 400, 800, margin=1.0) == pytest.approx(
-        100.0 * math.sqrt(2))
-    assert fit_distance_mm(100.0, 90.0, 400, 400) == pytest.approx(1.1 * 100.0 * math.sqrt(2))
+def _in_view(framing: Framing, points: np.ndarray, fov_deg: float, width: int,
+             height: int) -> np.ndarray:
+    """An independent check: each point's pixel in a pinhole camera placed as pyqtgraph
+    places it (centre + d (cos e cos a, cos e sin a, sin e)), looking at the centre."""
+    e, a = math.radians(framing.angles.elevation_deg), math.radians(framing.angles.azimuth_deg)
+    eye = framing.centre_mm + framing.distance_mm * np.array(
+        [math.cos(e) * math.cos(a), math.cos(e) * math.sin(a), math.sin(e)])
+    look = framing.centre_mm - eye
+    look /= np.linalg.norm(look)
+    right = np.cross(look, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, look)
+    rel = points - eye
+    z = rel @ look
+    focal = (width / 2) / math.tan(math.radians(fov_deg) / 2)
+    x, y = focal * (rel @ right) / z, focal * (rel @ up) / z
+    return (z > 0) & (np.abs(x) <= width / 2) & (np.abs(y) <= height / 2)
+
+
+@pytest.mark.parametrize(("width", "height"), [(400, 400), (800, 400), (400, 800)])
+def test_framing_keeps_every_point_in_view_and_no_farther_than_needed(width: int,
+                                                                      height: int) -> None:
+    rng = np.random.default_rng(2)
+    points = rng.uniform(-1000, 1000, (200, 3))
+    angles = ViewAngles(25.0, -140.0)
+    framing = frame_points(points, angles, np.zeros(3), 60.0, width, height, margin=1.0)
+    assert _in_view(framing, points, 60.0, width, height).all()
+    closer = Framing(framing.centre_mm, framing.distance_mm * 0.98, angles)
+    assert not _in_view(closer, points, 60.0, width, height).all()
+
+
+def test_the_fit_from_behind_the_arm_draws_the_arm_larger(rm101: RobotModel) -> None:
+    """The thesis rig's lines stand 3 m from a 0.5 m arm: seen from behind the arm, towards
+    them, the arm spans more of the view than from the side at the distance that fits all."""
+    rig = Rig.load(DEFAULT_RIG)
+    arm = arm_scene(rm101, np.zeros(rm101.dof), rig.camera, rig.mount)
+    lights = rig_scene(rig).points
+    points = np.vstack([arm.points, lights])
+    centre = scene_bounds(arm.points).centre_mm
+    behind = frame_points(points, behind_the_arm(arm.points, lights), centre, 60.0, 800, 600)
+    side = frame_points(points, VIEW_PRESETS["side"], centre, 60.0, 800, 600)
+    assert _in_view(behind, points, 60.0, 800, 600).all()
+    assert behind.distance_mm < 0.8 * side.distance_mm
+    # The references are ahead of the viewer, beyond the arm.
+    eye_direction = np.array([math.cos(math.radians(behind.angles.azimuth_deg)),
+                              math.sin(math.radians(behind.angles.azimuth_deg))])
+    assert float(eye_direction @ (lights.mean(axis=0)[:2] - centre[:2])) < 0
 
 
 def test_reach_is_the_chain_length_at_any_joints(rm101: RobotModel) -> None:

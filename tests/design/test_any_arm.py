@@ -1,0 +1,186 @@
+"""Any serial arm: the pitch joint, the floor, axis names, suggested rigs, designed plans,
+least squares with honest sigmas on the shipped arms, the predicted robot time."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from armcal.design.poses import DesignOptions, design_poses
+from armcal.design.prediction import FRAME_PERIOD_S, robot_time_s
+from armcal.design.rig_suggestion import (
+    RigSuggestionError,
+    arm_extent,
+    least_distance_mm,
+    suggest_rig,
+)
+from armcal.model.kinematics import forward_frames, lowest_height_batch
+from armcal.model.presets import camera_preset
+from armcal.model.rig import Rig
+from armcal.model.robot import RobotModel, axis_names, is_thesis_arm
+from armcal.procedure.plan import Plan, Step
+from armcal.procedure.view_geometry import lights_in_view, pitch_joint
+from armcal.service import load_setup, make_world, plan_for
+from armcal.sim.simulation import Mechanics, acquire_synthetic
+from armcal.sim.studies import random_truth, true_misalignments_deg
+from armcal.solve.lsq import LsqSolver, calibration_options
+from armcal.solve.methods import solve_observations
+from tests.conftest import random_robot
+
+ROOT = Path(__file__).resolve().parents[2]
+ROBOTS = ROOT / "resources" / "robots"
+RIGS = ROOT / "resources" / "rigs"
+ARMS = ("ur5e", "puma560", "ar4", "mycobot280")
+
+
+def _model(name: str) -> RobotModel:
+    return RobotModel.load(ROBOTS / f"{name}.json")
+
+
+@pytest.mark.parametrize(("name", "joint"), [
+    ("rm101", 3), ("ur5e", 3), ("puma560", 2), ("ar4", 2), ("mycobot280", 3)])
+def test_the_pitch_joint_is_the_last_parallel_to_the_second(name: str, joint: int) -> None:
+    model = _model(name)
+    assert pitch_joint(model) == joint
+    # Its axis stays parallel to the second's, and horizontal, in any pose.
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        joints = rng.uniform(model.limits_rad[:, 0], model.limits_rad[:, 1])
+        frames = forward_frames(model, joints)
+        second, pitch = frames[1].matrix[:3, 2], frames[joint].matrix[:3, 2]
+        # Within the AR4 file's rounding of its angles (1.5708 for pi / 2).
+        assert abs(float(second @ pitch)) == pytest.approx(1.0, abs=1e-9)
+        assert abs(float(pitch[2])) < 1e-5
+
+
+def test_the_lowest_height_is_the_lowest_frame() -> None:
+    model = _model("ur5e")
+    joints = np.random.default_rng(4).uniform(-math.pi, math.pi, (50, model.dof))
+    expected = [min(frame.matrix[2, 3] for frame in forward_frames(model, q)[1:])
+                for q in joints]
+    np.testing.assert_allclose(lowest_height_batch(model, joints), expected, atol=1e-9)
+
+
+def test_axes_are_named_by_the_thesis_on_its_arm_and_by_the_joints_elsewhere() -> None:
+    assert axis_names(_model("rm101")) == ("body", "shoulder", "elbow", "wrist", "wrist_roll")
+    assert is_thesis_arm(_model("rm101")) and not is_thesis_arm(_model("ur5e"))
+    assert axis_names(_model("ur5e")) == ("shoulder_pan", "shoulder_lift", "elbow", "wrist1",
+                                          "wrist2", "wrist3")
+    # Joints without names keep the thesis's names (and number the rest).
+    assert axis_names(random_robot(np.random.default_rng(1), dof=6)) == (
+        "body", "shoulder", "elbow", "wrist", "joint5", "joint6")
+
+
+@pytest.mark.parametrize("name", ARMS)
+def test_the_shipped_rig_gives_a_plan_the_arm_can_take(name: str) -> None:
+    model = _model(name)
+    rig = Rig.load(RIGS / f"{name}-hd.json")
+    design = design_poses(model, rig, "hd", None,
+                          DesignOptions(pictures=12, candidates=2000, seed=2))
+    captures = design.plan.captures()
+    assert len(captures) == 12
+    for capture in captures:
+        joints = np.radians(design.plan.step(capture.depends_on[0]).joints_deg)
+        assert not model.limit_violations(joints)
+        assert lowest_height_batch(model, joints[None, :])[0] >= 0.0
+        assert set(capture.targets) <= set(lights_in_view(model, rig, joints, capture.reference,
+                                                          0.0))
+    # The first three axes are all measured.
+    sigmas = design.prediction["misalignment_sigma_deg"]
+    names = axis_names(model)
+    assert all(sigmas[axis]["twist"] is not None for axis in names[:3])
+    assert sigmas[names[0]]["skew"] is not None
+
+
+def test_a_suggested_rig_explains_itself_and_a_small_room_says_what_it_needs() -> None:
+    model = _model("mycobot280")
+    suggestion = suggest_rig(model, "hd")
+    assert len(suggestion.rig.references) == 2
+    assert suggestion.worst_sigma_deg < 0.01
+    assert any("reaches" in line for line in suggestion.explanations)
+    least = least_distance_mm(arm_extent(model, suggestion.rig), suggestion.heights_mm,
+                              suggestion.rig.camera)
+    assert suggestion.distance_mm >= least
+    with pytest.raises(RigSuggestionError, match=f"at least {least:.0f} mm"):
+        suggest_rig(model, "hd", room_mm=least / 2)
+
+
+def _session(name: str, seed: int) -> tuple:
+    setup = load_setup(ROBOTS / f"{name}.json", RIGS / f"{name}-hd.json", "hd")
+    truth = random_truth(setup.nominal, np.random.default_rng(seed))
+    world = make_world(truth, setup.rig, 1_000_000 + seed)
+    plan = plan_for(setup)
+    observations = acquire_synthetic(world, plan, setup.nominal, setup.rig,
+                                     camera_preset("hd").frame_noise_px, labelled=True)
+    return setup, plan, observations, true_misalignments_deg(truth, setup.nominal)
+
+
+def _errors(table: dict, true: dict) -> dict[str, tuple[float, float]]:
+    """label -> (error, sigma) deg, from a table axis -> kind -> (value, sigma) deg."""
+    return {f"{axis}.{kind}": (value - true[axis][kind], sigma)
+            for axis, kinds in table.items() for kind, (value, sigma) in kinds.items()
+            if value is not None and sigma is not None}
+
+
+def _calibrated_errors(name: str, seed: int) -> dict[str, tuple[float, float]]:
+    """As `armcal calibrate` solves (the gate, the relabelling check, the lights set aside)."""
+    setup, plan, observations, true = _session(name, seed)
+    result = solve_observations(setup.nominal, setup.rig, plan, observations, "lsq")
+    assert result.ok, result.reason
+    return _errors({axis: {kind: (value, result.sigma_deg(axis, kind))
+                           for kind, value in kinds.items()}
+                    for axis, kinds in result.misalignments.items()}, true)
+
+
+def _solver_errors(name: str, seed: int, consider: bool) -> dict[str, tuple[float, float]]:
+    setup, _, observations, true = _session(name, seed)
+    options = replace(calibration_options(setup.nominal), consider_held=consider)
+    result = LsqSolver(setup.nominal, setup.rig, observations, options).solve()
+    assert result.ok
+    return _errors({axis: {kind: (None if v is None else math.degrees(v),
+                                  None if s is None else math.degrees(s))
+                           for kind, (v, s) in kinds.items()}
+                    for axis, kinds in result.misalignments.items()}, true)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ARMS)
+def test_every_reported_misalignment_of_each_arm_is_right_within_its_sigmas(name: str) -> None:
+    errors = _calibrated_errors(name, 101)
+    names = axis_names(_model(name))
+    assert {f"{axis}.twist" for axis in names[:3]} <= set(errors)
+    for label, (error, sigma) in errors.items():
+        assert abs(error) < 0.01 and abs(error) < 4 * sigma, (label, error, sigma)
+
+
+def test_what_the_pictures_cannot_see_widens_the_sigmas_it_biases() -> None:
+    """A held shoulder skew (the same as a waist offset only while the twists are nominal)
+    biases the shoulder twist by ~1e-4 deg: 17 of its first-order sigmas; weighed as a
+    consider parameter it is within 2."""
+    plain = _solver_errors("puma560", 102, consider=False)
+    considered = _solver_errors("puma560", 102, consider=True)
+    error, sigma = plain["shoulder.twist"]
+    assert abs(error) > 8 * sigma
+    error, sigma = considered["shoulder.twist"]
+    assert abs(error) < 2 * sigma
+    assert all(abs(e) < 4 * s for e, s in considered.values())
+
+
+def test_the_robot_time_counts_moves_settling_and_frames() -> None:
+    rig = Rig.load(RIGS / "ur5e-hd.json")
+    steps = (Step("a.move", "move", "", joints_deg=(90.0, 0, 0, 0, 0, 0)),
+             Step("a", "capture", "", targets=("A1",), frames=10, depends_on=("a.move",)),
+             Step("b.move", "move", "", joints_deg=(90.0, -45.0, 0, 0, 0, 0)),
+             Step("b", "capture", "", targets=("A1",), frames=10, depends_on=("b.move",)))
+    plan = Plan("UR5e", "hd", steps, {})
+    mechanics = Mechanics()
+    model = _model("ur5e")
+    approach = math.radians(1.0)
+    moves = [math.radians(89.0), approach, math.radians(46.0), approach]
+    frame = rig.camera.sensor.exposure_ms / 1000 + FRAME_PERIOD_S
+    expected = sum(m / mechanics.speed_rad_s + mechanics.settle_s for m in moves) + 20 * frame
+    assert robot_time_s(plan, rig, model) == pytest.approx(expected)
