@@ -73,7 +73,8 @@ def run_arm_study(setup: Setup, options: ArmStudyOptions,
     largest error in the result's own sigmas. `plan`: the default plan of the set-up."""
     goal = accuracy_goals_deg(setup)
     if plan is None:
-        plan = plan_for(setup, neighbours=options.neighbours, frames=options.frames)
+        plan = plan_for(setup, neighbours=options.neighbours, frames=options.frames,
+                        method=options.method)
     began = time.perf_counter()
     arms: list[dict[str, Any]] = []
     folder = Path(tempfile.mkdtemp(prefix="armcal-arm-study-"))

@@ -39,6 +39,7 @@ from armcal.model.rig import Rig
 from armcal.model.robot import RobotModel, is_thesis_arm
 from armcal.procedure.plan import Plan, PlanError, PlanOptions
 from armcal.procedure.thesis_plan import make_plan
+from armcal.procedure.view_geometry import thesis_structure_problem
 from armcal.sim.simulation import Mechanics, SimWorld, perturbed_rig
 from armcal.solve.methods import DEFAULT_METHOD, METHODS, MethodError, solve_observations
 from armcal.solve.result import CalibrationResult
@@ -90,14 +91,22 @@ def load_setup(robot: str | Path | None, rig: str | Path | None, camera: str | N
                  str(rig))
 
 
-def plan_for(setup: Setup, *, neighbours: bool = True, frames: int = CALIBRATION_FRAMES) -> Plan:
+def plan_for(setup: Setup, *, neighbours: bool = True, frames: int = CALIBRATION_FRAMES,
+             method: str | None = None) -> Plan:
     """The calibration plan for the setup: the thesis's poses, whose horizontal pictures also
     record the line's other lights in view where that lowers the errors (PlanOptions.neighbours;
-    `neighbours=False`: one light each, as the thesis), each picture averaging `frames`."""
+    `neighbours=False`: one light each, as the thesis), each picture averaging `frames`. On
+    any other arm, designed pictures of every axis; with `method` 'thesis', the thesis's
+    pictures of its first three axes (where its structure allows: `thesis_structure_problem`)."""
     if frames < 1:
         raise SetupError(f"a picture averages at least one frame, not {frames}")
-    if not is_thesis_arm(setup.nominal):
+    if not is_thesis_arm(setup.nominal) and method != "thesis":
         return designed_plan_for(setup, frames=frames)
+    problem = thesis_structure_problem(setup.nominal)
+    if problem:
+        raise SetupError(f"the thesis's procedure cannot calibrate robot "
+                         f"'{setup.nominal.name}': {problem}; --method lsq calibrates it from "
+                         "designed pictures")
     sigma = planning_sigma_px(setup)
     return make_plan(setup.nominal, setup.rig,
                      PlanOptions(centroid_sigma_px=sigma, neighbours=neighbours,
@@ -289,10 +298,10 @@ def start(setup: Setup, plan: Plan, options: SessionOptions,
     if options.truth is not None and options.truth.dof != setup.nominal.dof:
         raise SetupError(f"the truth file has {options.truth.dof} joints, the nominal model "
                          f"{setup.nominal.dof}")
-    if options.method == "thesis" and not is_thesis_arm(setup.nominal):
-        raise SetupError(f"the thesis's equations are the RM-101's (its body, shoulder and "
-                         f"elbow pictures); robot '{setup.nominal.name}' is calibrated by least "
-                         "squares: --method lsq")
+    if options.method == "thesis" and thesis_structure_problem(setup.nominal):
+        raise SetupError(f"the thesis's procedure cannot calibrate robot "
+                         f"'{setup.nominal.name}': {thesis_structure_problem(setup.nominal)}; "
+                         "--method lsq calibrates it from designed pictures")
     session = Session.create(folder or new_session_folder(), robot=setup.nominal,
                              rig=setup.rig, plan=plan, options=options.to_dict())
     return Calibration(setup, plan, options, session)

@@ -202,13 +202,17 @@ class Centring:
         needs = [horizontal is not None and abs(offset[0]) > limits[0],
                  vertical is not None and abs(offset[1]) > limits[1]]
         required = step.min_targets or len(step.targets)
-        if len(seen) >= required and not any(needs):
+
+        def accept() -> CentringVerdict:
             if first_of_group:
                 self.group_corrections[group_of(step)] = joints_used - self.planned_joints(step)
             else:
                 self.step_corrections[step.id] = (joints_used - self.planned_joints(step)
                                                   - self.group_corrections[group_of(step)])
             return CentringVerdict(True)
+
+        if len(seen) >= required and not any(needs):
+            return accept()
         if attempt >= MAX_ATTEMPTS:
             what = (f"light {', '.join(missing)} out of view" if missing else
                     f"lights {offset[0]:.0f}, {offset[1]:.0f} px from where they belong")
@@ -230,4 +234,16 @@ class Centring:
             return CentringVerdict(False, reason=(
                 f"{step.id}: bringing the lights into view needs more than 15 deg of correction at "
                 f"joints {pose_text} deg; check the rig"))
-        return CentringVerdict(False, joints_rad=corrected)
+        # Never past a limit (the robot refuses): a picture that shows what the step needs
+        # is kept off-centre, else the joints go as far as their limits let them.
+        limits_rad = self.model.limits_rad
+        within = np.clip(corrected, limits_rad[:, 0], limits_rad[:, 1])
+        if not np.array_equal(within, corrected):
+            if len(seen) >= required:
+                return accept()
+            if np.allclose(within, joints_used, rtol=0.0, atol=1e-9):
+                return CentringVerdict(False, reason=(
+                    f"{step.id}: light {', '.join(missing)} out of view at joints {pose_text} "
+                    "deg and the joints that would bring it in are at their limits; check the "
+                    "rig"))
+        return CentringVerdict(False, joints_rad=within)

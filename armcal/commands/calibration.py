@@ -64,7 +64,8 @@ def _default_plan(setup: Setup, args: argparse.Namespace) -> Plan:
     if frames < 1:
         raise CommandError(f"--frames must be at least 1 (frames averaged per picture), not "
                            f"{frames}")
-    return plan_for(setup, neighbours=args.neighbours is not False, frames=frames)
+    return plan_for(setup, neighbours=args.neighbours is not False, frames=frames,
+                    method=getattr(args, "method", None))
 
 
 def load_plan(path: str) -> Plan:
@@ -256,7 +257,8 @@ def register(commands: Any) -> None:
     calibrate.add_argument("--method", choices=list(METHODS),
                            help=f"solver: lsq (least squares over every picture, with sigmas; "
                                 f"the default: {DEFAULT_METHOD}) or thesis (the thesis's "
-                                "equations, the RM-101 only)")
+                                "pictures and equations of the first three axes, on any arm "
+                                "whose first axis is vertical and next two parallel)")
     calibrate.add_argument("--seed", type=int, help="simulation seed (default 0)")
     calibrate.add_argument("--backlash-deg", type=float,
                            help="simulated gear backlash per joint, deg (default 0)")

@@ -376,6 +376,18 @@ def axis_parameters(model: RobotModel) -> dict[str, tuple[str, str]]:
     return axes
 
 
+def thesis_roles(model: RobotModel) -> dict[str, tuple[str, str]]:
+    """The thesis's axis roles (body, shoulder, elbow, wrist) -> the (twist, skew) parameters
+    of joints 1-4 of any arm: its procedure names the axes by role, results by `axis_names`."""
+    return dict(zip(AXIS_NAMES, axis_parameters(model).values(), strict=False))
+
+
+def role_axis_name(model: RobotModel, role: str) -> str:
+    """The `axis_names` name of the joint playing the thesis's `role` ('shoulder' -> the UR's
+    'shoulder_lift')."""
+    return axis_names(model)[AXIS_NAMES.index(role)]
+
+
 def _deg(angle_rad: float) -> float:
     return round(math.degrees(angle_rad), _DEGREE_DECIMALS) + 0.0
 

@@ -31,9 +31,9 @@ from typing import Final
 import numpy as np
 from scipy.optimize import root_scalar
 
-from armcal.model.kinematics import forward
+from armcal.model.kinematics import forward, forward_frames
 from armcal.model.rig import Rig
-from armcal.model.robot import RobotModel, axis_parameters
+from armcal.model.robot import RobotModel, thesis_roles
 from armcal.procedure.equation_covariance import (
     HorizontalLinearisation,
     equation_terms,
@@ -48,6 +48,9 @@ from armcal.procedure.view_geometry import (
     image_axes,
     lights_in_view,
     solve_joint,
+    thesis_rest_pose,
+    thesis_structure_problem,
+    view_pitch_joint,
 )
 
 _SIDE_FRACTION: Final = 0.08  # lights this far from the image edge on the body pictures
@@ -68,6 +71,9 @@ _MAX_TILT_RAD: Final = math.radians(15.0)  # largest inboard tilt that decouples
 _LEAK_TOLERANCE: Final = 1e-5  # share of the other unknown an equation may keep
 
 
+_UPRIGHT_LINK_COS: Final = math.cos(math.radians(30.0))  # a link this near vertical is upright
+
+
 def _at_least_one(ids: tuple[str, ...]) -> int:
     """A picture with neighbours is kept when it shows at least one of its lights (each adds
     to a mean); one with its centred light alone needs that light (Step.min_targets 0)."""
@@ -83,9 +89,9 @@ def _neighbours_text(ids: tuple[str, ...]) -> str:
 
 def make_plan(model: RobotModel, rig: Rig, options: PlanOptions) -> Plan:
     """The thesis's sequence (body, shoulder, elbow; optionally the wrist) for this arm and rig."""
-    if model.dof < 4:
-        raise PlanError(f"robot '{model.name}' has {model.dof} joints; the procedure needs a body, "
-                        "shoulder, elbow and a wrist pitch to aim the camera")
+    problem = thesis_structure_problem(model)
+    if problem:
+        raise PlanError(f"the thesis's procedure cannot calibrate robot '{model.name}': {problem}")
     for name in (options.body_reference, options.skew_reference):
         try:
             rig.reference(name)
@@ -134,6 +140,8 @@ class _PlanBuilder:
         self.rig = rig
         self.options = options
         self.steps: list[Step] = []
+        self.rest = thesis_rest_pose(model, rig)  # the RM-101's zero
+        self.pitch = view_pitch_joint(model, self.rest)
 
     def picture(self, step_id: str, joints: np.ndarray, ids: tuple[str, ...], *, axis: str,
                 misalignment: str, role: str, reference: str, why_move: str,
@@ -158,7 +166,7 @@ class _PlanBuilder:
                                 ("skew", self.options.skew_reference)):
             line = rig.reference(reference)
             ids = tuple(t.id for t in line.vertical_targets)
-            centre = facing(model, rig, reference, np.zeros(model.dof), aim_wrist=True)
+            centre = facing(model, rig, reference, self.rest, aim_wrist=True, pitch=self.pitch)
             middle = line.vertical_targets[len(line.vertical_targets) // 2].id
             across, _ = image_axes(model, rig, centre)
             size = (rig.camera.intrinsics.width_px, rig.camera.intrinsics.height_px)[across]
@@ -166,18 +174,26 @@ class _PlanBuilder:
                                 centre[0], math.radians(20))
             right = solve_joint(model, rig, centre, 0, middle, across,
                                  (1 - _SIDE_FRACTION) * size, centre[0], math.radians(20))
+            # Each light seen in both side pictures is an equation; a tall line on a short
+            # arm's rig shows only some of them at the view's sides.
+            margin = 0.5 * _SIDE_FRACTION * size
+            sides = set(lights_in_view(model, rig, left, reference, margin)) & set(
+                lights_in_view(model, rig, right, reference, margin))
+            side_ids = tuple(i for i in ids if i in sides) or ids
+            upright = set(lights_in_view(model, rig, centre, reference, margin))
+            vertical_ids = tuple(i for i in ids if i in upright) or ids
             prefix = f"body.{kind}"
             vertical = self.picture(
-                f"{prefix}.vertical", centre, ids, axis="body", misalignment=kind, role="vertical",
-                reference=reference,
+                f"{prefix}.vertical", centre, vertical_ids, axis="body", misalignment=kind,
+                role="vertical", reference=reference,
                 why_move=f"Face reference {reference} with shoulder and elbow stretched out "
                          "(chapter 3: links outboard of the rotated joint stretched out).",
                 why_capture=f"All lights of line {reference}: the least-squares line through "
                             "them is the true vertical in the camera (it absorbs the camera's "
                             "roll), and one light fixes the camera's pitch and yaw.",
-                min_targets=min(3, len(ids)))
+                min_targets=min(3, len(vertical_ids)))
             first = self.picture(
-                f"{prefix}.first", left, ids, axis="body", misalignment=kind, role="first",
+                f"{prefix}.first", left, side_ids, axis="body", misalignment=kind, role="first",
                 reference=reference,
                 why_move=f"Turn the body so line {reference} appears on one side of the view "
                          f"(Fig. 3-8); body {kind}s show as a vertical shift of the light.",
@@ -185,7 +201,7 @@ class _PlanBuilder:
                             f"thesis recorded one, {middle}; each light seen twice adds an "
                             "equation).", min_targets=2)
             second = self.picture(
-                f"{prefix}.second", right, ids, axis="body", misalignment=kind, role="second",
+                f"{prefix}.second", right, side_ids, axis="body", misalignment=kind, role="second",
                 reference=reference,
                 why_move=f"Turn the body the other way so line {reference} appears on the other "
                          "side of the view.",
@@ -210,6 +226,33 @@ class _PlanBuilder:
             "body.update", "update_model",
             "Put the body twist and skew into the base transform B before the next axis.",
             axis="body", depends_on=("body.solve",)))
+
+    def raised(self, start: np.ndarray, joint: int) -> tuple[np.ndarray, int]:
+        """`start` with the link before `joint`'s axis turned 90 deg up to vertical and the
+        rotated link turned back to horizontal (the camera keeps its view): the skew pose
+        (Fig. 4-4), and the sign of the inboard turn (+1 on the RM-101)."""
+        frames = forward_frames(self.model, start)
+        link = frames[joint].matrix[:3, 3] - frames[joint - 1].matrix[:3, 3]
+        inboard, rotated = self.model.joint_names[joint - 1], self.model.joint_names[joint]
+        if abs(link[2]) > _UPRIGHT_LINK_COS * float(np.linalg.norm(link)):
+            raise PlanError(
+                f"the link before the {rotated} is upright already at the twist pose: the "
+                f"{inboard}'s limits leave no pose with it stretched out and the camera looking "
+                f"out along the arm, so the {rotated} axis's twist and skew pictures would be "
+                "taken alike; --method lsq calibrates it from designed pictures")
+        best: tuple[float, np.ndarray, int] | None = None
+        for sign in (1, -1):
+            trial = start.copy()
+            trial[joint - 1] += sign * math.radians(90.0)
+            trial[joint] -= sign * math.radians(90.0)
+            height = float(forward_frames(self.model, trial)[joint].matrix[2, 3])
+            if not self.model.limit_violations(trial) and (best is None or height > best[0]):
+                best = (height, trial, sign)
+        if best is None:
+            raise PlanError(f"the {inboard} cannot turn 90 deg within its limits to raise the "
+                            f"link before the {rotated} (the skew pictures, Fig. 4-4); --method "
+                            "lsq calibrates it from designed pictures")
+        return best[1], best[2]
 
     def light_pair(self, joints: np.ndarray, reference: str) -> tuple[str, str]:
         """The lower and upper light for a horizontal axis: the pair with the smallest
@@ -283,7 +326,7 @@ class _PlanBuilder:
         is sensitive only to its own unknown. `lights` are the PY, first and second pictures'
         lights, each centred on its first. Returns (base, tilt rad, the other unknown's share in
         the equation without the tilt)."""
-        twist_name, skew_name = axis_parameters(self.model)[axis]
+        twist_name, skew_name = thesis_roles(self.model)[axis]
         own, other = (twist_name, skew_name) if kind == "twist" else (skew_name, twist_name)
         inboard = joint - 1
 
@@ -344,20 +387,19 @@ class _PlanBuilder:
         # The camera turned about its axis so that the line crosses the image rows: lights on
         # one row share its noise (the thesis camera thresholds a row at one instant) and its
         # pixel phase, and would not average.
-        start = np.zeros(model.dof)
+        start = self.rest.copy()
         if tilted and model.dof > WRIST_PITCH + 1:  # turns the camera
-            start[-1] = math.radians(self.options.line_tilt_deg)
+            start[-1] += math.radians(self.options.line_tilt_deg)
             if model.limit_violations(start):
-                start[-1] = 0.0
+                start[-1] = self.rest[-1]
         configurations = [("twist", facing(model, rig, reference, start),
                            "near 0 deg with the outboard links stretched out")]
         if solve_skew:
-            raised = start.copy()
-            raised[joint - 1] = math.radians(90.0)  # the link before the axis vertical
-            raised[joint] = math.radians(-90.0)  # the rotated link back to horizontal
+            raised, sign = self.raised(start, joint)
             configurations.append(("skew", facing(model, rig, reference, raised),
-                                   f"near -90 deg with the {model.joint_names[joint - 1]} at "
-                                   "+90 deg (Fig. 4-4)"))
+                                   f"near {-sign * 90:+.0f} deg with the "
+                                   f"{model.joint_names[joint - 1]} at {sign * 90:+.0f} deg "
+                                   "(Fig. 4-4)"))
         equations = []
         for kind, untilted, why in configurations:
             lower, upper = self.light_pair(untilted, reference)
@@ -383,7 +425,7 @@ class _PlanBuilder:
         one whose worst misalignment, relative to its variance with centred lights alone (the
         thesis's pictures), improves most, so that none is predicted worse than with the
         thesis's pictures (by more than a near tie)."""
-        unknowns = [axis_parameters(self.model)[e.axis][0 if e.kind == "twist" else 1]
+        unknowns = [thesis_roles(self.model)[e.axis][0 if e.kind == "twist" else 1]
                     for e in equations]
         sigma = self.options.centroid_sigma_px / math.sqrt(self.options.frames_per_picture)
         tape = tape_errors(self.rig, sorted({i for e in equations for ids in e.neighbours

@@ -35,7 +35,17 @@ from armcal.base.transforms import FloatArray
 from armcal.imaging.observation import Observation
 from armcal.model.camera import CameraMount, world_to_camera
 from armcal.model.rig import Rig
-from armcal.model.robot import Link, RobotModel, Tool, axis_parameters, is_angular
+from armcal.model.robot import (
+    AXIS_NAMES,
+    Link,
+    RobotModel,
+    Tool,
+    axis_names,
+    is_angular,
+    is_thesis_arm,
+    role_axis_name,
+    thesis_roles,
+)
 from armcal.procedure.plan import Plan
 from armcal.solve.result import (
     CalibrationResult,
@@ -92,7 +102,7 @@ class ThesisResult:
 
 def _parameter_names(model: RobotModel, axis: str) -> tuple[str, str]:
     """The parameters holding a joint axis's (twist, skew)."""
-    return axis_parameters(model)[axis]
+    return thesis_roles(model)[axis]
 
 
 @dataclass(frozen=True)
@@ -742,14 +752,27 @@ def _estimates(axes: Mapping[str, AxisSolution]) -> FloatArray:
 def to_result(result: ThesisResult, nominal: RobotModel) -> CalibrationResult:
     """The `CalibrationResult` of a thesis solution (no sigmas: the equations give none)."""
     misalignments: dict[str, dict[str, float | None]] = {}
-    for axis in ("body", "shoulder", "elbow", "wrist"):
-        solution = result.axes.get(axis)
+    for role in AXIS_NAMES:
+        solution = result.axes.get(role)
         if solution is None:
             continue
-        misalignments[axis] = {"twist": degrees_or_none(solution.twist_rad),
-                               "skew": degrees_or_none(solution.skew_rad)}
-    if "shoulder" in misalignments:
-        misalignments["shoulder"]["skew"] = None
+        misalignments[role_axis_name(nominal, role)] = {
+            "twist": degrees_or_none(solution.twist_rad),
+            "skew": degrees_or_none(solution.skew_rad)}
+    shoulder = role_axis_name(nominal, "shoulder")
+    if shoulder in misalignments:
+        misalignments[shoulder]["skew"] = None
+    unobservable = {f"{role_axis_name(nominal, key.split('.')[0])}.{key.split('.')[1]}": text
+                    for key, text in result.unobservable.items()}
+    if not is_thesis_arm(nominal):
+        # The thesis's pictures are of the first three axes; the others are not in them.
+        for axis in axis_names(nominal):
+            if axis not in misalignments:
+                misalignments[axis] = {"twist": None, "skew": None}
+                for kind in ("twist", "skew"):
+                    unobservable[f"{axis}.{kind}"] = (
+                        "not in the thesis's pictures (its procedure measures the first three "
+                        "axes); --method lsq measures it from designed pictures")
     parameters = []
     for name in nominal.parameter_names():
         angular = is_angular(name)
@@ -761,7 +784,7 @@ def to_result(result: ThesisResult, nominal: RobotModel) -> CalibrationResult:
             identifiable=name != _parameter_names(nominal, "shoulder")[1]))
     return CalibrationResult(
         method=METHOD, ok=result.ok, reason=result.reason, misalignments=misalignments,
-        unobservable=dict(result.unobservable), parameters=tuple(parameters),
+        unobservable=unobservable, parameters=tuple(parameters),
         residual_rms_px=result.residual_rms_px, images=result.images,
         mount_roll_deg=math.degrees(result.mount_roll_rad),
         solver={

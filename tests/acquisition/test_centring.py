@@ -5,6 +5,7 @@ re-aimed by the joints that move it, and one without its lights fails naming the
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -71,3 +72,28 @@ def test_a_picture_without_its_lights_fails_naming_them(setup: Setup, plan: Plan
                              Observation(step.id, (0.0,) * setup.nominal.dof, {}), attempt=1)
     assert not verdict.accept and verdict.joints_rad is None
     assert all(light in verdict.reason for light in step.targets)
+
+
+
+def _at_its_limit(setup: Setup, plan: Plan, step_id: str) -> Setup:
+    """The set-up with the body's limits closed on the step's planned body angle."""
+    body_rad = math.radians(plan.step(f"{step_id}.move").joints_deg[0])
+    links = list(setup.nominal.links)
+    links[0] = replace(links[0], limits=(body_rad, body_rad))
+    return replace(setup, nominal=replace(setup.nominal, links=tuple(links)))
+
+
+def test_a_correction_past_a_limit_keeps_a_picture_that_shows_its_lights(
+        setup: Setup, plan: Plan) -> None:
+    step = plan.captures()[0]
+    pinned = _at_its_limit(setup, plan, step.id)
+    centring = Centring(pinned.nominal, pinned.rig, plan)
+    width = setup.rig.camera.intrinsics.width_px
+    joints = centring.planned_joints(step)
+    # Off by a fifth of the view across: only the body could bring it back, and it may not
+    # turn; every light is in the picture, so the picture is kept as it is.
+    shifted = _seen(centring, plan, step.id, (0.2 * width, 0.0))
+    assert centring.judge(step, joints, shifted, attempt=1).accept
+    # The same picture on the free arm is re-aimed by the body.
+    free = Centring(setup.nominal, setup.rig, plan)
+    assert not free.judge(step, joints, shifted, attempt=1).accept
