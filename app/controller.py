@@ -42,7 +42,7 @@ from armcal.acquisition.registry import DriverKind, available
 from armcal.acquisition.runner import RunEvent
 from armcal.base.errors import InputError
 from armcal.model.rig import Rig
-from armcal.model.robot import RobotModel
+from armcal.model.robot import RobotModel, is_thesis_arm
 from armcal.service import (
     CalibrationRun,
     DriverSpec,
@@ -83,6 +83,7 @@ class Controller(QObject):
         self._control: SteppedRunControl | None = None
         self._feed: Worker | None = None
         self._setup_job: Worker | None = None
+        self._setup_change: SetupChange | None = None  # the change being made
         self._setup_changes: deque[SetupChange] = deque()  # asked for while one is made
         self._workers = WorkerGroup()  # every worker started here
         self._closed = False
@@ -141,7 +142,13 @@ class Controller(QObject):
             frames=frames, refusal=f"no plan of {frames} frames a picture"))
 
     def set_method(self, method: str) -> None:
+        """The solver of the next run; on an arm other than the RM-101 the plan is made again
+        for it (the thesis's pictures of its first three axes, or designed ones)."""
+        previous = self.state.method
         self.state.set_method(method)
+        if method != previous and not is_thesis_arm(self.state.setup.nominal):
+            self._request_setup(SetupChange(refusal=f"no {method} plan for this arm",
+                                            method_before=previous))
 
     def _request_setup(self, change: SetupChange) -> bool:
         if self.running:
@@ -157,8 +164,10 @@ class Controller(QObject):
         if not self._setup_changes or self._closed:
             return
         state = self.state
-        work = make_setup(self._setup_changes.popleft(), state.setup, state.truth,
-                          neighbours=state.neighbours, frames=state.frames, seed=self.seed)
+        self._setup_change = self._setup_changes.popleft()
+        work = make_setup(self._setup_change, state.setup, state.truth,
+                          neighbours=state.neighbours, frames=state.frames, seed=self.seed,
+                          method=state.method)
         self._setup_job = self._workers.start(
             work, "plan", yielded=self._setup_progressed, returned=self._setup_made,
             errored=self._setup_failed)
@@ -183,6 +192,8 @@ class Controller(QObject):
             return
         reason = str(error) if isinstance(error, SetupRefusedError) else \
             f"the set-up cannot be made: {type(error).__name__}: {error}"
+        if self._setup_change is not None and self._setup_change.method_before is not None:
+            self.state.set_method(self._setup_change.method_before)  # its plan was refused
         self.state.set_progress(0, 1, "the set-up was not changed")
         self.setup_refused.emit(reason)
         self.error_raised.emit(reason)

@@ -139,6 +139,7 @@ class SetupChange:
     neighbours: bool | None = None
     frames: int | None = None
     refusal: str = ""  # introduces why the plan cannot be made ("no plan of 0 frames ...")
+    method_before: str | None = None  # a solver change's previous solver, back on a refusal
 
 
 @dataclass(frozen=True)
@@ -156,9 +157,11 @@ class SetupRefusedError(InputError):
 
 
 def make_setup(change: SetupChange, setup: Setup, truth: RobotModel, *, neighbours: bool,
-               frames: int, seed: int) -> Generator[Progress, None, NewSetup]:
-    """Load what `change` names and make the plan (the slow part: a second or so of root
-    finding). Raises SetupRefusedError with the reason when a file or the plan cannot be
+               frames: int, seed: int, method: str | None = None
+               ) -> Generator[Progress, None, NewSetup]:
+    """Load what `change` names and make the plan for the solver `method` (the thesis's
+    pictures or designed ones on an arm other than the RM-101; the slow part: a second or so
+    of root finding). Raises SetupRefusedError with the reason when a file or the plan cannot be
     used."""
     steps = 1 + (change.files is not None) + change.suggest_rig
     if change.files is not None:
@@ -187,7 +190,7 @@ def make_setup(change: SetupChange, setup: Setup, truth: RobotModel, *, neighbou
     frames = frames if change.frames is None else change.frames
     yield Progress(steps - 1, steps, f"making the plan for {setup.nominal.name}")
     try:
-        plan = plan_for(setup, neighbours=neighbours, frames=frames)
+        plan = plan_for(setup, neighbours=neighbours, frames=frames, method=method)
     except (InputError, ValueError) as error:
         raise SetupRefusedError(f"{change.refusal}: {error}" if change.refusal
                                 else str(error)) from error

@@ -36,13 +36,15 @@ from armcal.model.presets import (
     camera_preset,
 )
 from armcal.model.rig import Rig
-from armcal.model.robot import RobotModel, is_thesis_arm
+from armcal.model.robot import RobotModel, axis_parameters, is_thesis_arm
 from armcal.procedure.plan import Plan, PlanError, PlanOptions
 from armcal.procedure.thesis_plan import make_plan
 from armcal.procedure.view_geometry import thesis_structure_problem
-from armcal.sim.simulation import Mechanics, SimWorld, perturbed_rig
+from armcal.sim.simulation import Mechanics, SimWorld, acquire_synthetic, perturbed_rig
+from armcal.sim.studies import true_misalignments_deg
 from armcal.solve.methods import DEFAULT_METHOD, METHODS, MethodError, solve_observations
 from armcal.solve.result import CalibrationResult
+from armcal.solve.thesis_solver import ThesisMethod
 
 SIMULATED_DRIVER: Final = "sim"
 DESIGNED_PICTURES: Final = 30  # the default plan's pictures on arms other than the thesis's
@@ -107,10 +109,57 @@ def plan_for(setup: Setup, *, neighbours: bool = True, frames: int = CALIBRATION
         raise SetupError(f"the thesis's procedure cannot calibrate robot "
                          f"'{setup.nominal.name}': {problem}; --method lsq calibrates it from "
                          "designed pictures")
+    if not is_thesis_arm(setup.nominal):
+        sigma = planning_sigma_px(setup)
+        plan = make_plan(setup.nominal, setup.rig,
+                         PlanOptions(centroid_sigma_px=sigma, neighbours=neighbours,
+                                     frames_per_picture=frames))
+        check_thesis_equations(setup, plan)
+        return plan
     sigma = planning_sigma_px(setup)
     return make_plan(setup.nominal, setup.rig,
                      PlanOptions(centroid_sigma_px=sigma, neighbours=neighbours,
                                  frames_per_picture=frames))
+
+
+THESIS_CHECK_DEG: Final = 0.7  # every axis's twist and skew off by this in the self-check
+
+
+def thesis_equations_miss_deg(setup: Setup, plan: Plan) -> float:
+    """How far the thesis's equations miss on this arm by themselves (deg): the largest error
+    of their misalignments on noise-free pictures of the nominal arm with every axis's twist
+    and skew THESIS_CHECK_DEG off (alternating signs), the rig exact. The equations are
+    exact only to first order in the misalignments and leave out the wrist's; on the UR5e
+    and the PUMA they miss by 0.005 deg, on the myCobot 280 by 0.02 (measured 2026-12-17)."""
+    deltas: dict[str, float] = {}
+    for index, (twist, skew) in enumerate(axis_parameters(setup.nominal).values()):
+        sign = 1.0 if index % 2 == 0 else -1.0
+        deltas[twist] = math.radians(sign * THESIS_CHECK_DEG)
+        deltas[skew] = math.radians(-sign * THESIS_CHECK_DEG)
+    truth = setup.nominal.with_parameter_deltas(deltas)
+    world = SimWorld(truth, setup.rig, seed=0)
+    observations = acquire_synthetic(world, plan, setup.nominal, setup.rig, (0.0, 0.0),
+                                     labelled=True)
+    result = ThesisMethod().solve(setup.nominal, setup.rig, plan, observations)
+    if not result.ok:
+        return math.inf
+    true = true_misalignments_deg(truth, setup.nominal)
+    return max(abs(value - true[axis][kind]) for axis, kinds in result.misalignments.items()
+               for kind, value in kinds.items() if value is not None)
+
+
+def check_thesis_equations(setup: Setup, plan: Plan) -> None:
+    """Refuse the thesis's equations on an arm where they miss by more than the camera's
+    accuracy goal on their own (`thesis_equations_miss_deg`), with the figure."""
+    preset = camera_preset(setup.camera if setup.camera in CAMERA_NAMES else DEFAULT_CAMERA)
+    goal = min(preset.accuracy_goal_deg.values())
+    miss = thesis_equations_miss_deg(setup, plan)
+    if miss > goal:
+        raise SetupError(
+            f"the thesis's equations miss the first three axes of robot "
+            f"'{setup.nominal.name}' by {miss:.3f} deg on noise-free pictures of a simulated "
+            f"arm with every axis {THESIS_CHECK_DEG} deg off, more than the {preset.name} "
+            f"camera's goal {goal} deg; --method lsq calibrates it from designed pictures")
 
 
 def designed_plan_for(setup: Setup, *, frames: int = CALIBRATION_FRAMES,
@@ -302,6 +351,11 @@ def start(setup: Setup, plan: Plan, options: SessionOptions,
         raise SetupError(f"the thesis's procedure cannot calibrate robot "
                          f"'{setup.nominal.name}': {thesis_structure_problem(setup.nominal)}; "
                          "--method lsq calibrates it from designed pictures")
+    if options.method == "thesis" and not any(
+            step.kind == "solve_axis" and step.axis == "body" for step in plan.steps):
+        raise SetupError(f"the plan for {plan.robot} has none of the thesis's pictures (its body, "
+                         "shoulder and elbow steps): make the plan with --method thesis, or "
+                         "solve these pictures with --method lsq")
     session = Session.create(folder or new_session_folder(), robot=setup.nominal,
                              rig=setup.rig, plan=plan, options=options.to_dict())
     return Calibration(setup, plan, options, session)

@@ -155,8 +155,10 @@ class Centring:
         jacobian = self._image_jacobian(joints_used, list(self.line_of(step)), columns)
         # One step of each joint moves the view by SEARCH_OVERLAP of the picture along the
         # direction that joint moves it.
-        steps = [SEARCH_OVERLAP / max(float(np.linalg.norm(jacobian[:, k] / size)), 1e-12)
-                 for k in range(len(columns))]
+        # A joint that moves the view little (a short arm's) steps at most so far that the
+        # outer ring stays within MAX_CORRECTION_RAD: nearer rings overlap more.
+        steps = [min(SEARCH_OVERLAP / max(float(np.linalg.norm(jacobian[:, k] / size)), 1e-12),
+                     MAX_CORRECTION_RAD / SEARCH_RINGS) for k in range(len(columns))]
         limits = self.model.limits_rad
         rings = range(1, SEARCH_RINGS + 1)
         offsets = sorted({(i, j) if len(columns) == 2 else (i, 0)
@@ -164,13 +166,17 @@ class Centring:
                           for j in (range(-ring, ring + 1) if len(columns) == 2 else (0,))
                           if max(abs(i), abs(j)) == ring},
                          key=lambda ij: (max(abs(ij[0]), abs(ij[1])), abs(ij[0]) + abs(ij[1]), ij))
-        aims = []
+        aims: list[FloatArray] = []
         for offset in offsets:
             aim = joints_used.copy()
             for column, count, step_rad in zip(columns, offset, steps, strict=False):
                 aim[column] += count * step_rad
-            if (np.max(np.abs(aim - joints_used)) <= MAX_CORRECTION_RAD
-                    and np.all(aim >= limits[:, 0]) and np.all(aim <= limits[:, 1])):
+            # A joint near its limit looks as far as the limit lets it (the designed poses
+            # keep only 2 deg of room).
+            aim = np.clip(aim, limits[:, 0], limits[:, 1])
+            if (np.max(np.abs(aim - joints_used)) <= MAX_CORRECTION_RAD + 1e-12
+                    and not any(np.allclose(aim, other, rtol=0.0, atol=1e-9)
+                                for other in [joints_used, *aims])):
                 aims.append(aim)
         return aims
 
@@ -213,6 +219,10 @@ class Centring:
 
         if len(seen) >= required and not any(needs):
             return accept()
+        if attempt >= MAX_ATTEMPTS and step.role == "design" and len(seen) >= required:
+            # A designed picture is solved from whatever lights it shows (least squares):
+            # off-centre is no reason to stop once the aiming is used up.
+            return accept()
         if attempt >= MAX_ATTEMPTS:
             what = (f"light {', '.join(missing)} out of view" if missing else
                     f"lights {offset[0]:.0f}, {offset[1]:.0f} px from where they belong")
@@ -230,10 +240,15 @@ class Centring:
         corrected = joints_used.copy()
         for joint, change in zip(columns, delta, strict=True):
             corrected[joint] += change
-        if np.max(np.abs(corrected - joints_used)) > MAX_CORRECTION_RAD:
-            return CentringVerdict(False, reason=(
-                f"{step.id}: bringing the lights into view needs more than 15 deg of correction at "
-                f"joints {pose_text} deg; check the rig"))
+        largest = float(np.max(np.abs(corrected - joints_used)))
+        if largest > MAX_CORRECTION_RAD:
+            if attempt > 1:
+                return CentringVerdict(False, reason=(
+                    f"{step.id}: bringing the lights into view needs more than 15 deg of "
+                    f"correction at joints {pose_text} deg; check the rig"))
+            # A corrector that barely moves the lights (a short arm's) asks for a long turn on
+            # a first look: go 15 deg of the way and look again.
+            corrected = joints_used + (corrected - joints_used) * (MAX_CORRECTION_RAD / largest)
         # Never past a limit (the robot refuses): a picture that shows what the step needs
         # is kept off-centre, else the joints go as far as their limits let them.
         limits_rad = self.model.limits_rad

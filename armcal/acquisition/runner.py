@@ -16,7 +16,7 @@ import math
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Final
 
 import numpy as np
@@ -35,6 +35,10 @@ from armcal.procedure.plan import Plan, Step
 
 MOVE_TIMEOUT_S: Final = 60.0
 GRAB_TIMEOUT_S: Final = 5.0
+# A picture whose lights saturate is taken again at this share of the exposure, at most
+# MAX_EXPOSURE_CUTS times (1/64 of it): a light at a third of the distance is 9 times brighter.
+EXPOSURE_CUT: Final = 0.25
+MAX_EXPOSURE_CUTS: Final = 3
 
 
 @dataclass(frozen=True)
@@ -226,6 +230,22 @@ class Runner:
         self.session.log_event("step_finished", step.id)
         self._emit("step_finished", step.id, f"{len(observation.targets)} light(s) measured")
 
+    def _frames(self, step: Step) -> tuple[list[np.ndarray], list[str]]:
+        """The step's frames and the files they were saved to."""
+        frames, images = [], []
+        for frame_index in range(step.frames):
+            if self.control.aborted:
+                raise _AbortedError
+            frame = self.camera.grab(self.grab_timeout_s)
+            if not frame.ok or frame.image is None:
+                frame = self.camera.grab(self.grab_timeout_s)  # one retry for a lost frame
+                if not frame.ok or frame.image is None:
+                    raise AcquisitionError(
+                        f"{step.id}: no picture from the camera: {frame.reason}")
+            images.append(self.session.save_image(step.id, frame_index, frame.image))
+            frames.append(frame.image)
+        return frames, images
+
     # --- PictureTaker: how the runner moves and takes a picture on its devices ----------
     def move(self, step: Step, joints_rad: FloatArray) -> None:
         self._move(step, joints_rad)
@@ -261,20 +281,28 @@ class Runner:
         reading = self.robot.read_joints()
         if not reading.ok or reading.joints_rad is None:
             raise AcquisitionError(f"{step.id}: cannot read the joints: {reading.reason}")
-        frames, images = [], []
-        for frame_index in range(step.frames):
-            if self.control.aborted:
-                raise _AbortedError
-            frame = self.camera.grab(self.grab_timeout_s)
-            if not frame.ok or frame.image is None:
-                frame = self.camera.grab(self.grab_timeout_s)  # one retry for a lost frame
-                if not frame.ok or frame.image is None:
-                    raise AcquisitionError(
-                        f"{step.id}: no picture from the camera: {frame.reason}")
-            images.append(self.session.save_image(step.id, frame_index, frame.image))
-            frames.append(frame.image)
-        settings = self.camera.settings()
-        averaged = measure_picture(self.rig.camera, frames, settings.exposure_ms)
+        chosen = self.camera.settings()
+        try:
+            for attempt in range(MAX_EXPOSURE_CUTS + 1):
+                settings = self.camera.settings()
+                frames, images = self._frames(step)
+                averaged = measure_picture(self.rig.camera, frames, settings.exposure_ms)
+                # Lights near the camera (a short arm's rig) saturate at an exposure made for
+                # far ones: their centroids are refused, so the picture is taken again shorter.
+                saturated = [d for d in averaged.dropped if d.reason.startswith("saturated")]
+                if not saturated and "saturated" not in averaged.reason:
+                    break
+                if attempt == MAX_EXPOSURE_CUTS:
+                    break
+                shorter = replace(settings, exposure_ms=settings.exposure_ms * EXPOSURE_CUT)
+                applied = self.camera.apply_settings(shorter)
+                if not applied.ok:
+                    break
+                self._emit("retake", step.id, f"lights saturated; taking the picture again at "
+                           f"{shorter.exposure_ms:.3g} ms exposure")
+        finally:
+            if self.camera.settings() != chosen:
+                self.camera.apply_settings(chosen)
         matched, guesses = self.labeller.label(step, commanded, list(averaged.targets))
         targets = {target_id: TargetMeasurement.from_spot(spot)
                    for target_id, spot in matched.items() if target_id in step.targets}

@@ -268,6 +268,9 @@ def test_the_set_up_is_locked_during_a_run(panel: SetupPanel, state: AppState) -
 
 
 
+DESIGN_TIMEOUT_MS = 300_000  # a designed plan of 30 pictures on a shared machine
+
+
 def test_importing_a_urdf_suggests_a_rig_and_plans_for_the_arm(
         qtbot: QtBot, editing: Controller, panel: SetupPanel, state: AppState,
         tmp_path: Path) -> None:
@@ -281,6 +284,19 @@ def test_importing_a_urdf_suggests_a_rig_and_plans_for_the_arm(
     assert state.truth.joint_names == state.setup.nominal.joint_names
     assert state.truth.to_dict() != state.setup.nominal.to_dict()
     assert {r.name for r in state.setup.rig.references} == {"A", "B"}
+    # The thesis's solver takes the thesis's pictures of its first three axes (on the
+    # thesis camera, whose goal of 0.06 deg the equations' own miss on this arm is within).
+    assert state.setup.camera == "thesis"
+    panel.method.setCurrentText("thesis")
+    panel.method.activated.emit(panel.method.currentIndex())
+    settled(qtbot, editing, DESIGN_TIMEOUT_MS)
+    assert state.method == "thesis" and not state.plan.options.get("designed")
+    assert {s.axis for s in state.plan.steps if s.kind == "solve_axis"} == {
+        "body", "shoulder", "elbow"}
+    panel.method.setCurrentText("lsq")
+    panel.method.activated.emit(panel.method.currentIndex())
+    settled(qtbot, editing, DESIGN_TIMEOUT_MS)
+    assert state.plan.options.get("designed")
     # Suggesting again keeps the arm and gives the same rig (the suggestion is seeded).
     rig = state.setup.rig
     assert applied(qtbot, editing, panel.suggest_rig)
@@ -290,3 +306,37 @@ def test_importing_a_urdf_suggests_a_rig_and_plans_for_the_arm(
     broken.write_text("<robot", encoding="utf-8")
     assert not panel.import_robot(broken, tmp_path / "broken.json")
     assert str(broken) in panel.message.text()
+
+
+def test_the_thesis_solver_on_a_ur5e_takes_the_thesis_pictures(
+        qtbot: QtBot, editing: Controller, panel: SetupPanel, state: AppState) -> None:
+    robots = Path(__file__).resolve().parents[2] / "resources"
+    assert applied(qtbot, editing, lambda: editing.change_setup(
+        str(robots / "robots" / "ur5e.json"), str(robots / "rigs" / "ur5e-hd.json"), "hd"))
+    panel.method.setCurrentText("thesis")
+    panel.method.activated.emit(panel.method.currentIndex())
+    settled(qtbot, editing, DESIGN_TIMEOUT_MS)
+    assert state.method == "thesis"
+    assert {s.axis for s in state.plan.steps if s.kind == "solve_axis"} == {
+        "body", "shoulder", "elbow"}
+    panel.method.setCurrentText("lsq")
+    panel.method.activated.emit(panel.method.currentIndex())
+    settled(qtbot, editing, DESIGN_TIMEOUT_MS)
+    assert state.plan.options.get("designed")
+
+
+def test_a_thesis_plan_refused_for_the_arm_keeps_the_solver_and_says_why(
+        qtbot: QtBot, editing: Controller, panel: SetupPanel, state: AppState) -> None:
+    """On the hd camera the thesis's equations miss the myCobot 280 by more than the goal."""
+    robots = Path(__file__).resolve().parents[2] / "resources"
+    assert applied(qtbot, editing, lambda: editing.change_setup(
+        str(robots / "robots" / "mycobot280.json"), str(robots / "rigs" / "mycobot280-hd.json"),
+        "hd"))
+    refusals: list[str] = []
+    editing.setup_refused.connect(refusals.append)
+    panel.method.setCurrentText("thesis")
+    panel.method.activated.emit(panel.method.currentIndex())
+    settled(qtbot, editing, DESIGN_TIMEOUT_MS)
+    assert refusals and "--method lsq" in refusals[0] and "miss" in refusals[0]
+    assert state.method == "lsq" and state.plan.options.get("designed")
+    assert panel.method.currentText() == "lsq"

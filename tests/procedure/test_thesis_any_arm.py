@@ -144,3 +144,24 @@ def test_the_thesis_method_measures_another_arms_first_three_axes(name: str) -> 
     assert "same as" in result.unobservable[f"{names[1]}.skew"] or \
         "offset" in result.unobservable[f"{names[1]}.skew"]
     assert "--method lsq" in result.unobservable[f"{names[3]}.twist"]
+
+
+def test_the_thesis_method_on_designed_pictures_is_refused_before_any_motion(
+        tmp_path: Path) -> None:
+    from armcal.service import SessionOptions, start
+    setup = load_setup(ROBOTS / "ur5e.json", RIGS / "ur5e-hd.json", "hd")
+    designed = plan_for(setup, frames=1)
+    with pytest.raises(SetupError, match="--method thesis"):
+        start(setup, designed, SessionOptions(camera="hd", method="thesis"), tmp_path / "s")
+    assert not (tmp_path / "s").exists()
+
+
+def test_the_thesis_equations_are_refused_where_they_miss_by_themselves() -> None:
+    """The self-check before any motion: on the myCobot 280 the equations miss noise-free
+    pictures by more than the hd camera's goal, on the UR5e they do not."""
+    from armcal.service import thesis_equations_miss_deg
+    ur5e = load_setup(ROBOTS / "ur5e.json", RIGS / "ur5e-hd.json", "hd")
+    assert thesis_equations_miss_deg(ur5e, plan_for(ur5e, method="thesis")) < 0.01
+    mycobot = load_setup(ROBOTS / "mycobot280.json", RIGS / "mycobot280-hd.json", "hd")
+    with pytest.raises(SetupError, match=r"miss the first three axes .* by 0\.0\d\d deg"):
+        plan_for(mycobot, method="thesis")
