@@ -109,17 +109,12 @@ def plan_for(setup: Setup, *, neighbours: bool = True, frames: int = CALIBRATION
         raise SetupError(f"the thesis's procedure cannot calibrate robot "
                          f"'{setup.nominal.name}': {problem}; --method lsq calibrates it from "
                          "designed pictures")
+    plan = make_plan(setup.nominal, setup.rig,
+                     PlanOptions(centroid_sigma_px=planning_sigma_px(setup),
+                                 neighbours=neighbours, frames_per_picture=frames))
     if not is_thesis_arm(setup.nominal):
-        sigma = planning_sigma_px(setup)
-        plan = make_plan(setup.nominal, setup.rig,
-                         PlanOptions(centroid_sigma_px=sigma, neighbours=neighbours,
-                                     frames_per_picture=frames))
         check_thesis_equations(setup, plan)
-        return plan
-    sigma = planning_sigma_px(setup)
-    return make_plan(setup.nominal, setup.rig,
-                     PlanOptions(centroid_sigma_px=sigma, neighbours=neighbours,
-                                 frames_per_picture=frames))
+    return plan
 
 
 THESIS_CHECK_DEG: Final = 0.7  # every axis's twist and skew off by this in the self-check

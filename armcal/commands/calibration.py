@@ -235,6 +235,10 @@ def register(commands: Any) -> None:
     plan.add_argument("--camera", choices=CAMERA_NAMES,
                       help="camera preset (and default rig)")
     plan.add_argument("--json", metavar="OUT", help="write the plan as JSON")
+    plan.add_argument("--method", choices=list(METHODS),
+                      help="the solver the plan is for: on an arm other than the RM-101, "
+                           "designed pictures for lsq (the default) or the thesis's pictures "
+                           "of its first three axes")
     _add_plan_arguments(plan)
     plan.set_defaults(handler=command_plan)
 

@@ -188,7 +188,8 @@ class _PlanBuilder:
                 role="vertical", reference=reference,
                 why_move=f"Face reference {reference} with shoulder and elbow stretched out "
                          "(chapter 3: links outboard of the rotated joint stretched out).",
-                why_capture=f"All lights of line {reference}: the least-squares line through "
+                why_capture=f"{'All lights' if vertical_ids == ids else 'The lights in view'} of "
+                            f"line {reference}: the least-squares line through "
                             "them is the true vertical in the camera (it absorbs the camera's "
                             "roll), and one light fixes the camera's pitch and yaw.",
                 min_targets=min(3, len(vertical_ids)))

@@ -271,6 +271,13 @@ def test_the_set_up_is_locked_during_a_run(panel: SetupPanel, state: AppState) -
 DESIGN_TIMEOUT_MS = 300_000  # a designed plan of 30 pictures on a shared machine
 
 
+def _choose_solver(qtbot: QtBot, controller: Controller, panel: SetupPanel, method: str) -> None:
+    """Pick the solver in the panel and wait for the plan made for it (or its refusal)."""
+    panel.method.setCurrentText(method)
+    panel.method.activated.emit(panel.method.currentIndex())
+    settled(qtbot, controller, DESIGN_TIMEOUT_MS)
+
+
 def test_importing_a_urdf_suggests_a_rig_and_plans_for_the_arm(
         qtbot: QtBot, editing: Controller, panel: SetupPanel, state: AppState,
         tmp_path: Path) -> None:
@@ -287,15 +294,11 @@ def test_importing_a_urdf_suggests_a_rig_and_plans_for_the_arm(
     # The thesis's solver takes the thesis's pictures of its first three axes (on the
     # thesis camera, whose goal of 0.06 deg the equations' own miss on this arm is within).
     assert state.setup.camera == "thesis"
-    panel.method.setCurrentText("thesis")
-    panel.method.activated.emit(panel.method.currentIndex())
-    settled(qtbot, editing, DESIGN_TIMEOUT_MS)
+    _choose_solver(qtbot, editing, panel, "thesis")
     assert state.method == "thesis" and not state.plan.options.get("designed")
     assert {s.axis for s in state.plan.steps if s.kind == "solve_axis"} == {
         "body", "shoulder", "elbow"}
-    panel.method.setCurrentText("lsq")
-    panel.method.activated.emit(panel.method.currentIndex())
-    settled(qtbot, editing, DESIGN_TIMEOUT_MS)
+    _choose_solver(qtbot, editing, panel, "lsq")
     assert state.plan.options.get("designed")
     # Suggesting again keeps the arm and gives the same rig (the suggestion is seeded).
     rig = state.setup.rig
@@ -313,15 +316,11 @@ def test_the_thesis_solver_on_a_ur5e_takes_the_thesis_pictures(
     robots = Path(__file__).resolve().parents[2] / "resources"
     assert applied(qtbot, editing, lambda: editing.change_setup(
         str(robots / "robots" / "ur5e.json"), str(robots / "rigs" / "ur5e-hd.json"), "hd"))
-    panel.method.setCurrentText("thesis")
-    panel.method.activated.emit(panel.method.currentIndex())
-    settled(qtbot, editing, DESIGN_TIMEOUT_MS)
+    _choose_solver(qtbot, editing, panel, "thesis")
     assert state.method == "thesis"
     assert {s.axis for s in state.plan.steps if s.kind == "solve_axis"} == {
         "body", "shoulder", "elbow"}
-    panel.method.setCurrentText("lsq")
-    panel.method.activated.emit(panel.method.currentIndex())
-    settled(qtbot, editing, DESIGN_TIMEOUT_MS)
+    _choose_solver(qtbot, editing, panel, "lsq")
     assert state.plan.options.get("designed")
 
 
@@ -334,9 +333,7 @@ def test_a_thesis_plan_refused_for_the_arm_keeps_the_solver_and_says_why(
         "hd"))
     refusals: list[str] = []
     editing.setup_refused.connect(refusals.append)
-    panel.method.setCurrentText("thesis")
-    panel.method.activated.emit(panel.method.currentIndex())
-    settled(qtbot, editing, DESIGN_TIMEOUT_MS)
+    _choose_solver(qtbot, editing, panel, "thesis")
     assert refusals and "--method lsq" in refusals[0] and "miss" in refusals[0]
     assert state.method == "lsq" and state.plan.options.get("designed")
     assert panel.method.currentText() == "lsq"
