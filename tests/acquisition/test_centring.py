@@ -10,7 +10,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from armcal.acquisition.centring import APPROACH_RAD, Centring, approach_pose
+from armcal.acquisition.centring import APPROACH_RAD, MAX_ATTEMPTS, Centring, approach_pose
 from armcal.imaging.observation import Observation, TargetMeasurement
 from armcal.procedure.plan import Plan
 from armcal.service import Setup, load_setup, plan_for
@@ -97,3 +97,19 @@ def test_a_correction_past_a_limit_keeps_a_picture_that_shows_its_lights(
     # The same picture on the free arm is re-aimed by the body.
     free = Centring(setup.nominal, setup.rig, plan)
     assert not free.judge(step, joints, shifted, attempt=1).accept
+
+
+def test_a_designed_picture_off_centre_is_kept_once_its_aiming_is_used_up(
+        setup: Setup, plan: Plan) -> None:
+    """Least squares solves a designed picture from whatever lights it shows; a thesis
+    picture (centred lights) still fails."""
+    centring = Centring(setup.nominal, setup.rig, plan)
+    step = plan.captures()[0]
+    designed = replace(step, role="design", min_targets=1)
+    width = setup.rig.camera.intrinsics.width_px
+    shifted = _seen(centring, plan, step.id, (0.2 * width, 0.0))
+    joints = centring.planned_joints(step)
+    assert centring.judge(designed, joints, shifted, attempt=MAX_ATTEMPTS).accept
+    verdict = Centring(setup.nominal, setup.rig, plan).judge(step, joints, shifted,
+                                                            attempt=MAX_ATTEMPTS)
+    assert not verdict.accept and "from where they belong" in verdict.reason

@@ -1,5 +1,6 @@
 """The runner: a killed run resumed to the same result without retaking pictures, every picture's
-event naming its saved frames, a light out of view failing its step with the robot stopped."""
+event naming its saved frames, a light out of view failing its step with the robot stopped,
+saturated lights taken again at a shorter exposure."""
 
 from __future__ import annotations
 
@@ -134,3 +135,34 @@ def test_light_out_of_view_fails_the_step_and_stops_the_robot(tmp_path: Path) ->
     assert len(kept.observations()) == len(outcome.observations)
     assert any(e.get("kind") == "step_failed" for e in kept.events())
 
+
+
+def test_saturated_lights_are_taken_again_at_a_shorter_exposure(tmp_path: Path) -> None:
+    """Lights too bright for the exposure (near the camera) are refused by the detector; the
+    runner takes the picture again at a quarter of the exposure, records the exposure the
+    kept frames had, and gives the camera its exposure back."""
+    nominal = RobotModel.load(ROBOT_FILES["rm101"])
+    rig = Rig.load(camera_preset("hd").rig_file)
+    plan = make_plan(nominal, rig, PlanOptions(centroid_sigma_px=0.01, frames_per_picture=2))
+    session = Session.create(tmp_path / "s", robot=nominal, rig=rig, plan=plan,
+                             options={"camera": "hd", "seed": 5, "truth": nominal.to_dict()})
+    world = make_world(nominal, rig, 5)
+    world.light_flux_scale *= 12.0  # about 3.5 times nearer than the rig's lights
+    camera = SimCamera(world)
+    exposure_ms = camera.settings().exposure_ms
+    runner = Runner(plan, SimRobot(world), camera, session, nominal=nominal, rig=rig)
+    retakes: list[str] = []
+
+    def on_event(event: RunEvent) -> None:
+        if event.kind == "retake":
+            retakes.append(event.message)
+        if event.kind == "step_finished":
+            runner.control.abort()  # one step is enough
+
+    runner.on_event = on_event
+    assert runner.run().aborted
+    assert any("saturated" in message for message in retakes)
+    observation = next(iter(Session.open(session.folder).observations().values()))
+    assert observation.targets
+    assert observation.camera_settings["exposure_ms"] < exposure_ms
+    assert camera.settings().exposure_ms == exposure_ms
