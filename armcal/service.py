@@ -19,6 +19,7 @@ import numpy as np
 
 from armcal.acquisition.controller_joints import ModelJointsRobot
 from armcal.acquisition.device_interfaces import Camera, Robot
+from armcal.acquisition.loop import AcquisitionError
 from armcal.acquisition.registry import create
 from armcal.acquisition.runner import RunControl, RunEvent, Runner, RunResult
 from armcal.acquisition.session import Session
@@ -120,27 +121,52 @@ def plan_for(setup: Setup, *, neighbours: bool = True, frames: int = CALIBRATION
 THESIS_CHECK_DEG: Final = 0.7  # every axis's twist and skew off by this in the self-check
 
 
+# The self-check's patterns of signs: (twist, skew) of axis i off by THESIS_CHECK_DEG times
+# these; the equations' second-order terms add up differently under each.
+THESIS_CHECK_SIGNS: Final = (
+    lambda i: ((-1.0) ** i, -((-1.0) ** i)),  # alternating along the arm
+    lambda i: (1.0, 1.0),
+    lambda i: (1.0, -1.0),
+    lambda i: ((-1.0) ** i, (-1.0) ** i),
+)
+
+
 def thesis_equations_miss_deg(setup: Setup, plan: Plan) -> float:
     """How far the thesis's equations miss on this arm by themselves (deg): the largest error
     of their misalignments on noise-free pictures of the nominal arm with every axis's twist
-    and skew THESIS_CHECK_DEG off (alternating signs), the rig exact. The equations are
-    exact only to first order in the misalignments and leave out the wrist's; on the UR5e
-    and the PUMA they miss by 0.005 deg, on the myCobot 280 by 0.02 (measured 2026-12-17)."""
-    deltas: dict[str, float] = {}
-    for index, (twist, skew) in enumerate(axis_parameters(setup.nominal).values()):
-        sign = 1.0 if index % 2 == 0 else -1.0
-        deltas[twist] = math.radians(sign * THESIS_CHECK_DEG)
-        deltas[skew] = math.radians(-sign * THESIS_CHECK_DEG)
-    truth = setup.nominal.with_parameter_deltas(deltas)
-    world = SimWorld(truth, setup.rig, seed=0)
-    observations = acquire_synthetic(world, plan, setup.nominal, setup.rig, (0.0, 0.0),
-                                     labelled=True)
-    result = ThesisMethod().solve(setup.nominal, setup.rig, plan, observations)
-    if not result.ok:
-        return math.inf
-    true = true_misalignments_deg(truth, setup.nominal)
-    return max(abs(value - true[axis][kind]) for axis, kinds in result.misalignments.items()
-               for kind, value in kinds.items() if value is not None)
+    and skew THESIS_CHECK_DEG off, under each pattern of signs of THESIS_CHECK_SIGNS, the rig
+    exact. The equations leave out the wrist axes' misalignments, which turn the camera
+    between the pictures of the first three axes (the wrist re-aims it): with only the first
+    three axes off they miss by 0.0003 deg on the UR5e and the myCobot 280, with every axis
+    off by 0.012 and 0.023 deg, and 0.004 on the PUMA 560 (measured 2026-12-17)."""
+    worst = 0.0
+    for signs in THESIS_CHECK_SIGNS:
+        deltas: dict[str, float] = {}
+        for index, (twist, skew) in enumerate(axis_parameters(setup.nominal).values()):
+            twist_sign, skew_sign = signs(index)
+            deltas[twist] = math.radians(twist_sign * THESIS_CHECK_DEG)
+            deltas[skew] = math.radians(skew_sign * THESIS_CHECK_DEG)
+        truth = setup.nominal.with_parameter_deltas(deltas)
+        world = SimWorld(truth, setup.rig, seed=0)
+        try:
+            observations = acquire_synthetic(world, plan, setup.nominal, setup.rig, (0.0, 0.0),
+                                             labelled=True)
+        except AcquisitionError as error:
+            raise SetupError(f"the thesis's pictures of robot '{setup.nominal.name}' cannot be "
+                             f"taken on this rig when its axes are {THESIS_CHECK_DEG} deg off: "
+                             f"{error}; --method lsq calibrates it from designed pictures"
+                             ) from None
+        result = ThesisMethod().solve(setup.nominal, setup.rig, plan, observations)
+        if not result.ok:
+            raise SetupError(f"the thesis's equations cannot solve noise-free pictures of "
+                             f"robot '{setup.nominal.name}' with its axes {THESIS_CHECK_DEG} "
+                             f"deg off: {result.reason}; --method lsq calibrates it from "
+                             "designed pictures")
+        true = true_misalignments_deg(truth, setup.nominal)
+        worst = max(worst, *(abs(value - true[axis][kind])
+                             for axis, kinds in result.misalignments.items()
+                             for kind, value in kinds.items() if value is not None))
+    return worst
 
 
 def check_thesis_equations(setup: Setup, plan: Plan) -> None:
@@ -153,8 +179,10 @@ def check_thesis_equations(setup: Setup, plan: Plan) -> None:
         raise SetupError(
             f"the thesis's equations miss the first three axes of robot "
             f"'{setup.nominal.name}' by {miss:.3f} deg on noise-free pictures of a simulated "
-            f"arm with every axis {THESIS_CHECK_DEG} deg off, more than the {preset.name} "
-            f"camera's goal {goal} deg; --method lsq calibrates it from designed pictures")
+            f"arm with every axis {THESIS_CHECK_DEG} deg off (the wrist axes' misalignments, "
+            f"which they leave out, move the pictures of the first three), more than the "
+            f"{preset.name} camera's goal {goal} deg; --method lsq calibrates it from designed "
+            "pictures")
 
 
 def designed_plan_for(setup: Setup, *, frames: int = CALIBRATION_FRAMES,

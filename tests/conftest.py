@@ -7,16 +7,40 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from armcal.model.rig import Rig
 from armcal.model.robot import Base, Link, RobotModel, Tool
+from armcal.service import Setup, load_setup
 
 ROOT = Path(__file__).resolve().parent.parent
 ROBOTS = ROOT / "resources" / "robots"
+RIGS = ROOT / "resources" / "rigs"
 ROBOT_FILES = {name: ROBOTS / f"{name}.json" for name in ("rm101", "puma560", "ur5e")}
 
 
 @pytest.fixture(params=sorted(ROBOT_FILES))
 def shipped_robot(request: pytest.FixtureRequest) -> RobotModel:
     return RobotModel.load(ROBOT_FILES[request.param])
+
+
+def shipped_model(name: str) -> RobotModel:
+    """A shipped arm's nominal model (resources/robots/NAME.json)."""
+    return RobotModel.load(ROBOTS / f"{name}.json")
+
+
+def shipped_rig_file(name: str) -> Path:
+    """A shipped arm's hd rig: its suggested one, the RM-101's the hd preset's."""
+    rig = RIGS / f"{name}-hd.json"
+    return rig if rig.exists() else RIGS / "hd.json"
+
+
+def shipped_arm(name: str) -> tuple[RobotModel, Rig]:
+    return shipped_model(name), Rig.load(shipped_rig_file(name))
+
+
+def shipped_setup(name: str, camera: str = "hd") -> Setup:
+    """A shipped arm with its hd rig, as `--robot ROBOTS/NAME.json --rig ... --camera hd`
+    (or another camera on that rig)."""
+    return load_setup(ROBOTS / f"{name}.json", shipped_rig_file(name), camera)
 
 
 @pytest.fixture

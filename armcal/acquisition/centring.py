@@ -88,13 +88,16 @@ class Centring:
         joints = joints + self.group_corrections.get(group_of(step), 0.0)
         return joints + self.step_corrections.get(step.id, 0.0)
 
+    def camera_pose(self, joints_rad: FloatArray) -> FloatArray:
+        """The nominal camera frame in the world at `joints_rad` (4 x 4, mm)."""
+        return forward(self.model, joints_rad) @ self.rig.mount.transform()
+
     def expected_pixels(self, step: Step, target_ids: tuple[str, ...] | None = None,
                         joints_rad: FloatArray | None = None) -> dict[str, FloatArray]:
         """Where the nominal model puts the lights (default: the step's) at the planned pose
         (or at `joints_rad`)."""
         ids = step.targets if target_ids is None else target_ids
-        joints = self.planned_joints(step) if joints_rad is None else joints_rad
-        pose = forward(self.model, joints) @ self.rig.mount.transform()
+        pose = self.camera_pose(self.planned_joints(step) if joints_rad is None else joints_rad)
         points = np.array([self.taped[i] for i in ids])
         pixels = self.rig.camera.project(world_to_camera(pose, points))
         return dict(zip(ids, pixels, strict=True))
@@ -111,9 +114,9 @@ class Centring:
                         columns: list[int]) -> FloatArray:
         """d(mean pixel of the targets) / d(joint) for the corrector joints, numerically."""
         def mean_pixel(values: FloatArray) -> FloatArray:
-            pose = forward(self.model, values) @ self.rig.mount.transform()
             points = np.array([self.taped[i] for i in target_ids])
-            return self.rig.camera.project(world_to_camera(pose, points)).mean(axis=0)
+            return self.rig.camera.project(world_to_camera(self.camera_pose(values),
+                                                           points)).mean(axis=0)
 
         here = mean_pixel(joints)
         jacobian = np.zeros((2, len(columns)))
@@ -186,11 +189,18 @@ class Centring:
             return tuple(t.id for t in self.rig.reference(step.reference).targets)
         return step.targets
 
+    def recorded_lights(self, step: Step) -> tuple[str, ...]:
+        """The lights a picture keeps: a designed picture any light of its line (least squares
+        takes each light alone, and the true arm may show a neighbour instead of the light the
+        nominal model put at the edge), any other picture the step's own."""
+        return self.line_of(step) if step.role == "design" else step.targets
+
     def judge(self, step: Step, joints_used: FloatArray, observation: Observation,
               attempt: int) -> CentringVerdict:
         """Decide on the picture taken at `joints_used` for `step`."""
-        expected = self.expected_pixels(step)
-        seen = [i for i in step.targets if i in observation.targets]
+        recorded = self.recorded_lights(step)
+        expected = self.expected_pixels(step, recorded)
+        seen = [i for i in recorded if i in observation.targets]
         missing = [i for i in step.targets if i not in observation.targets]
         pose_text = ", ".join(f"{v:.2f}" for v in np.degrees(joints_used))
         if not seen:

@@ -65,8 +65,10 @@ class LightLabeller:
 
     def tracked_pixels(self, step: Step, joints: FloatArray) -> dict[str, FloatArray] | None:
         """Where each light of the step's line is at `joints`, from the group's previous
-        picture, else the latest picture of the same line (the arm has moved little since, so
-        the nominal model predicts the change of the image well); None without either."""
+        picture, else the latest picture of the same line (the nominal model predicts the
+        change of the image well when the arm has moved little since); None without either,
+        or when the camera has turned so far since that picture that the offset it showed
+        from the nominal model no longer carries over (`_offset_carries`)."""
         reference = self.references.get(group_of(step)) or self.by_line.get(step.reference)
         if reference is None:
             return None
@@ -75,8 +77,21 @@ class LightLabeller:
         reference_joints, reference_pixels = reference
         before = self.centring.expected_pixels(step, line, reference_joints)
         offset = np.mean([reference_pixels[i] - before[i] for i in reference_pixels], axis=0)
+        if not self._offset_carries(offset, reference_joints, joints):
+            return None
         return {i: (reference_pixels[i] if i in reference_pixels else before[i] + offset)
                 + now[i] - before[i] for i in line}
+
+    def _offset_carries(self, offset_px: FloatArray, before: FloatArray,
+                        now: FloatArray) -> bool:
+        """Whether an image offset from the nominal model seen at joints `before` still holds
+        at `now` within half the tracking gate. When the camera rolls about its optical axis
+        between the pictures, the offset turns with the image and moves by about its length
+        times the roll (a designed plan may roll the camera half a turn between two pictures
+        of a line); panning and tilting keep it (the thesis's pictures of an axis)."""
+        turn = self.centring.camera_pose(before)[:3, :3].T @ self.centring.camera_pose(now)[:3, :3]
+        roll = abs(math.atan2(turn[1, 0], turn[0, 0]))
+        return float(np.hypot(*offset_px)) * roll <= self.tracking_gate_px / 2
 
     def contradiction(self, step: Step, joints: FloatArray,
                       labels: Mapping[str, AveragedSpot]) -> str:

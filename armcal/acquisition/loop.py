@@ -109,8 +109,12 @@ def _resolve(step: Step, joints: FloatArray, picture: Picture, centring: Centrin
             tried.append(f"{names}: {error}")
             continue
         seen = taker.take(step, aim)
-        problem = ("its spots fit the line several ways again" if seen.guesses else
-                   labeller.contradiction(step, aim, seen.labels))
+        if seen.guesses:
+            problem = "its spots fit the line several ways again"
+        elif not seen.observation.targets:
+            problem = "no light of the line in view there"
+        else:
+            problem = labeller.contradiction(step, aim, seen.labels)
         if not problem:
             labeller.remember(step, aim, seen.labels)
             return aim, seen

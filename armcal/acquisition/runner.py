@@ -37,6 +37,8 @@ MOVE_TIMEOUT_S: Final = 60.0
 GRAB_TIMEOUT_S: Final = 5.0
 # A picture whose lights saturate is taken again at this share of the exposure, at most
 # MAX_EXPOSURE_CUTS times (1/64 of it): a light at a third of the distance is 9 times brighter.
+# The line's later pictures start at the exposure found (and go back to the camera's own when
+# it shows nothing).
 EXPOSURE_CUT: Final = 0.25
 MAX_EXPOSURE_CUTS: Final = 3
 
@@ -122,6 +124,8 @@ class Runner:
         self.clock = clock
         self.centring = Centring(nominal, rig, plan)
         self.labeller = LightLabeller(self.centring, rig)
+        # Per reference line, the shorter exposure its lights last needed (ms).
+        self._line_exposure_ms: dict[str, float] = {}
 
     def _emit(self, kind: str, step_id: str = "", message: str = "", **data: Any) -> None:
         total = len(self.plan.captures())
@@ -282,8 +286,14 @@ class Runner:
         if not reading.ok or reading.joints_rad is None:
             raise AcquisitionError(f"{step.id}: cannot read the joints: {reading.reason}")
         chosen = self.camera.settings()
+        line = step.reference or ",".join(step.targets)
+        learnt = self._line_exposure_ms.get(line)
+        if learnt is not None and not self.camera.apply_settings(
+                replace(chosen, exposure_ms=learnt)).ok:
+            learnt = None
         try:
-            for attempt in range(MAX_EXPOSURE_CUTS + 1):
+            cuts = 0
+            while True:
                 settings = self.camera.settings()
                 frames, images = self._frames(step)
                 averaged = measure_picture(self.rig.camera, frames, settings.exposure_ms)
@@ -291,21 +301,32 @@ class Runner:
                 # far ones: their centroids are refused, so the picture is taken again shorter.
                 saturated = [d for d in averaged.dropped if d.reason.startswith("saturated")]
                 if not saturated and "saturated" not in averaged.reason:
+                    if averaged.targets or learnt is None:
+                        break
+                    # The line's shorter exposure shows nothing here (its lights farther
+                    # off): the camera's own exposure, and its cuts, once more.
+                    learnt = None
+                    if not self.camera.apply_settings(chosen).ok:
+                        break
+                    continue
+                if cuts == MAX_EXPOSURE_CUTS:
                     break
-                if attempt == MAX_EXPOSURE_CUTS:
-                    break
+                cuts += 1
                 shorter = replace(settings, exposure_ms=settings.exposure_ms * EXPOSURE_CUT)
-                applied = self.camera.apply_settings(shorter)
-                if not applied.ok:
+                if not self.camera.apply_settings(shorter).ok:
                     break
                 self._emit("retake", step.id, f"lights saturated; taking the picture again at "
                            f"{shorter.exposure_ms:.3g} ms exposure")
         finally:
             if self.camera.settings() != chosen:
                 self.camera.apply_settings(chosen)
+        # The line's next pictures start at the exposure that showed it unsaturated.
+        if settings.exposure_ms < chosen.exposure_ms and averaged.targets and not saturated:
+            self._line_exposure_ms[line] = settings.exposure_ms
         matched, guesses = self.labeller.label(step, commanded, list(averaged.targets))
         targets = {target_id: TargetMeasurement.from_spot(spot)
-                   for target_id, spot in matched.items() if target_id in step.targets}
+                   for target_id, spot in matched.items()
+                   if target_id in self.centring.recorded_lights(step)}
         self._emit("picture", step.id, f"{len(targets)} of {len(step.targets)} light(s) seen",
                    detections=averaged, matched=matched, images=tuple(images))
         observation = Observation(

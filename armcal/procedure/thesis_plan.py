@@ -182,6 +182,14 @@ class _PlanBuilder:
             side_ids = tuple(i for i in ids if i in sides) or ids
             upright = set(lights_in_view(model, rig, centre, reference, margin))
             vertical_ids = tuple(i for i in ids if i in upright) or ids
+            if len(upright) < 2:
+                raise PlanError(
+                    f"the body's upright picture of line {reference} shows "
+                    f"{len(upright)} of its lights at joints "
+                    f"{', '.join(f'{v:.1f}' for v in np.degrees(centre))} deg; the line's "
+                    "fit (the vertical in the camera) needs two: move the line farther from "
+                    "the arm or space its lights closer (armcal rig suggest), or calibrate "
+                    "with --method lsq")
             prefix = f"body.{kind}"
             vertical = self.picture(
                 f"{prefix}.vertical", centre, vertical_ids, axis="body", misalignment=kind,
@@ -200,14 +208,15 @@ class _PlanBuilder:
                          f"(Fig. 3-8); body {kind}s show as a vertical shift of the light.",
                 why_capture=f"Record the lights of line {reference} on one side of the view (the "
                             f"thesis recorded one, {middle}; each light seen twice adds an "
-                            "equation).", min_targets=2)
+                            "equation).", min_targets=min(2, len(side_ids)))
             second = self.picture(
                 f"{prefix}.second", right, side_ids, axis="body", misalignment=kind, role="second",
                 reference=reference,
                 why_move=f"Turn the body the other way so line {reference} appears on the other "
                          "side of the view.",
                 why_capture="Record the same lights; each one's z in the base frame must equal "
-                            "that of the first picture (eq. 4-5).", min_targets=2)
+                            "that of the first picture (eq. 4-5).",
+                min_targets=min(2, len(side_ids)))
             self.steps.append(Step(
                 f"{prefix}.fit_vertical", "fit_vertical",
                 "Fit the line through the lights: its direction in the image is the vertical.",

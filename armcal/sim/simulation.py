@@ -316,7 +316,8 @@ class _WorldTaker:
         spots = [_as_spot(m) for m in seen.targets.values()]
         measured = {id(spot): m for spot, m in zip(spots, seen.targets.values(), strict=True)}
         matched, guesses = self.labeller.label(step, np.asarray(joints_rad, dtype=float), spots)
-        targets = {i: measured[id(spot)] for i, spot in matched.items() if i in step.targets}
+        recorded = self.labeller.centring.recorded_lights(step)
+        targets = {i: measured[id(spot)] for i, spot in matched.items() if i in recorded}
         return Picture(replace(seen, targets=targets), matched, tuple(guesses))
 
 

@@ -280,6 +280,9 @@ class _Geometry:
         pictures += [(other, self.seen(other, ids)) for other, ids in more_pictures]
         pictures = [(picture, ids) for picture, ids in pictures
                     if len(ids) >= (2 if picture == step_id else 3)]
+        if not pictures or pictures[0][0] != step_id:
+            raise ValueError(f"{step_id} shows {len(self.seen(step_id, line_ids))} light(s) of "
+                             "its line; the line's fit (the camera's roll) needs two")
         seen_angles = [_line_angle(np.array([self.measured(picture, i) for i in ids]))
                        for picture, ids in pictures]
         taped = [np.array([self.taped[i] for i in ids]) for _, ids in pictures]

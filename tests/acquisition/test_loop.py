@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from armcal.acquisition.centring import Centring
-from armcal.acquisition.labelling import label_by_pattern
+from armcal.acquisition.labelling import LightLabeller, label_by_pattern
 from armcal.acquisition.loop import AcquisitionError, Picture, acquire_step
 from armcal.base.transforms import FloatArray
 from armcal.imaging.detection import AveragedSpot
@@ -179,3 +179,24 @@ def test_the_search_goes_on_past_aims_the_robot_refuses(setup: Setup, plan: Plan
     with pytest.raises(AcquisitionError, match=r"more refused by the robot"):
         acquire_step(step, Centring(setup.nominal, setup.rig, plan), taker)
     assert len(taker.moves) > 3  # it kept looking after the first refusal
+
+
+def test_an_offset_is_not_tracked_across_a_large_turn_of_the_camera(setup: Setup,
+                                                                    plan: Plan) -> None:
+    """A picture of the line 150 px off the nominal model predicts the next picture nearby; once
+    the camera has rolled a quarter turn since, that offset no longer carries over (it turns
+    with the camera), so the labeller falls back to the line's pattern."""
+    step = plan.captures()[0]
+    labeller = LightLabeller(Centring(setup.nominal, setup.rig, plan), setup.rig)
+    joints = np.radians(plan.step(step.depends_on[0]).joints_deg)
+    expected = labeller.centring.expected_pixels(step, joints_rad=joints)
+    offset = np.array([150.0, 0.0])
+    labeller.remember_pixels(step, joints, {i: p + offset for i, p in expected.items()})
+    nearby = joints + np.radians(0.2)
+    tracked = labeller.tracked_pixels(step, nearby)
+    assert tracked is not None
+    moved = labeller.centring.expected_pixels(step, joints_rad=nearby)
+    assert all(np.allclose(tracked[i] - moved[i], [150.0, 0.0], atol=1e-6) for i in expected)
+    rolled = joints.copy()
+    rolled[-1] += math.pi / 2
+    assert labeller.tracked_pixels(step, rolled) is None

@@ -140,10 +140,13 @@ def test_light_out_of_view_fails_the_step_and_stops_the_robot(tmp_path: Path) ->
 def test_saturated_lights_are_taken_again_at_a_shorter_exposure(tmp_path: Path) -> None:
     """Lights too bright for the exposure (near the camera) are refused by the detector; the
     runner takes the picture again at a quarter of the exposure, records the exposure the
-    kept frames had, and gives the camera its exposure back."""
+    kept frames had, starts the line's next picture at that exposure, and gives the camera
+    its exposure back."""
     nominal = RobotModel.load(ROBOT_FILES["rm101"])
     rig = Rig.load(camera_preset("hd").rig_file)
     plan = make_plan(nominal, rig, PlanOptions(centroid_sigma_px=0.01, frames_per_picture=2))
+    first, second = plan.captures()[:2]
+    assert first.reference == second.reference
     session = Session.create(tmp_path / "s", robot=nominal, rig=rig, plan=plan,
                              options={"camera": "hd", "seed": 5, "truth": nominal.to_dict()})
     world = make_world(nominal, rig, 5)
@@ -151,18 +154,49 @@ def test_saturated_lights_are_taken_again_at_a_shorter_exposure(tmp_path: Path) 
     camera = SimCamera(world)
     exposure_ms = camera.settings().exposure_ms
     runner = Runner(plan, SimRobot(world), camera, session, nominal=nominal, rig=rig)
-    retakes: list[str] = []
+    retakes: list[tuple[str, str]] = []
+    finished: list[str] = []
 
     def on_event(event: RunEvent) -> None:
         if event.kind == "retake":
-            retakes.append(event.message)
+            retakes.append((event.step_id, event.message))
         if event.kind == "step_finished":
-            runner.control.abort()  # one step is enough
+            finished.append(event.step_id)
+            if len(finished) == 2:
+                runner.control.abort()  # two pictures of the line are enough
 
     runner.on_event = on_event
     assert runner.run().aborted
-    assert any("saturated" in message for message in retakes)
-    observation = next(iter(Session.open(session.folder).observations().values()))
-    assert observation.targets
-    assert observation.camera_settings["exposure_ms"] < exposure_ms
+    saturated = [step_id for step_id, message in retakes if "saturated" in message]
+    assert saturated and set(saturated) == {first.id}
+    observations = Session.open(session.folder).observations()
+    assert all(observations[s.id].targets for s in (first, second))
+    assert (observations[second.id].camera_settings["exposure_ms"]
+            == observations[first.id].camera_settings["exposure_ms"] < exposure_ms)
     assert camera.settings().exposure_ms == exposure_ms
+
+
+def test_a_line_too_dim_at_its_shorter_exposure_goes_back_to_the_cameras(tmp_path: Path
+                                                                         ) -> None:
+    """The line's learnt exposure shows nothing (its lights now far off): the picture is
+    taken once more at the camera's own exposure."""
+    nominal = RobotModel.load(ROBOT_FILES["rm101"])
+    rig = Rig.load(camera_preset("hd").rig_file)
+    plan = make_plan(nominal, rig, PlanOptions(centroid_sigma_px=0.01, frames_per_picture=2))
+    first = plan.captures()[0]
+    session = Session.create(tmp_path / "s", robot=nominal, rig=rig, plan=plan,
+                             options={"camera": "hd", "seed": 5, "truth": nominal.to_dict()})
+    world = make_world(nominal, rig, 5)
+    camera = SimCamera(world)
+    exposure_ms = camera.settings().exposure_ms
+    runner = Runner(plan, SimRobot(world), camera, session, nominal=nominal, rig=rig)
+    runner._line_exposure_ms[first.reference] = exposure_ms * 1e-4
+
+    def on_event(event: RunEvent) -> None:
+        if event.kind == "step_finished":
+            runner.control.abort()
+
+    runner.on_event = on_event
+    assert runner.run().aborted
+    observation = Session.open(session.folder).observations()[first.id]
+    assert observation.targets and observation.camera_settings["exposure_ms"] == exposure_ms

@@ -311,11 +311,12 @@ def test_importing_a_urdf_suggests_a_rig_and_plans_for_the_arm(
     assert str(broken) in panel.message.text()
 
 
-def test_the_thesis_solver_on_a_ur5e_takes_the_thesis_pictures(
+def test_the_thesis_solver_on_a_puma_takes_the_thesis_pictures(
         qtbot: QtBot, editing: Controller, panel: SetupPanel, state: AppState) -> None:
     robots = Path(__file__).resolve().parents[2] / "resources"
     assert applied(qtbot, editing, lambda: editing.change_setup(
-        str(robots / "robots" / "ur5e.json"), str(robots / "rigs" / "ur5e-hd.json"), "hd"))
+        str(robots / "robots" / "puma560.json"), str(robots / "rigs" / "puma560-hd.json"),
+        "hd"))
     _choose_solver(qtbot, editing, panel, "thesis")
     assert state.method == "thesis"
     assert {s.axis for s in state.plan.steps if s.kind == "solve_axis"} == {

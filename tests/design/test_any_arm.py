@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -21,30 +20,23 @@ from armcal.design.rig_suggestion import (
 from armcal.model.kinematics import forward_frames, lowest_height_batch
 from armcal.model.presets import camera_preset
 from armcal.model.rig import Rig
-from armcal.model.robot import RobotModel, axis_names, is_thesis_arm
+from armcal.model.robot import axis_names, is_thesis_arm
 from armcal.procedure.plan import Plan, Step
 from armcal.procedure.view_geometry import lights_in_view, pitch_joint
-from armcal.service import load_setup, make_world, plan_for
+from armcal.service import make_world, plan_for
 from armcal.sim.simulation import Mechanics, acquire_synthetic
 from armcal.sim.studies import random_truth, true_misalignments_deg
 from armcal.solve.lsq import LsqSolver, calibration_options
 from armcal.solve.methods import solve_observations
-from tests.conftest import random_robot
+from tests.conftest import random_robot, shipped_model, shipped_rig_file, shipped_setup
 
-ROOT = Path(__file__).resolve().parents[2]
-ROBOTS = ROOT / "resources" / "robots"
-RIGS = ROOT / "resources" / "rigs"
 ARMS = ("ur5e", "puma560", "ar4", "mycobot280")
-
-
-def _model(name: str) -> RobotModel:
-    return RobotModel.load(ROBOTS / f"{name}.json")
 
 
 @pytest.mark.parametrize(("name", "joint"), [
     ("rm101", 3), ("ur5e", 3), ("puma560", 2), ("ar4", 2), ("mycobot280", 3)])
 def test_the_pitch_joint_is_the_last_parallel_to_the_second(name: str, joint: int) -> None:
-    model = _model(name)
+    model = shipped_model(name)
     assert pitch_joint(model) == joint
     # Its axis stays parallel to the second's, and horizontal, in any pose.
     rng = np.random.default_rng(3)
@@ -58,7 +50,7 @@ def test_the_pitch_joint_is_the_last_parallel_to_the_second(name: str, joint: in
 
 
 def test_the_lowest_height_is_the_lowest_frame() -> None:
-    model = _model("ur5e")
+    model = shipped_model("ur5e")
     joints = np.random.default_rng(4).uniform(-math.pi, math.pi, (50, model.dof))
     expected = [min(frame.matrix[2, 3] for frame in forward_frames(model, q)[1:])
                 for q in joints]
@@ -66,9 +58,10 @@ def test_the_lowest_height_is_the_lowest_frame() -> None:
 
 
 def test_axes_are_named_by_the_thesis_on_its_arm_and_by_the_joints_elsewhere() -> None:
-    assert axis_names(_model("rm101")) == ("body", "shoulder", "elbow", "wrist", "wrist_roll")
-    assert is_thesis_arm(_model("rm101")) and not is_thesis_arm(_model("ur5e"))
-    assert axis_names(_model("ur5e")) == ("shoulder_pan", "shoulder_lift", "elbow", "wrist1",
+    assert axis_names(shipped_model("rm101")) == ("body", "shoulder", "elbow", "wrist",
+                                                  "wrist_roll")
+    assert is_thesis_arm(shipped_model("rm101")) and not is_thesis_arm(shipped_model("ur5e"))
+    assert axis_names(shipped_model("ur5e")) == ("shoulder_pan", "shoulder_lift", "elbow", "wrist1",
                                           "wrist2", "wrist3")
     # Joints without names keep the thesis's names (and number the rest).
     assert axis_names(random_robot(np.random.default_rng(1), dof=6)) == (
@@ -77,8 +70,8 @@ def test_axes_are_named_by_the_thesis_on_its_arm_and_by_the_joints_elsewhere() -
 
 @pytest.mark.parametrize("name", ARMS)
 def test_the_shipped_rig_gives_a_plan_the_arm_can_take(name: str) -> None:
-    model = _model(name)
-    rig = Rig.load(RIGS / f"{name}-hd.json")
+    model = shipped_model(name)
+    rig = Rig.load(shipped_rig_file(name))
     design = design_poses(model, rig, "hd", None,
                           DesignOptions(pictures=12, candidates=2000, seed=2))
     captures = design.plan.captures()
@@ -97,7 +90,7 @@ def test_the_shipped_rig_gives_a_plan_the_arm_can_take(name: str) -> None:
 
 
 def test_a_suggested_rig_explains_itself_and_a_small_room_says_what_it_needs() -> None:
-    model = _model("mycobot280")
+    model = shipped_model("mycobot280")
     suggestion = suggest_rig(model, "hd")
     assert len(suggestion.rig.references) == 2
     assert suggestion.worst_sigma_deg < 0.01
@@ -110,7 +103,7 @@ def test_a_suggested_rig_explains_itself_and_a_small_room_says_what_it_needs() -
 
 
 def _session(name: str, seed: int) -> tuple:
-    setup = load_setup(ROBOTS / f"{name}.json", RIGS / f"{name}-hd.json", "hd")
+    setup = shipped_setup(name)
     truth = random_truth(setup.nominal, np.random.default_rng(seed))
     world = make_world(truth, setup.rig, 1_000_000 + seed)
     plan = plan_for(setup)
@@ -151,7 +144,7 @@ def _solver_errors(name: str, seed: int, consider: bool) -> dict[str, tuple[floa
 @pytest.mark.parametrize("name", ARMS)
 def test_every_reported_misalignment_of_each_arm_is_right_within_its_sigmas(name: str) -> None:
     errors = _calibrated_errors(name, 101)
-    names = axis_names(_model(name))
+    names = axis_names(shipped_model(name))
     assert {f"{axis}.twist" for axis in names[:3]} <= set(errors)
     for label, (error, sigma) in errors.items():
         assert abs(error) < 0.01 and abs(error) < 4 * sigma, (label, error, sigma)
@@ -171,14 +164,14 @@ def test_what_the_pictures_cannot_see_widens_the_sigmas_it_biases() -> None:
 
 
 def test_the_robot_time_counts_moves_settling_and_frames() -> None:
-    rig = Rig.load(RIGS / "ur5e-hd.json")
+    rig = Rig.load(shipped_rig_file("ur5e"))
     steps = (Step("a.move", "move", "", joints_deg=(90.0, 0, 0, 0, 0, 0)),
              Step("a", "capture", "", targets=("A1",), frames=10, depends_on=("a.move",)),
              Step("b.move", "move", "", joints_deg=(90.0, -45.0, 0, 0, 0, 0)),
              Step("b", "capture", "", targets=("A1",), frames=10, depends_on=("b.move",)))
     plan = Plan("UR5e", "hd", steps, {})
     mechanics = Mechanics()
-    model = _model("ur5e")
+    model = shipped_model("ur5e")
     approach = math.radians(1.0)
     moves = [math.radians(89.0), approach, math.radians(46.0), approach]
     frame = rig.camera.sensor.exposure_ms / 1000 + FRAME_PERIOD_S

@@ -13,7 +13,6 @@ import pytest
 from armcal.model.camera import world_to_camera
 from armcal.model.kinematics import forward, forward_frames
 from armcal.model.presets import camera_preset
-from armcal.model.rig import Rig
 from armcal.model.robot import AXIS_NAMES, RobotModel, axis_names, axis_parameters, thesis_roles
 from armcal.procedure.plan import PlanError, PlanOptions
 from armcal.procedure.thesis_plan import make_plan
@@ -24,25 +23,16 @@ from armcal.procedure.view_geometry import (
     thesis_rest_pose,
     thesis_structure_problem,
 )
-from armcal.service import SetupError, load_setup, make_world, plan_for
+from armcal.service import SetupError, make_world, plan_for
 from armcal.sim.simulation import acquire_synthetic
 from armcal.sim.studies import random_truth, true_misalignments_deg
 from armcal.solve.methods import solve_observations
-
-ROOT = Path(__file__).resolve().parents[2]
-ROBOTS = ROOT / "resources" / "robots"
-RIGS = ROOT / "resources" / "rigs"
-
-
-def _arm(name: str) -> tuple[RobotModel, Rig]:
-    rig = RIGS / f"{name}-hd.json"
-    return (RobotModel.load(ROBOTS / f"{name}.json"),
-            Rig.load(rig if rig.exists() else RIGS / "hd.json"))
+from tests.conftest import shipped_arm, shipped_setup
 
 
 @pytest.mark.parametrize("name", ["rm101", "ur5e", "puma560", "ar4", "mycobot280"])
 def test_the_shipped_arms_have_the_thesis_structure(name: str) -> None:
-    assert thesis_structure_problem(_arm(name)[0]) == ""
+    assert thesis_structure_problem(shipped_arm(name)[0]) == ""
 
 
 def _crossed(model: RobotModel) -> RobotModel:
@@ -51,12 +41,12 @@ def _crossed(model: RobotModel) -> RobotModel:
 
 
 def test_an_arm_whose_second_and_third_axes_cross_is_refused_with_the_reason() -> None:
-    problem = thesis_structure_problem(_crossed(_arm("ur5e")[0]))
+    problem = thesis_structure_problem(_crossed(shipped_arm("ur5e")[0]))
     assert "second and third axes" in problem and "not parallel" in problem
 
 
 def test_the_roles_are_the_first_four_axes() -> None:
-    model, _ = _arm("ur5e")
+    model, _ = shipped_arm("ur5e")
     roles = thesis_roles(model)
     assert list(roles) == list(AXIS_NAMES)
     assert list(roles.values()) == list(axis_parameters(model).values())[:4]
@@ -64,7 +54,7 @@ def test_the_roles_are_the_first_four_axes() -> None:
 
 @pytest.mark.parametrize("name", ["rm101", "ur5e", "puma560", "ar4", "mycobot280"])
 def test_the_rest_pose_looks_level_along_the_arm_with_the_image_upright(name: str) -> None:
-    model, rig = _arm(name)
+    model, rig = shipped_arm(name)
     rest = thesis_rest_pose(model, rig)
     assert not model.limit_violations(rest)
     camera = forward(model, rest) @ rig.mount.transform()
@@ -82,7 +72,7 @@ def test_the_rest_pose_looks_level_along_the_arm_with_the_image_upright(name: st
 
 @pytest.mark.parametrize("name", ["ur5e", "puma560", "mycobot280"])
 def test_stretched_out_lays_upper_arm_and_forearm_level(name: str) -> None:
-    model, _ = _arm(name)
+    model, _ = shipped_arm(name)
     stretched = stretched_out(model, np.zeros(model.dof))
     frames = forward_frames(model, stretched)
     heights = [frames[k].matrix[2, 3] for k in (1, 2, 4)]
@@ -91,14 +81,14 @@ def test_stretched_out_lays_upper_arm_and_forearm_level(name: str) -> None:
 
 
 def test_the_rm101_rest_pose_is_its_zero() -> None:
-    model, rig = _arm("rm101")
+    model, rig = shipped_arm("rm101")
     assert np.array_equal(thesis_rest_pose(model, rig), np.zeros(model.dof))
     assert np.array_equal(level_view(model, rig, np.zeros(model.dof)), np.zeros(model.dof))
 
 
 @pytest.mark.parametrize("name", ["ur5e", "puma560", "mycobot280"])
 def test_the_thesis_plan_of_another_arm_shows_its_lights(name: str) -> None:
-    model, rig = _arm(name)
+    model, rig = shipped_arm(name)
     plan = make_plan(model, rig, PlanOptions())
     axes = {s.axis for s in plan.steps if s.kind == "solve_axis"}
     assert axes == {"body", "shoulder", "elbow"}
@@ -108,22 +98,22 @@ def test_the_thesis_plan_of_another_arm_shows_its_lights(name: str) -> None:
 
 
 def test_an_arm_that_cannot_stretch_out_says_why_and_what_to_do() -> None:
-    model, rig = _arm("ar4")
+    model, rig = shipped_arm("ar4")
     with pytest.raises(PlanError, match="--method lsq"):
         make_plan(model, rig, PlanOptions())
 
 
 def test_plan_for_a_method_the_arm_cannot_take_names_the_structure() -> None:
-    setup = load_setup(ROBOTS / "ur5e.json", RIGS / "ur5e-hd.json", "hd")
+    setup = shipped_setup("ur5e")
     crossed = replace(setup, nominal=_crossed(setup.nominal))
     with pytest.raises(SetupError, match="not parallel"):
         plan_for(crossed, method="thesis")
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["ur5e", "puma560"])
+@pytest.mark.parametrize("name", ["puma560"])
 def test_the_thesis_method_measures_another_arms_first_three_axes(name: str) -> None:
-    setup = load_setup(ROBOTS / f"{name}.json", RIGS / f"{name}-hd.json", "hd")
+    setup = shipped_setup(name)
     truth = random_truth(setup.nominal, np.random.default_rng(100))
     world = make_world(truth, setup.rig, 1_000_100)
     plan = plan_for(setup, method="thesis")
@@ -149,7 +139,7 @@ def test_the_thesis_method_measures_another_arms_first_three_axes(name: str) -> 
 def test_the_thesis_method_on_designed_pictures_is_refused_before_any_motion(
         tmp_path: Path) -> None:
     from armcal.service import SessionOptions, start
-    setup = load_setup(ROBOTS / "ur5e.json", RIGS / "ur5e-hd.json", "hd")
+    setup = shipped_setup("ur5e")
     designed = plan_for(setup, frames=1)
     with pytest.raises(SetupError, match="--method thesis"):
         start(setup, designed, SessionOptions(camera="hd", method="thesis"), tmp_path / "s")
@@ -157,11 +147,16 @@ def test_the_thesis_method_on_designed_pictures_is_refused_before_any_motion(
 
 
 def test_the_thesis_equations_are_refused_where_they_miss_by_themselves() -> None:
-    """The self-check before any motion: on the myCobot 280 the equations miss noise-free
-    pictures by more than the hd camera's goal, on the UR5e they do not."""
+    """The self-check before any motion: on the myCobot 280 and the UR5e the equations miss
+    noise-free pictures by more than the hd camera's goal (the wrist axes' misalignments,
+    which they leave out, move the pictures of the first three), on the PUMA 560 they do not.
+    A rig on which the thesis's pictures cannot be taken says what to change."""
     from armcal.service import thesis_equations_miss_deg
-    ur5e = load_setup(ROBOTS / "ur5e.json", RIGS / "ur5e-hd.json", "hd")
-    assert thesis_equations_miss_deg(ur5e, plan_for(ur5e, method="thesis")) < 0.01
-    mycobot = load_setup(ROBOTS / "mycobot280.json", RIGS / "mycobot280-hd.json", "hd")
-    with pytest.raises(SetupError, match=r"miss the first three axes .* by 0\.0\d\d deg"):
-        plan_for(mycobot, method="thesis")
+    puma = shipped_setup("puma560")
+    assert thesis_equations_miss_deg(puma, plan_for(puma, method="thesis")) < 0.01
+    for name in ("mycobot280", "ur5e"):
+        with pytest.raises(SetupError, match=r"miss the first three axes .* by 0\.0\d\d deg"):
+            plan_for(shipped_setup(name), method="thesis")
+    with pytest.raises(PlanError, match=r"upright picture of line A shows 1 of its lights.*"
+                                        r"needs two"):
+        plan_for(shipped_setup("ur5e", "thesis"), method="thesis")
