@@ -13,22 +13,25 @@ import pytest
 from armcal.acquisition.centring import Centring
 from armcal.acquisition.labelling import LightLabeller, label_by_pattern
 from armcal.acquisition.loop import AcquisitionError, Picture, acquire_step
+from armcal.arm_study import RIG_SEED_OFFSET
 from armcal.base.transforms import FloatArray
 from armcal.imaging.detection import AveragedSpot
 from armcal.imaging.observation import Observation
 from armcal.model.camera import CameraMount
 from armcal.model.kinematics import forward
-from armcal.model.presets import TRUTH_EXAMPLE
+from armcal.model.presets import TRUTH_EXAMPLE, camera_preset
 from armcal.model.rig import Rig
 from armcal.model.robot import RobotModel
 from armcal.procedure.plan import Plan, Step
-from armcal.service import Setup, load_setup, plan_for
+from armcal.service import Setup, load_setup, make_world, plan_for
 from armcal.sim.simulation import (
     SimWorld,
     acquire_synthetic,
     project_lights,
     synthetic_observation,
 )
+from armcal.sim.studies import random_truth
+from tests.conftest import shipped_setup
 
 
 class FlakyTaker:
@@ -102,14 +105,18 @@ def _tilted(rig: Rig, pitch_deg: float) -> Rig:
                                           mount.pitch + math.radians(pitch_deg), mount.yaw))
 
 
-def _labels_are_true(world: SimWorld, observations: dict[str, Observation]) -> None:
-    """Each measured light is where that light truly is (noise-free pictures)."""
+def _labels_are_true(world: SimWorld, observations: dict[str, Observation],
+                     tolerance_px: float = 1e-6) -> None:
+    """Each measured light is where that light truly is (noise-free pictures; with noise, or
+    joints read off by the arm's repeatability, within `tolerance_px`: a wrong name is off by a
+    light spacing)."""
     for observation in observations.values():
         pose = forward(world.truth, np.array(observation.joints_rad)) @ world.rig.mount.transform()
         truth = {light.target_id: light for light in project_lights(world.rig, pose)}
         for light, measured in observation.targets.items():
             assert np.hypot(measured.x_px - truth[light].x_px,
-                            measured.y_px - truth[light].y_px) < 1e-6, (observation.step_id, light)
+                            measured.y_px - truth[light].y_px) < tolerance_px, (
+                observation.step_id, light)
 
 
 @pytest.mark.parametrize("pitch_deg", [-1.3, 1.3])
@@ -200,3 +207,31 @@ def test_an_offset_is_not_tracked_across_a_large_turn_of_the_camera(setup: Setup
     rolled = joints.copy()
     rolled[-1] += math.pi / 2
     assert labeller.tracked_pixels(step, rolled) is None
+
+
+
+@pytest.mark.slow
+def test_a_short_arms_designed_picture_out_of_view_is_found_and_named() -> None:
+    """The myCobot 280's designed picture 12 plans one light near the picture's edge; on this
+    true arm (seed 111, every axis up to 1 deg off) no light of the line is in view there. The
+    search finds the line and the picture keeps the light of the line it shows, named right,
+    as is every picture before it (before: the step stopped, 'A4 out of view')."""
+    setup = shipped_setup("mycobot280")
+    plan = plan_for(setup)
+    step = plan.step("design.p12.picture")
+    truth = random_truth(setup.nominal, np.random.default_rng(111))
+    line = {t.id for t in setup.rig.reference(step.reference).targets}
+    looked = make_world(truth, setup.rig, RIG_SEED_OFFSET + 111)
+    looked.command(np.radians(plan.step(step.depends_on[0]).joints_deg))
+    assert len(step.targets) == 1
+    assert not any(light.in_view for light in looked.project_lights() if light.target_id in line)
+    world = make_world(truth, setup.rig, RIG_SEED_OFFSET + 111)
+    # The pictures before it too: the line's earlier picture is what its labels were tracked
+    # from, across a roll of the camera that the offset seen there does not survive.
+    last = [s.id for s in plan.steps].index(step.id)
+    up_to_it = replace(plan, steps=plan.steps[:last + 1])
+    observations = acquire_synthetic(world, up_to_it, setup.nominal, setup.rig,
+                                     camera_preset("hd").frame_noise_px, labelled=True)
+    assert observations[step.id].targets
+    assert set(observations[step.id].targets) <= line
+    _labels_are_true(world, observations, tolerance_px=5.0)
