@@ -15,7 +15,7 @@ import io
 import math
 import re
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Final
 
 import numpy as np
@@ -94,12 +94,27 @@ def reach(model: RobotModel, target: FloatArray, seed_rad: FloatArray) -> Correc
     return Correction(joints, position, orientation, False, reason)
 
 
+def reach_bound_mm(model: RobotModel) -> float:
+    """How far from the base frame's origin the tool can be at most (mm): the base's offset,
+    every link's length and offset and the tool's offset laid end to end."""
+    links = sum(abs(link.r) + abs(link.l) for link in model.links)
+    return (float(np.linalg.norm(model.base.transform()[:3, 3])) + links
+            + float(np.linalg.norm(model.tool.xyz)))
+
+
 def reach_any(model: RobotModel, target: FloatArray, seeds: list[FloatArray],
               extra_starts: int = POSE_STARTS) -> Correction:
     """`reach` from each seed in turn, then from spread starting points within the limits
     (deterministic), until one reaches the target; else the closest."""
     rng = np.random.default_rng(0)
     low, high = model.limits_rad[:, 0], model.limits_rad[:, 1]
+    distance, bound = float(np.linalg.norm(target[:3, 3])), reach_bound_mm(model)
+    if distance > bound:  # no start can reach it: say so at once
+        joints = np.clip(np.asarray(seeds[0], dtype=float), low, high)
+        position, orientation = pose_errors(model, joints, target)
+        return Correction(joints, position, orientation, False,
+                          f"beyond the arm's reach: {distance:.0f} mm from its base frame's "
+                          f"origin, the arm reaches {bound:.0f} mm at most")
     starts = [*seeds, *(rng.uniform(low, high) for _ in range(extra_starts))]
     best: Correction | None = None
     for start in starts:
@@ -225,45 +240,91 @@ def filter_pose_csv(calibrated: RobotModel, text: str, source: str = "<csv>",
     return FilterReport(out.getvalue(), corrected, flagged, malformed)
 
 
-_MOVEJ = re.compile(r"(movej\s*\(\s*)\[([^\]]*)\]")
+_JOINT_TARGET = re.compile(r"(movej\s*\(\s*)\[([^\]]*)\]")
+_POSE_TARGET = re.compile(r"(move[jlp]\s*\(\s*p\s*)\[([^\]]*)\]")
+_MOVE = re.compile(r"\bmove[jlp]\s*\(")
+
+
+def ur_pose_to_transform(values: list[float]) -> FloatArray:
+    """A UR pose p[x, y, z, rx, ry, rz] (m; rotation vector, rad) as a 4 x 4 transform (mm)."""
+    transform = np.eye(4)
+    transform[:3, :3] = Rotation.from_rotvec(values[3:]).as_matrix()
+    transform[:3, 3] = np.asarray(values[:3]) * 1000.0
+    return transform
+
+
+def transform_to_ur_pose(transform: FloatArray) -> list[float]:
+    """A 4 x 4 transform (mm) as a UR pose [x, y, z, rx, ry, rz] (m; rotation vector, rad)."""
+    rotvec = Rotation.from_matrix(transform[:3, :3]).as_rotvec()
+    return [*(transform[:3, 3] / 1000.0), *rotvec]
+
+
+def correct_pose(nominal: RobotModel, calibrated: RobotModel, target: FloatArray,
+                 seed_rad: FloatArray) -> tuple[FloatArray, Correction]:
+    """The pose to command to a controller computing with the nominal model so that the
+    calibrated arm's tool reaches `target` (4 x 4, mm): the controller's joints for `target`
+    (the nominal solution nearest `seed_rad`), the calibrated arm's joints for it from there,
+    and the nominal pose of those joints. (the pose, the calibrated arm's correction)."""
+    planned = reach_any(nominal, target, [seed_rad, nominal.limits_rad.mean(axis=1)])
+    if not planned.ok:
+        return target, replace(planned, reason=f"the nominal arm cannot reach it: "
+                                               f"{planned.reason}")
+    fix = reach(calibrated, target, planned.joints_rad)
+    return (forward(nominal, fix.joints_rad) if fix.ok else target), fix
 
 
 def filter_urscript(nominal: RobotModel, calibrated: RobotModel, text: str,
                     progress: Progress | None = None) -> FilterReport:
-    """A UR script program: every `movej([q1, ..., q6], ...)` with joint angles in radians gets
-    the calibrated joints; everything else, including pose targets `movej(p[...])`, stays as it
-    was. A movej whose list cannot be read is reported with its line number and kept."""
+    """A UR script program: every `movej([q1, ..., q6], ...)` (joint angles, rad) gets the
+    calibrated joints for the pose the nominal joints reach; every pose target `movej(p[...])`,
+    `movel(p[...])`, `movep(p[...])` (m, rotation vector, in the model's base frame, for the
+    model's tool frame) gets the pose that makes a controller computing with the nominal model
+    bring the calibrated arm to it (`correct_pose`, the solution nearest the previous target's
+    joints). Everything else stays as it was. A target that cannot be read is reported with
+    its line number and kept; one that cannot be reached is flagged and kept."""
     lines = text.splitlines(keepends=True)
     flagged, malformed, corrected = [], [], 0
+    seed = nominal.limits_rad.mean(axis=1)
     for number, line in enumerate(lines, start=1):
         _report(progress, number - 1, len(lines))
         code = line.split("#", 1)[0]
-        if "movej" not in code:
+        if not _MOVE.search(code):
             continue
-        match = _MOVEJ.search(code)
+        pose_match = _POSE_TARGET.search(code)
+        match = pose_match or _JOINT_TARGET.search(code)
         if match is None:
-            if re.search(r"movej\s*\(\s*p\s*\[", code) is None:
-                malformed.append(f"line {number}: a movej without a joint list: "
+            if "movej" in code:
+                malformed.append(f"line {number}: a movej without a joint list or pose: "
                                  f"{line.strip()}")
             continue
+        kind = "pose" if pose_match else "joint"
         try:
             values = [float(v) for v in match.group(2).split(",")]
         except ValueError:
-            malformed.append(f"line {number}: movej joint values are not numbers: "
-                             f"{line.strip()}")
+            malformed.append(f"line {number}: {kind} values are not numbers: {line.strip()}")
             continue
-        if len(values) != nominal.dof or not all(math.isfinite(v) for v in values):
-            malformed.append(f"line {number}: movej has {len(values)} joint values, the robot "
-                             f"{nominal.dof}: {line.strip()}")
+        count = 6 if pose_match else nominal.dof
+        if len(values) != count or not all(math.isfinite(v) for v in values):
+            malformed.append(f"line {number}: a {kind} target has {len(values)} values, not "
+                             f"{count}: {line.strip()}")
             continue
-        fix = correct_joints(nominal, calibrated, np.array(values))
-        if not fix.ok:
-            flagged.append(f"line {number}: {fix.reason}; written with the best joints")
+        if pose_match:
+            commanded, fix = correct_pose(nominal, calibrated, ur_pose_to_transform(values),
+                                          seed)
+            replacement = transform_to_ur_pose(commanded)
+            if not fix.ok:
+                flagged.append(f"line {number}: {fix.reason}; kept as it was")
+                continue
         else:
-            corrected += 1
-        joint_text = ", ".join(f"{v:.8f}" for v in fix.joints_rad)
+            fix = correct_joints(nominal, calibrated, np.array(values))
+            replacement = list(fix.joints_rad)
+            if not fix.ok:
+                flagged.append(f"line {number}: {fix.reason}; written with the best joints")
+        corrected += int(fix.ok)
+        seed = fix.joints_rad
         start, end = match.span(2)
-        lines[number - 1] = line[:start] + joint_text + line[end:]
+        lines[number - 1] = (line[:start] + ", ".join(f"{v:.8f}" for v in replacement)
+                             + line[end:])
     return FilterReport("".join(lines), corrected, flagged, malformed)
 
 

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from armcal.base.transforms import transform_to_rpy
 from armcal.cli import main
@@ -26,6 +27,10 @@ from armcal.output.program_filter import (
     filter_pose_csv,
     filter_urscript,
     pose_errors,
+    reach,
+    reach_bound_mm,
+    transform_to_ur_pose,
+    ur_pose_to_transform,
 )
 from tests.conftest import ROBOT_FILES
 
@@ -138,14 +143,59 @@ def test_urscript_movej_lines_are_corrected_and_the_rest_left_untouched() -> Non
     before, after = program.splitlines(), report.text.splitlines()
     assert len(before) == len(after)
     changed = [n + 1 for n, (a, b) in enumerate(zip(before, after, strict=True)) if a != b]
-    assert changed == [3, 7]
-    for line in (5, 6, 8, 1, 2, 4, 9):
+    assert changed == [3, 4, 6, 7]
+    for line in (5, 8, 1, 2, 9):
         assert after[line - 1] == before[line - 1]
     assert [m.split(":")[0] for m in report.malformed] == ["line 5", "line 8"]
     assert after[2].endswith("], a=1.2, v=0.25)")
     values = np.array([float(v) for v in after[2].split("[")[1].split("]")[0].split(",")])
     position, orientation = pose_errors(calibrated, values, forward(nominal, joints[0]))
     assert position <= POSITION_TOLERANCE_MM and orientation <= ORIENTATION_TOLERANCE_DEG
+
+
+def test_urscript_pose_targets_bring_the_calibrated_arm_to_the_pose() -> None:
+    """A movel to a pose: the controller, computing with the nominal model, turns the
+    corrected pose into joints (the solution nearest the previous target's); at those joints
+    the calibrated arm's tool is at the pose the program asked for. Unreachable poses are
+    flagged and kept."""
+    nominal = RobotModel.load(ROBOT_FILES["ur5e"])
+    calibrated = _calibrated(nominal)
+    start = np.array([0.3, -1.2, 1.5, -1.9, -1.57, 0.4])  # a usual UR working pose (rad)
+    targets = [forward(nominal, start + delta) for delta in (0.0, 0.05, -0.08)]
+    poses = [transform_to_ur_pose(t) for t in targets]
+    program = "".join(f"movel(p[{', '.join(f'{v:.9f}' for v in pose)}], a=1.2, v=0.25)\n"
+                      for pose in poses) + "movel(p[3.0, 0, 0, 0, 0, 0])\n"
+    report = filter_urscript(nominal, calibrated, program)
+    assert report.corrected == 3 and not report.malformed
+    assert len(report.flagged) == 1 and report.flagged[0].startswith("line 4: the nominal arm")
+    lines = report.text.splitlines()
+    assert lines[3] == "movel(p[3.0, 0, 0, 0, 0, 0])"
+    seed = nominal.limits_rad.mean(axis=1)
+    for line, target in zip(lines[:3], targets, strict=True):
+        assert line.endswith("], a=1.2, v=0.25)")
+        commanded = ur_pose_to_transform([float(v) for v in line[8:line.index("]")].split(",")])
+        assert not np.allclose(commanded, target, atol=1e-3)  # the correction is not nil
+        controller = reach(nominal, commanded, seed)  # what a nominal controller does
+        assert controller.ok
+        position, orientation = pose_errors(calibrated, controller.joints_rad, target)
+        assert position <= 10 * POSITION_TOLERANCE_MM and orientation <= 0.01
+        seed = controller.joints_rad
+
+
+def test_the_reach_bound_holds_in_every_pose(shipped_robot: RobotModel) -> None:
+    rng = np.random.default_rng(5)
+    limits = shipped_robot.limits_rad
+    bound = reach_bound_mm(shipped_robot)
+    farthest = max(float(np.linalg.norm(forward(shipped_robot, q)[:3, 3]))
+                   for q in rng.uniform(limits[:, 0], limits[:, 1], (500, shipped_robot.dof)))
+    assert farthest <= bound < 2 * farthest
+
+
+def test_ur_poses_and_transforms_convert_both_ways() -> None:
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        pose = [*rng.uniform(-1.0, 1.0, 3), *Rotation.random(random_state=rng).as_rotvec()]
+        assert np.allclose(transform_to_ur_pose(ur_pose_to_transform(pose)), pose, atol=1e-12)
 
 
 def test_filter_program_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
