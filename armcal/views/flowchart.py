@@ -32,6 +32,7 @@ KIND_TITLES: Final = {
     "update_model": "Update the model",
 }
 MODEL_LANE_TITLE: Final = "model"  # the lane of steps that name no axis
+DESIGN_LANE_PICTURES: Final = 10  # a designed plan's pictures per lane
 RUN_CONTROLS: Final = ("run", "step", "pause", "resume", "abort")
 _CONTROLS_BY_RUN_STATE: Final = {
     "idle": frozenset({"run", "step"}),
@@ -129,12 +130,29 @@ class Flowchart:
         raise KeyError(f"the flowchart has no node for step {step_id!r}")
 
 
-def lane_order(plan: Plan) -> tuple[str, ...]:
-    """The plan's axes from the base out: the known axes in BASE_OUT order, then any others in
-    the order the plan first names them, then "" (steps naming no axis)."""
+def lane_keys(plan: Plan) -> dict[str, str]:
+    """Each step's lane: its axis; a designed plan's pictures (every axis at once, dozens of
+    them) in lanes of DESIGN_LANE_PICTURES pictures each, "pictures 1-10", ..., each move with
+    the picture it is taken for."""
+    if not plan.options.get("designed"):
+        return {step.id: step.axis for step in plan.steps}
+    total = len(plan.captures())
+    keys: dict[str, str] = {}
+    number = 0  # the pictures before this step
+    for step in plan.steps:
+        first = DESIGN_LANE_PICTURES * (number // DESIGN_LANE_PICTURES) + 1
+        keys[step.id] = f"pictures {first}-{min(first + DESIGN_LANE_PICTURES - 1, total)}"
+        number += step.kind == "capture"
+    return keys
+
+
+def lane_order(plan: Plan, keys: Mapping[str, str] | None = None) -> tuple[str, ...]:
+    """The plan's lanes (`lane_keys`) from the base out: the known axes in BASE_OUT order, then
+    any others in the order the plan first names them, then "" (steps naming no axis)."""
+    keys = lane_keys(plan) if keys is None else keys
     first_seen: dict[str, int] = {}
     for index, step in enumerate(plan.steps):
-        first_seen.setdefault(step.axis, index)
+        first_seen.setdefault(keys[step.id], index)
 
     def key(axis: str) -> tuple[int, int]:
         if axis == "":
@@ -172,18 +190,19 @@ def _column(step: Step) -> int:
 
 
 def _rows(plan: Plan, lanes: Mapping[str, int]) -> dict[str, int]:
-    """Each step's row inside its lane: the acquisition column keeps the plan's order; a step
-    sits level with a dependency in the column to its left and below one in its own column."""
+    """Each step's row inside its lane (`lanes`: step id -> lane index): the acquisition column
+    keeps the plan's order; a step sits level with a dependency in the column to its left and
+    below one in its own column."""
     rows: dict[str, int] = {}
     next_free: dict[tuple[int, int], int] = {}
     for step in plan.steps:
-        lane, column = lanes[step.axis], _column(step)
+        lane, column = lanes[step.id], _column(step)
         row = next_free.get((lane, column), 0)
         for dependency_id in step.depends_on:
             if dependency_id not in rows:
                 continue  # a later step or none: no constraint on the height
             dependency = plan.step(dependency_id)
-            if lanes[dependency.axis] != lane:
+            if lanes[dependency.id] != lane:
                 continue
             below = 0 if _column(dependency) < column else 1
             row = max(row, rows[dependency_id] + below)
@@ -192,16 +211,18 @@ def _rows(plan: Plan, lanes: Mapping[str, int]) -> dict[str, int]:
     return rows
 
 
-def _sequence_pairs(plan: Plan, order: tuple[str, ...]) -> list[tuple[str, str]]:
+def _sequence_pairs(plan: Plan, order: tuple[str, ...],
+                    keys: Mapping[str, str]) -> list[tuple[str, str]]:
     """The arm's order inside each lane (one acquisition step after the other), and each lane's
     last step on to the next lane's first."""
     pairs: list[tuple[str, str]] = []
-    for axis in order:
-        acquisition = [s.id for s in plan.steps if s.axis == axis and s.kind in ACQUISITION_KINDS]
+    for lane in order:
+        acquisition = [s.id for s in plan.steps
+                       if keys[s.id] == lane and s.kind in ACQUISITION_KINDS]
         pairs += list(itertools.pairwise(acquisition))
-    for axis, following in itertools.pairwise(order):
-        last = next(s.id for s in reversed(plan.steps) if s.axis == axis)
-        first = next(s.id for s in plan.steps if s.axis == following)
+    for lane, following in itertools.pairwise(order):
+        last = next(s.id for s in reversed(plan.steps) if keys[s.id] == lane)
+        first = next(s.id for s in plan.steps if keys[s.id] == following)
         pairs.append((last, first))
     linked = {(d, s.id) for s in plan.steps for d in s.depends_on}
     return [(a, b) for a, b in pairs if (a, b) not in linked and (b, a) not in linked]
@@ -292,8 +313,9 @@ def flowchart(plan: Plan, geometry: FlowGeometry | None = None) -> Flowchart:
     if repeated:
         raise ValueError(f"the plan names steps more than once ({', '.join(repeated)}); each "
                          "step needs its own id to be drawn")
-    order = lane_order(plan)
-    lane_of = {axis: index for index, axis in enumerate(order)}
+    keys = lane_keys(plan)
+    order = lane_order(plan, keys)
+    lane_of = {step.id: order.index(keys[step.id]) for step in plan.steps}
     rows = _rows(plan, lane_of)
     row_count = max(rows.values(), default=-1) + 1
     g = geometry
@@ -305,7 +327,7 @@ def flowchart(plan: Plan, geometry: FlowGeometry | None = None) -> Flowchart:
         for index, axis in enumerate(order))
     nodes: dict[str, FlowNode] = {}
     for step in plan.steps:
-        lane, column, row = lane_of[step.axis], _column(step), rows[step.id]
+        lane, column, row = lane_of[step.id], _column(step), rows[step.id]
         x = lanes[lane].x + g.lane_padding + column * (g.node_width + g.column_gap)
         y = g.margin + g.header_height + row * (g.node_height + g.row_gap)
         nodes[step.id] = FlowNode(step.id, step.kind, lane, column, row, x, y, g.node_width,
@@ -314,7 +336,7 @@ def flowchart(plan: Plan, geometry: FlowGeometry | None = None) -> Flowchart:
     pairs: list[tuple[str, str, EdgeKind]] = [
         (dependency, step.id, "depends") for step in plan.steps for dependency in step.depends_on
         if dependency in nodes]
-    pairs += [(a, b, "sequence") for a, b in _sequence_pairs(plan, order)]
+    pairs += [(a, b, "sequence") for a, b in _sequence_pairs(plan, order, keys)]
     edges = _Router(nodes, geometry).route(pairs)
     width = 2 * g.margin + len(lanes) * (lane_width + g.lane_gap)
     return Flowchart(tuple(nodes.values()), tuple(edges), lanes, width,

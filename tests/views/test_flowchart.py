@@ -18,6 +18,7 @@ from armcal.views.flowchart import (
     Flowchart,
     FlowNode,
     flowchart,
+    lane_keys,
     lane_order,
     run_controls,
     step_details,
@@ -66,7 +67,7 @@ def check_layout(plan: Plan, chart: Flowchart) -> None:
         for other in nodes[index + 1:]:
             assert not _overlap(node, other), (node.step_id, other.step_id)
         lane = chart.lanes[node.lane]
-        assert lane.axis == plan.step(node.step_id).axis
+        assert lane.axis == lane_keys(plan)[node.step_id]
         assert lane.x <= node.x and node.right <= lane.x + lane.width
         assert lane.y <= node.y and node.bottom <= lane.y + lane.height
         assert node.right <= chart.width and node.bottom <= chart.height
@@ -146,6 +147,31 @@ def test_node_labels_say_what_and_which(rm101_plan: Plan) -> None:
     assert labels["shoulder.update"] == ("Update the model", "", "rounded")
 
 
+def _designed(pictures: int) -> Plan:
+    """A designed plan's shape: a move and a capture per picture, every one axis 'body'."""
+    steps: list[Step] = []
+    for number in range(1, pictures + 1):
+        capture = f"design.p{number:02d}.picture"
+        steps += [Step(f"{capture}.move", "move", "why", axis="body", joints_deg=(0.0,) * 6),
+                  Step(capture, "capture", "why", axis="body", targets=("A1",), reference="A",
+                       depends_on=(f"{capture}.move",), role="design", min_targets=1)]
+    return Plan("any arm", "hd", tuple(steps), {"designed": True})
+
+
+def test_a_designed_plans_pictures_fill_lanes_of_ten() -> None:
+    """Thirty designed pictures are not one lane sixty boxes tall: ten pictures a lane, each
+    move beside the picture it is for, the arm's order running from lane to lane."""
+    plan = _designed(25)
+    chart = flowchart(plan)
+    check_layout(plan, chart)
+    assert [lane.title for lane in chart.lanes] == [
+        "1. pictures 1-10", "2. pictures 11-20", "3. pictures 21-25"]
+    assert max(node.row for node in chart.nodes) == 19
+    assert chart.nodes[-2].lane == chart.nodes[-1].lane == 2
+    sequence = {(e.source, e.target) for e in chart.edges if e.kind == "sequence"}
+    assert ("design.p10.picture", "design.p11.picture.move") in sequence
+
+
 def test_a_plan_naming_a_step_twice_is_refused() -> None:
     step = Step("a", "move", "twice")
     with pytest.raises(ValueError, match="more than once"):
@@ -182,7 +208,7 @@ def test_any_plan_gets_a_clean_layout(plan: Plan) -> None:
     chart = flowchart(plan)
     check_layout(plan, chart)
     axes = [lane.axis for lane in chart.lanes]
-    assert sorted(axes) == sorted({s.axis for s in plan.steps})
+    assert sorted(axes) == sorted({s.axis for s in plan.steps})  # not designed: lanes are axes
     known = [a for a in axes if a in BASE_OUT]
     assert known == sorted(known, key=BASE_OUT.index)
     assert axes == list(lane_order(plan))
