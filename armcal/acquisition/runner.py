@@ -324,10 +324,10 @@ class Runner:
         if settings.exposure_ms < chosen.exposure_ms and averaged.targets and not saturated:
             self._line_exposure_ms[line] = settings.exposure_ms
         matched, guesses = self.labeller.label(step, commanded, list(averaged.targets))
+        recorded = self.centring.recorded_lights(step)
         targets = {target_id: TargetMeasurement.from_spot(spot)
-                   for target_id, spot in matched.items()
-                   if target_id in self.centring.recorded_lights(step)}
-        self._emit("picture", step.id, f"{len(targets)} of {len(step.targets)} light(s) seen",
+                   for target_id, spot in matched.items() if target_id in recorded}
+        self._emit("picture", step.id, f"{len(targets)} of {len(recorded)} light(s) seen",
                    detections=averaged, matched=matched, images=tuple(images))
         observation = Observation(
             step_id=step.id,
