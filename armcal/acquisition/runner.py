@@ -299,8 +299,10 @@ class Runner:
                 averaged = measure_picture(self.rig.camera, frames, settings.exposure_ms)
                 # Lights near the camera (a short arm's rig) saturate at an exposure made for
                 # far ones: their centroids are refused, so the picture is taken again shorter.
-                saturated = [d for d in averaged.dropped if d.reason.startswith("saturated")]
-                if not saturated and "saturated" not in averaged.reason:
+                saturated = (averaged.saturated_frames > 0
+                             or any(d.reason.startswith("saturated") for d in averaged.dropped)
+                             or "saturated" in averaged.reason)
+                if not saturated:
                     if averaged.targets or learnt is None:
                         break
                     # The line's shorter exposure shows nothing here (its lights farther

@@ -432,6 +432,9 @@ class AveragedDetections:
     frames_used: int
     ok: bool
     reason: str
+    # Frames in which a blob was refused as saturated: a light near full scale saturates in
+    # some frames only (noise), and is then dropped as seen too rarely, not as saturated.
+    saturated_frames: int = 0
 
 
 def average_detections(results: Sequence[DetectionResult], *, match_radius_px: float = 2.0,
@@ -443,10 +446,11 @@ def average_detections(results: Sequence[DetectionResult], *, match_radius_px: f
     `min_fraction` of the usable frames is dropped, with the reason.
     """
     usable = [r for r in results if r.ok]
+    saturated = sum(any(x.reason.startswith("saturated") for x in r.rejected) for r in results)
     if not usable:
         first = results[0].reason if results else "no frames given"
         return AveragedDetections((), (), len(results), 0, False,
-                                  f"no usable frame of {len(results)}: {first}")
+                                  f"no usable frame of {len(results)}: {first}", saturated)
     tracks: list[list[Spot]] = []
     for result in usable:
         taken: set[int] = set()
@@ -485,7 +489,7 @@ def average_detections(results: Sequence[DetectionResult], *, match_radius_px: f
     reason = (f"{len(targets)} light(s) over {len(usable)} of {len(results)} frames"
               if ok else f"no light seen in at least {min_fraction:.0%} of the frames")
     return AveragedDetections(tuple(targets), tuple(dropped), len(results), len(usable), ok,
-                              reason)
+                              reason, saturated)
 
 
 # --- association with reference targets ------------------------------------------------

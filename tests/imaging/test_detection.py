@@ -15,7 +15,9 @@ from hypothesis import strategies as st
 
 from armcal.cli import main
 from armcal.imaging.detection import (
+    DetectionResult,
     DetectionSettings,
+    RejectedSpot,
     Spot,
     associate,
     average_detections,
@@ -229,6 +231,21 @@ def test_averaging_gives_per_target_repeatability() -> None:
         assert 0.001 < target.std_x < 0.05 and target.n_frames == 11
         assert target.sigma_x == pytest.approx(target.std_x / math.sqrt(11))
         assert abs(target.x - x) < 4 * target.sigma_x + 1e-3
+
+
+def test_averaging_counts_the_frames_where_a_light_saturated() -> None:
+    """A light near full scale saturates in some frames only (noise): it is then dropped as
+    seen too rarely, and the count of saturated frames is what tells the runner to shorten
+    the exposure."""
+    def result(saturated: bool) -> DetectionResult:
+        spot = Spot(300.0, 200.0, 1000.0, 9, 240.0)
+        rejected = (RejectedSpot(500.0, 200.0, "saturated (1 px at 255 DN): shorten the "
+                                               "exposure"),) if saturated else ()
+        return DetectionResult((spot,), rejected, True, "")
+
+    averaged = average_detections([result(k % 3 == 0) for k in range(9)])
+    assert averaged.ok and averaged.saturated_frames == 3
+    assert average_detections([result(False)] * 4).saturated_frames == 0
 
 
 def test_averaging_without_usable_frames() -> None:
