@@ -12,13 +12,14 @@ import pytest
 
 from armcal.acquisition.runner import RunEvent, Runner
 from armcal.acquisition.session import Session
+from armcal.imaging.detection import detect_spots
 from armcal.model.presets import camera_preset
 from armcal.model.rig import Rig
 from armcal.model.robot import RobotModel
 from armcal.procedure.plan import PlanOptions
 from armcal.procedure.thesis_plan import make_plan
 from armcal.service import make_world
-from armcal.sim.simulation import SimWorld
+from armcal.sim.simulation import SimWorld, simulated_picture
 from armcal.sim.studies import random_truth
 from armcal.solve.thesis_solver import ThesisSolver, to_result
 from devices.sim.camera import SimCamera
@@ -174,6 +175,44 @@ def test_saturated_lights_are_taken_again_at_a_shorter_exposure(tmp_path: Path) 
     assert (observations[second.id].camera_settings["exposure_ms"]
             == observations[first.id].camera_settings["exposure_ms"] < exposure_ms)
     assert camera.settings().exposure_ms == exposure_ms
+
+
+def test_lights_saturating_in_some_frames_only_shorten_the_exposure(tmp_path: Path) -> None:
+    """The brightest light just at full scale: the noise saturates it in some frames only, so
+    the averaging drops it as seen too rarely (or keeps it from fewer frames), not as
+    saturated; the runner counts the saturated frames and takes the picture shorter."""
+    nominal = RobotModel.load(ROBOT_FILES["rm101"])
+    rig = Rig.load(camera_preset("hd").rig_file)
+    plan = make_plan(nominal, rig, PlanOptions(centroid_sigma_px=0.01, frames_per_picture=20))
+    first = plan.captures()[0]
+    session = Session.create(tmp_path / "s", robot=nominal, rig=rig, plan=plan,
+                             options={"camera": "hd", "seed": 5, "truth": nominal.to_dict()})
+    world = make_world(nominal, rig, 5)
+    world.light_flux_scale *= 1.73  # the brightest light's peak at about 255 DN
+    world.command(np.radians(plan.step(first.depends_on[0]).joints_deg))
+    frames = [simulated_picture(world) for _ in range(first.frames)]
+    saturated = sum(any(r.reason.startswith("saturated") for r in detect_spots(f).rejected)
+                    for f in frames)
+    assert 0 < saturated < len(frames) / 2  # some frames only: not a saturated average
+    world = make_world(nominal, rig, 5)
+    world.light_flux_scale *= 1.73
+    camera = SimCamera(world)
+    exposure_ms = camera.settings().exposure_ms
+    runner = Runner(plan, SimRobot(world), camera, session, nominal=nominal, rig=rig)
+    retakes: list[str] = []
+
+    def on_event(event: RunEvent) -> None:
+        if event.kind == "retake":
+            retakes.append(event.message)
+        if event.kind == "step_finished":
+            runner.control.abort()
+
+    runner.on_event = on_event
+    assert runner.run().aborted
+    assert any("saturated" in message for message in retakes)
+    observation = Session.open(session.folder).observations()[first.id]
+    assert set(observation.targets) == set(first.targets)
+    assert observation.camera_settings["exposure_ms"] < exposure_ms
 
 
 def test_a_line_too_dim_at_its_shorter_exposure_goes_back_to_the_cameras(tmp_path: Path
