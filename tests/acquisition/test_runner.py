@@ -5,6 +5,7 @@ saturated lights taken again at a shorter exposure."""
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -13,10 +14,11 @@ import pytest
 from armcal.acquisition.runner import RunEvent, Runner
 from armcal.acquisition.session import Session
 from armcal.imaging.detection import detect_spots
+from armcal.imaging.observation import Observation
 from armcal.model.presets import camera_preset
 from armcal.model.rig import Rig
 from armcal.model.robot import RobotModel
-from armcal.procedure.plan import PlanOptions
+from armcal.procedure.plan import Plan, PlanOptions
 from armcal.procedure.thesis_plan import make_plan
 from armcal.service import make_world
 from armcal.sim.simulation import SimWorld, simulated_picture
@@ -138,79 +140,85 @@ def test_light_out_of_view_fails_the_step_and_stops_the_robot(tmp_path: Path) ->
 
 
 
+@dataclass
+class ExposureRun:
+    """The RM-101's hd plan on a simulated rig whose lights are `flux_scale` times brighter,
+    run by a Runner that stops after `pictures` pictures; what it retook and kept."""
+
+    plan: Plan
+    world: SimWorld
+    camera: SimCamera
+    runner: Runner
+    folder: Path
+    retakes: list[tuple[str, str]] = field(default_factory=list)
+
+    @classmethod
+    def make(cls, folder: Path, frames: int, flux_scale: float = 1.0) -> ExposureRun:
+        nominal = RobotModel.load(ROBOT_FILES["rm101"])
+        rig = Rig.load(camera_preset("hd").rig_file)
+        plan = make_plan(nominal, rig, PlanOptions(centroid_sigma_px=0.01,
+                                                   frames_per_picture=frames))
+        session = Session.create(folder, robot=nominal, rig=rig, plan=plan,
+                                 options={"camera": "hd", "seed": 5,
+                                          "truth": nominal.to_dict()})
+        world = make_world(nominal, rig, 5)
+        world.light_flux_scale *= flux_scale
+        camera = SimCamera(world)
+        runner = Runner(plan, SimRobot(world), camera, session, nominal=nominal, rig=rig)
+        return cls(plan, world, camera, runner, folder)
+
+    def run(self, pictures: int) -> dict[str, Observation]:
+        finished: list[str] = []
+
+        def on_event(event: RunEvent) -> None:
+            if event.kind == "retake":
+                self.retakes.append((event.step_id, event.message))
+            if event.kind == "step_finished":
+                finished.append(event.step_id)
+                if len(finished) == pictures:
+                    self.runner.control.abort()
+
+        self.runner.on_event = on_event
+        assert self.runner.run().aborted
+        return Session.open(self.folder).observations()
+
+    def saturated_retakes(self) -> set[str]:
+        return {step_id for step_id, message in self.retakes if "saturated" in message}
+
+
 def test_saturated_lights_are_taken_again_at_a_shorter_exposure(tmp_path: Path) -> None:
     """Lights too bright for the exposure (near the camera) are refused by the detector; the
     runner takes the picture again at a quarter of the exposure, records the exposure the
     kept frames had, starts the line's next picture at that exposure, and gives the camera
     its exposure back."""
-    nominal = RobotModel.load(ROBOT_FILES["rm101"])
-    rig = Rig.load(camera_preset("hd").rig_file)
-    plan = make_plan(nominal, rig, PlanOptions(centroid_sigma_px=0.01, frames_per_picture=2))
-    first, second = plan.captures()[:2]
+    bright = ExposureRun.make(tmp_path / "s", 2, 12.0)  # 3.5 times nearer than the rig's
+    first, second = bright.plan.captures()[:2]
     assert first.reference == second.reference
-    session = Session.create(tmp_path / "s", robot=nominal, rig=rig, plan=plan,
-                             options={"camera": "hd", "seed": 5, "truth": nominal.to_dict()})
-    world = make_world(nominal, rig, 5)
-    world.light_flux_scale *= 12.0  # about 3.5 times nearer than the rig's lights
-    camera = SimCamera(world)
-    exposure_ms = camera.settings().exposure_ms
-    runner = Runner(plan, SimRobot(world), camera, session, nominal=nominal, rig=rig)
-    retakes: list[tuple[str, str]] = []
-    finished: list[str] = []
-
-    def on_event(event: RunEvent) -> None:
-        if event.kind == "retake":
-            retakes.append((event.step_id, event.message))
-        if event.kind == "step_finished":
-            finished.append(event.step_id)
-            if len(finished) == 2:
-                runner.control.abort()  # two pictures of the line are enough
-
-    runner.on_event = on_event
-    assert runner.run().aborted
-    saturated = [step_id for step_id, message in retakes if "saturated" in message]
-    assert saturated and set(saturated) == {first.id}
-    observations = Session.open(session.folder).observations()
+    exposure_ms = bright.camera.settings().exposure_ms
+    observations = bright.run(2)
+    assert bright.saturated_retakes() == {first.id}
     assert all(observations[s.id].targets for s in (first, second))
     assert (observations[second.id].camera_settings["exposure_ms"]
             == observations[first.id].camera_settings["exposure_ms"] < exposure_ms)
-    assert camera.settings().exposure_ms == exposure_ms
+    assert bright.camera.settings().exposure_ms == exposure_ms
 
 
 def test_lights_saturating_in_some_frames_only_shorten_the_exposure(tmp_path: Path) -> None:
     """The brightest light just at full scale: the noise saturates it in some frames only, so
     the averaging drops it as seen too rarely (or keeps it from fewer frames), not as
     saturated; the runner counts the saturated frames and takes the picture shorter."""
-    nominal = RobotModel.load(ROBOT_FILES["rm101"])
-    rig = Rig.load(camera_preset("hd").rig_file)
-    plan = make_plan(nominal, rig, PlanOptions(centroid_sigma_px=0.01, frames_per_picture=20))
-    first = plan.captures()[0]
-    session = Session.create(tmp_path / "s", robot=nominal, rig=rig, plan=plan,
-                             options={"camera": "hd", "seed": 5, "truth": nominal.to_dict()})
-    world = make_world(nominal, rig, 5)
-    world.light_flux_scale *= 1.73  # the brightest light's peak at about 255 DN
-    world.command(np.radians(plan.step(first.depends_on[0]).joints_deg))
-    frames = [simulated_picture(world) for _ in range(first.frames)]
+    scale = 1.73  # the brightest light's peak at about 255 DN
+    looked = ExposureRun.make(tmp_path / "looked", 20, scale)
+    first = looked.plan.captures()[0]
+    looked.world.command(np.radians(looked.plan.step(first.depends_on[0]).joints_deg))
+    frames = [simulated_picture(looked.world) for _ in range(first.frames)]
     saturated = sum(any(r.reason.startswith("saturated") for r in detect_spots(f).rejected)
                     for f in frames)
     assert 0 < saturated < len(frames) / 2  # some frames only: not a saturated average
-    world = make_world(nominal, rig, 5)
-    world.light_flux_scale *= 1.73
-    camera = SimCamera(world)
-    exposure_ms = camera.settings().exposure_ms
-    runner = Runner(plan, SimRobot(world), camera, session, nominal=nominal, rig=rig)
-    retakes: list[str] = []
-
-    def on_event(event: RunEvent) -> None:
-        if event.kind == "retake":
-            retakes.append(event.message)
-        if event.kind == "step_finished":
-            runner.control.abort()
-
-    runner.on_event = on_event
-    assert runner.run().aborted
-    assert any("saturated" in message for message in retakes)
-    observation = Session.open(session.folder).observations()[first.id]
+    marginal = ExposureRun.make(tmp_path / "s", 20, scale)
+    exposure_ms = marginal.camera.settings().exposure_ms
+    observation = marginal.run(1)[first.id]
+    assert marginal.saturated_retakes() == {first.id}
     assert set(observation.targets) == set(first.targets)
     assert observation.camera_settings["exposure_ms"] < exposure_ms
 
@@ -219,23 +227,9 @@ def test_a_line_too_dim_at_its_shorter_exposure_goes_back_to_the_cameras(tmp_pat
                                                                          ) -> None:
     """The line's learnt exposure shows nothing (its lights now far off): the picture is
     taken once more at the camera's own exposure."""
-    nominal = RobotModel.load(ROBOT_FILES["rm101"])
-    rig = Rig.load(camera_preset("hd").rig_file)
-    plan = make_plan(nominal, rig, PlanOptions(centroid_sigma_px=0.01, frames_per_picture=2))
-    first = plan.captures()[0]
-    session = Session.create(tmp_path / "s", robot=nominal, rig=rig, plan=plan,
-                             options={"camera": "hd", "seed": 5, "truth": nominal.to_dict()})
-    world = make_world(nominal, rig, 5)
-    camera = SimCamera(world)
-    exposure_ms = camera.settings().exposure_ms
-    runner = Runner(plan, SimRobot(world), camera, session, nominal=nominal, rig=rig)
-    runner._line_exposure_ms[first.reference] = exposure_ms * 1e-4
-
-    def on_event(event: RunEvent) -> None:
-        if event.kind == "step_finished":
-            runner.control.abort()
-
-    runner.on_event = on_event
-    assert runner.run().aborted
-    observation = Session.open(session.folder).observations()[first.id]
+    dim = ExposureRun.make(tmp_path / "s", 2)
+    first = dim.plan.captures()[0]
+    exposure_ms = dim.camera.settings().exposure_ms
+    dim.runner._line_exposure_ms[first.reference] = exposure_ms * 1e-4
+    observation = dim.run(1)[first.id]
     assert observation.targets and observation.camera_settings["exposure_ms"] == exposure_ms
