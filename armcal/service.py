@@ -163,9 +163,9 @@ def thesis_equations_miss_deg(setup: Setup, plan: Plan) -> float:
                              f"deg off: {result.reason}; --method lsq calibrates it from "
                              "designed pictures")
         true = true_misalignments_deg(truth, setup.nominal)
-        worst = max(worst, *(abs(value - true[axis][kind])
-                             for axis, kinds in result.misalignments.items()
-                             for kind, value in kinds.items() if value is not None))
+        worst = max([worst, *(abs(value - true[axis][kind])
+                              for axis, kinds in result.misalignments.items()
+                              for kind, value in kinds.items() if value is not None)])
     return worst
 
 
@@ -179,8 +179,8 @@ def check_thesis_equations(setup: Setup, plan: Plan) -> None:
         raise SetupError(
             f"the thesis's equations miss the first three axes of robot "
             f"'{setup.nominal.name}' by {miss:.3f} deg on noise-free pictures of a simulated "
-            f"arm with every axis {THESIS_CHECK_DEG} deg off (the wrist axes' misalignments, "
-            f"which they leave out, move the pictures of the first three), more than the "
+            f"arm with every axis {THESIS_CHECK_DEG} deg off (on the arms measured, the wrist "
+            f"axes' misalignments, which they leave out, are the cause), more than the "
             f"{preset.name} camera's goal {goal} deg; --method lsq calibrates it from designed "
             "pictures")
 
